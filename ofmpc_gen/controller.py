@@ -1,0 +1,124 @@
+"""Python reference controller: estimator -> targets -> QP (Clarabel).
+
+This is what the generated C is compared with, so it is kept exact and plain.
+One call of :meth:`ReferenceController.step` is one control period:
+
+1. (current form only) measurement update xhat(k|k) = xhat(k|k-1) + Lc e(k);
+2. targets [xt; ut] = T [dhat; r] (or the constrained target QP);
+3. QP  min 1/2 z'Hz + g'z, g = F'(xhat - xt) - H ut_stack, G z <= h, solved by Clarabel;
+4. time update with the input actually commanded: predictor form
+   xhat(k+1|k) = Aaug xhat(k|k-1) + Baug u(k) + L e(k), current form
+   xhat(k+1|k) = Aaug xhat(k|k) + Baug u(k).
+
+With ``observer='reduced'`` (seed 4.5.3, Fig. 4.10 a) the QP is fed with the
+measured outputs and their filtered derivatives instead of xhat; the
+estimator still runs and provides dhat.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+import clarabel
+import numpy as np
+from scipy import sparse
+
+from .design import ControllerDesign
+from .targets import constrained_target
+
+
+def _clarabel_settings():
+    st = clarabel.DefaultSettings()
+    st.verbose = False
+    st.tol_gap_abs = 1e-12
+    st.tol_gap_rel = 1e-12
+    st.tol_feas = 1e-12
+    st.tol_ktratio = 1e-10
+    st.max_iter = 200
+    return st
+
+
+@dataclass
+class QPSolution:
+    z: np.ndarray
+    status: str
+    iterations: int
+
+
+class ClarabelQP:
+    """min 1/2 z'Hz + g'z s.t. G z <= h with constant H, G (Clarabel, tight tolerances)."""
+
+    def __init__(self, H: np.ndarray, G: np.ndarray):
+        self.P = sparse.csc_matrix(np.triu(H))
+        self.A = sparse.csc_matrix(G) if G.shape[0] else None
+        self.settings = _clarabel_settings()
+        self.nv = H.shape[0]
+        self.H = H
+
+    def solve(self, g: np.ndarray, h: np.ndarray) -> QPSolution:
+        if self.A is None:
+            z = -np.linalg.solve(self.H, g)
+            return QPSolution(z=z, status="Solved", iterations=0)
+        cones = [clarabel.NonnegativeConeT(self.A.shape[0])]
+        sol = clarabel.DefaultSolver(self.P, np.asarray(g, float), self.A,
+                                     np.asarray(h, float), cones, self.settings).solve()
+        return QPSolution(z=np.array(sol.x), status=str(sol.status), iterations=int(sol.iterations))
+
+
+@dataclass
+class StepInfo:
+    xhat: np.ndarray
+    dhat: np.ndarray
+    xt: np.ndarray
+    ut: np.ndarray
+    qp_status: str
+    z: np.ndarray = field(repr=False)
+
+
+class ReferenceController:
+    """Offset-free MPC in Python, the reference for the generated C."""
+
+    def __init__(self, design: ControllerDesign, qp_solver=None):
+        self.d = design
+        self.qp_solver = qp_solver or ClarabelQP(design.qp.H, design.qp.G)
+        self.reset()
+
+    def reset(self, xhat0: Optional[np.ndarray] = None):
+        n = self.d.aug.Aaug.shape[0]
+        self.xa = np.zeros(n) if xhat0 is None else np.asarray(xhat0, float).copy()
+        self.u_prev = np.zeros(self.d.model.nu)
+        self.y_prev: Optional[np.ndarray] = None
+        self.v_filt = np.zeros(self.d.model.ny)
+
+    def _reduced_state(self, y: np.ndarray) -> np.ndarray:
+        f = self.d.dfilter
+        if self.y_prev is None:
+            self.y_prev = y.copy()
+        self.v_filt = f.a * self.v_filt + (1.0 - f.a) * (y - self.y_prev) / f.Ts
+        self.y_prev = y.copy()
+        return np.concatenate([y, self.v_filt])
+
+    def step(self, y, r=None) -> tuple:
+        """One control period; returns (u, StepInfo)."""
+        d = self.d
+        y = np.asarray(y, float)
+        r = np.zeros(d.targets.Hsel.shape[0]) if r is None else np.asarray(r, float)
+        nx = d.model.nx
+        innov = y - d.aug.Caug @ self.xa
+        xa_now = self.xa + d.est.Lc @ innov if d.est.form == "current" else self.xa
+        xhat, dhat = xa_now[:nx], xa_now[nx:]
+        if d.options["target"] == "constrained" and d.coil is not None:
+            xt, ut = constrained_target(d.model, d.aug, d.targets, d.coil, dhat, r)
+        else:
+            xt, ut = d.targets(dhat, r)
+        xq = self._reduced_state(y) if d.options["observer"] == "reduced" else xhat
+        g = d.qp.gradient(xq - xt, ut)
+        theta = np.concatenate([xq, dhat, ut, self.u_prev])
+        sol = self.qp_solver.solve(g, d.qp.rhs(theta))
+        u = sol.z[:d.model.nu].copy()
+        if d.est.form == "current":
+            self.xa = d.aug.Aaug @ xa_now + d.aug.Baug @ u
+        else:
+            self.xa = d.aug.Aaug @ self.xa + d.aug.Baug @ u + d.est.L @ innov
+        self.u_prev = u
+        return u, StepInfo(xhat=xhat, dhat=dhat, xt=xt, ut=ut, qp_status=sol.status, z=sol.z)

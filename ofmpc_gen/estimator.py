@@ -1,0 +1,99 @@
+"""Kalman predictor of the augmented model with Doyle's robustification (seed 4.5.3).
+
+Two forms, named after what they estimate:
+
+- ``predictor``: xhat(k+1|k) = Aaug xhat(k|k-1) + Baug u(k) + L (y(k) - Caug xhat(k|k-1)).
+  This is the seed's form (eq. 3.12 / 4.16); Tables 3.2 and 4.3 list its L.
+- ``current``: xhat(k|k) = xhat(k|k-1) + Lc (y(k) - Caug xhat(k|k-1)), then
+  xhat(k+1|k) = Aaug xhat(k|k) + Baug u(k).  L = Aaug Lc.
+
+Covariances: W(rho) = W0 + rho^2 Baug Baug' (eq. 4.18a), V = V0 (eq. 4.18b).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import solve_discrete_are
+
+from .augment import AugmentedModel
+from .errors import DesignError
+from .validate import finite_scalar, matrix, psd
+
+FORMS = ("predictor", "current")
+
+
+@dataclass(frozen=True)
+class Estimator:
+    """Steady-state Kalman gains for the augmented model (rows [x; d])."""
+
+    L: np.ndarray        # predictor gain
+    Lc: np.ndarray       # current-estimate (filter) gain
+    Pcov: np.ndarray     # a-priori error covariance from the DARE
+    W: np.ndarray
+    V: np.ndarray
+    rho: float
+    form: str
+    spectral_radius: float  # of Aaug - L Caug
+
+
+def noise_covariances(aug: AugmentedModel, W0, V0, rho) -> tuple:
+    n = aug.Aaug.shape[0]
+    ny = aug.Caug.shape[0]
+    W0 = psd("W0", matrix("W0", W0, (n, n)))
+    V0 = psd("V0", matrix("V0", V0, (ny, ny)), strict=True)
+    rho = finite_scalar("rho", rho, lower=0.0)
+    return W0 + rho ** 2 * aug.Baug @ aug.Baug.T, V0, rho
+
+
+def kalman(aug: AugmentedModel, W0, V0, rho: float = 0.0, form: str = "predictor") -> Estimator:
+    """Solve the filter DARE and return both gains; ``form`` says which one runs."""
+    if form not in FORMS:
+        raise DesignError("estimator", f"must be one of {FORMS}, got {form!r}")
+    W, V, rho = noise_covariances(aug, W0, V0, rho)
+    A, C = aug.Aaug, aug.Caug
+    try:
+        P = solve_discrete_are(A.T, C.T, W, V)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise DesignError("W0", f"the estimator Riccati equation has no stabilising solution "
+                                f"({exc}); increase var_wd or rho") from None
+    S = C @ P @ C.T + V
+    Lc = np.linalg.solve(S.T, (P @ C.T).T).T
+    L = A @ Lc
+    rad = float(max(abs(np.linalg.eigvals(A - L @ C))))
+    if not np.isfinite(rad) or rad >= 1.0:
+        raise DesignError("W0", f"estimator is not stable (spectral radius {rad:.6g}); "
+                                "increase var_wd or rho")
+    return Estimator(L=L, Lc=Lc, Pcov=P, W=W, V=V, rho=rho, form=form, spectral_radius=rad)
+
+
+def block_covariance(nx: int, nd: int, var_wx, var_wd) -> np.ndarray:
+    """W0 = blockdiag(var_wx I, var_wd I) (eq. 4.17a) from scalars or per-channel lists."""
+    wx = np.broadcast_to(np.asarray(var_wx, dtype=float), (nx,)) if np.ndim(var_wx) == 0 \
+        else matrix("var_wx", var_wx, (nx,))
+    wd = np.broadcast_to(np.asarray(var_wd, dtype=float), (nd,)) if np.ndim(var_wd) == 0 \
+        else matrix("var_wd", var_wd, (nd,))
+    for name, v in (("var_wx", wx), ("var_wd", wd)):
+        if not np.all(np.isfinite(v)) or np.any(v < 0):
+            raise DesignError(name, "variances must be finite and >= 0")
+    return np.diag(np.concatenate([wx, wd]))
+
+
+@dataclass(frozen=True)
+class DerivativeFilter:
+    """First-order filtered derivative per output (seed 4.5.3 and Table 4.4).
+
+    v(k) = a v(k-1) + (1 - a) (y(k) - y(k-1)) / Ts, a = exp(-Ts / tau_f): the
+    discrete form of s / (tau_f s + 1) with its pole matched.
+    """
+
+    a: np.ndarray
+    Ts: float
+
+
+def derivative_filter(tau_inv, ny: int, Ts: float) -> DerivativeFilter:
+    t = np.broadcast_to(np.asarray(tau_inv, dtype=float), (ny,)) if np.ndim(tau_inv) == 0 \
+        else matrix("pid_tau_inv", tau_inv, (ny,))
+    if np.any(~np.isfinite(t)) or np.any(t <= 0):
+        raise DesignError("pid_tau_inv", "derivative filter bandwidths 1/tau_f must be > 0 [1/s]")
+    return DerivativeFilter(a=np.exp(-Ts * t), Ts=Ts)
