@@ -78,8 +78,10 @@ class StepInfo:
 class ReferenceController:
     """Offset-free MPC in Python, the reference for the generated C."""
 
-    def __init__(self, design: ControllerDesign, qp_solver=None):
+    def __init__(self, design: ControllerDesign, qp_solver=None, offset_free: bool = True):
+        """``offset_free=False`` gives the seed's plain MPC (targets at the origin, Fig. 3.5 b)."""
         self.d = design
+        self.offset_free = offset_free
         self.qp_solver = qp_solver or ClarabelQP(design.qp.H, design.qp.G)
         self.reset()
 
@@ -107,7 +109,9 @@ class ReferenceController:
         innov = y - d.aug.Caug @ self.xa
         xa_now = self.xa + d.est.Lc @ innov if d.est.form == "current" else self.xa
         xhat, dhat = xa_now[:nx], xa_now[nx:]
-        if d.options["target"] == "constrained" and d.coil is not None:
+        if not self.offset_free:
+            xt, ut = np.zeros(nx), np.zeros(d.model.nu)
+        elif d.options["target"] == "constrained" and d.coil is not None:
             xt, ut = constrained_target(d.model, d.aug, d.targets, d.coil, dhat, r)
         else:
             xt, ut = d.targets(dhat, r)

@@ -1,0 +1,295 @@
+"""Render the fixed-iteration interior-point QP solver (templates/qp_solver.*.j2).
+
+The solver is generated for one controller and solves, every period,
+
+    minimise 1/2 z'Hz + g'z   subject to   G z <= h,
+
+with z = [u_0; ...; u_{M-1}], G = kron(I_M, [Ku; -Ku]) (lower rows only when
+the plant has a lower current limit) and h = [i_max - i0; i0 - i_min] per move.
+Only g changes at run time.  This module turns the constant data into a render
+context of printed numbers and names (all arithmetic is done here, none in the
+templates) and renders it deterministically.
+
+Emitted files (see :func:`solver_manifest`): ``<name>_qp.h`` and ``<name>_qp.c``.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+from dataclasses import dataclass, field
+from typing import Dict, List, Optional, Tuple
+
+import jinja2
+import numpy as np
+
+from .errors import DesignError
+from .validate import int_in, matrix, positive, psd
+
+#: Where the templates live (top-level ``templates/``, next to the package).
+TEMPLATE_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                            "templates")
+
+#: Machine epsilons of the two builds.
+EPS = {"double": float(np.finfo(np.float64).eps), "float": float(np.finfo(np.float32).eps)}
+
+#: Polish regularisation delta relative to the largest diagonal entry of H, and the number
+#: of iterative-refinement passes, per precision (measured in certify.py runs).
+POLISH_DELTA = {"double": 1e-9, "float": 1e-4}
+POLISH_REFINE = {"double": 2, "float": 3}
+
+
+@dataclass(frozen=True)
+class QpSolverSpec:
+    """Everything the generated solver needs, validated.
+
+    Parameters
+    ----------
+    name : str
+        Controller name, a C identifier; every exported symbol starts with it.
+    H : (nv, nv) array
+        QP Hessian, symmetric positive definite [1/A^2 in cost units].
+    Ku : (n_coil, nu) array
+        Coil map: coil currents i = i0 + Ku u [A].
+    i0 : (n_coil,) array
+        Bias current per coil [A].
+    i_max : float
+        Upper coil current limit [A].
+    i_min : float or None
+        Lower coil current limit [A]; None: no lower rows in the QP.
+    M : int
+        Number of moves (z has M * nu entries).
+    iterations : int
+        Fixed interior-point iteration count for the double build.
+    iterations_float : int
+        Fixed iteration count for the float build (``-D<NAME>_USE_FLOAT``).
+    polish : bool
+        Emit the final active-set polish (on by default; ``-D<NAME>_QP_POLISH=0``
+        switches it off at compile time).
+    tol_z : float
+        Status OK when the a posteriori bound on |z - z*|_2 is below this [A] (double).
+    tol_z_float : float
+        Same for the float build [A].
+    """
+
+    name: str
+    H: np.ndarray
+    Ku: np.ndarray
+    i0: np.ndarray
+    i_max: float
+    i_min: Optional[float]
+    M: int
+    iterations: int = 12
+    iterations_float: int = 12
+    polish: bool = True
+    tol_z: float = 1e-6
+    tol_z_float: float = 1e-3
+
+    def __post_init__(self):
+        if not (isinstance(self.name, str) and self.name.isidentifier() and self.name.isascii()):
+            raise DesignError("name", f"must be a C identifier, got {self.name!r}")
+        Ku = matrix("Ku", self.Ku, (None, None))
+        n_coil, nu = Ku.shape
+        M = int_in("M", self.M, 1)
+        H = psd("H", matrix("H", self.H, (nu * M, nu * M)), strict=True)
+        i0 = matrix("i0", np.broadcast_to(np.asarray(self.i0, float), (n_coil,)), (n_coil,))
+        i_max = float(self.i_max)
+        if not np.all(i0 < i_max):
+            raise DesignError("i0", f"bias currents must lie below i_max = {i_max:g} A")
+        if self.i_min is not None and not np.all(float(self.i_min) < i0):
+            raise DesignError("i0", f"bias currents must lie above i_min = {self.i_min:g} A")
+        if np.any(np.all(Ku == 0.0, axis=1)):
+            raise DesignError("Ku", "has an all-zero row (a coil no input drives)")
+        object.__setattr__(self, "Ku", Ku)
+        object.__setattr__(self, "H", 0.5 * (H + H.T))
+        object.__setattr__(self, "i0", i0.copy())
+        object.__setattr__(self, "M", M)
+        int_in("iterations", self.iterations, 1, 200)
+        int_in("iterations_float", self.iterations_float, 1, 200)
+        positive("tol_z", self.tol_z)
+        positive("tol_z_float", self.tol_z_float)
+
+    @property
+    def nu(self) -> int:
+        return self.Ku.shape[1]
+
+    @property
+    def n_coil(self) -> int:
+        return self.Ku.shape[0]
+
+    @property
+    def nv(self) -> int:
+        return self.nu * self.M
+
+    @property
+    def has_lower(self) -> bool:
+        return self.i_min is not None
+
+    @property
+    def rows_per_move(self) -> int:
+        return self.n_coil * (2 if self.has_lower else 1)
+
+    @property
+    def nc(self) -> int:
+        return self.rows_per_move * self.M
+
+    @property
+    def b_up(self) -> np.ndarray:
+        """Upper row bounds i_max - i0 per coil [A]."""
+        return self.i_max - self.i0
+
+    @property
+    def b_lo(self) -> Optional[np.ndarray]:
+        """Lower row bounds i0 - i_min per coil [A] (None without lower rows)."""
+        return None if self.i_min is None else self.i0 - float(self.i_min)
+
+    def G_move(self) -> np.ndarray:
+        """Rows of one move: [Ku; -Ku] (or Ku)."""
+        return np.vstack([self.Ku, -self.Ku]) if self.has_lower else self.Ku.copy()
+
+    def G(self) -> np.ndarray:
+        """Dense G = kron(I_M, [Ku; -Ku]) (for Python-side checks only)."""
+        return np.kron(np.eye(self.M), self.G_move())
+
+    def h(self) -> np.ndarray:
+        hm = np.concatenate([self.b_up, self.b_lo]) if self.has_lower else self.b_up
+        return np.tile(hm, self.M)
+
+
+def spec_from_design(design, *, name: Optional[str] = None, **options) -> QpSolverSpec:
+    """Build the solver spec from the lead's ``ControllerDesign`` (``build_design``).
+
+    Uses ``design.qp.H``, ``design.coil`` (Ku, i0, i_max, i_min) and ``design.M``.
+    """
+    coil = design.coil
+    return QpSolverSpec(name=name or design.name, H=np.asarray(design.qp.H, float),
+                        Ku=np.asarray(coil.Ku, float), i0=np.asarray(coil.i0, float),
+                        i_max=float(coil.i_max),
+                        i_min=None if coil.i_min is None else float(coil.i_min),
+                        M=int(design.M), **options)
+
+
+# ----------------------------------------------------------------------------- printing
+def c_literal(x: float) -> str:
+    """Round-trip exact C literal of a finite double (Python repr is shortest round-trip)."""
+    x = float(x)
+    if not np.isfinite(x):
+        raise DesignError("constant", f"cannot print non-finite value {x!r} into C")
+    s = repr(x)
+    if "e" not in s and "." not in s:
+        s += ".0"
+    return s
+
+
+def _lits(values) -> List[str]:
+    return [c_literal(v) for v in np.asarray(values, float).reshape(-1)]
+
+
+def _float_safe_below(values) -> np.ndarray:
+    """Largest float32 not above each value (so that float bounds never loosen a limit)."""
+    v = np.asarray(values, float)
+    f = v.astype(np.float32)
+    f = np.where(f.astype(float) > v, np.nextafter(f, np.float32(-np.inf)), f)
+    return f.astype(float)
+
+
+def solver_manifest(name: str) -> List[Tuple[str, str]]:
+    """(template, output file) pairs emitted for the QP solver."""
+    return [("qp_solver.h.j2", f"{name}_qp.h"), ("qp_solver.c.j2", f"{name}_qp.c")]
+
+
+def solver_context(spec: QpSolverSpec) -> Dict[str, object]:
+    """Render context: sizes, names and printed constant arrays (no arithmetic left)."""
+    nu, nv, M, Ku = spec.nu, spec.nv, spec.M, spec.Ku
+    G, h, H = spec.G(), spec.h(), spec.H
+    # Initial point (CVXOPT's): z0 = (H + G'G)^-1 (G'h - g); factor the constant matrix here.
+    L0 = np.linalg.cholesky(H + G.T @ G)
+    c0 = G.T @ h
+    # Sparse Ku (row-major triplets) and the products Ku_jp Ku_jq (p >= q) of Ku' W Ku.
+    ku = [(j, p, Ku[j, p]) for j in range(spec.n_coil) for p in range(nu) if Ku[j, p] != 0.0]
+    kp = [(j, p, q, Ku[j, p] * Ku[j, q]) for j in range(spec.n_coil)
+          for p in range(nu) for q in range(p + 1) if Ku[j, p] * Ku[j, q] != 0.0]
+    nnz_row = int(np.max(np.sum(Ku != 0.0, axis=1)))
+    m_h = float(np.linalg.eigvalsh(H)[0])
+    hmax = float(np.max(np.diag(H)))
+    prec = {}
+    for p in ("double", "float"):
+        eps = EPS[p]
+        bup = spec.b_up if p == "double" else _float_safe_below(spec.b_up)
+        blo = spec.b_lo if (p == "double" or spec.b_lo is None) else _float_safe_below(spec.b_lo)
+        delta = POLISH_DELTA[p] * hmax
+        tiny = 1e-150 if p == "double" else 1e-18
+        prec[p] = {
+            "b_up": _lits(bup),
+            "b_lo": _lits(blo) if blo is not None else [],
+            "inv_delta": c_literal(1.0 / delta),
+            "refine": POLISH_REFINE[p],
+            # shrink when a + gamma * sum|Ku_ji u_i| > b: covers the rounding of a row product
+            "gamma": c_literal((2 * nnz_row + 4) * eps),
+            "floor": c_literal(tiny),
+            "pivmin": c_literal(hmax * eps),
+            "tol_lam": c_literal(1e3 * eps ** 0.5 * max(1.0, hmax) if p == "float"
+                                 else 1e-9 * max(1.0, hmax)),
+            "tol_feas": c_literal(1e3 * eps * float(np.max(h)) if p == "float"
+                                  else 1e-11 * float(np.max(h))),
+            "tol_z": c_literal(spec.tol_z if p == "double" else spec.tol_z_float),
+        }
+    digest = hashlib.sha256(repr((spec.name, _lits(H), _lits(Ku), _lits(spec.i0), spec.i_max,
+                                  spec.i_min, M, spec.iterations, spec.iterations_float,
+                                  spec.polish, spec.tol_z, spec.tol_z_float)).encode()
+                            ).hexdigest()[:16]
+    return {
+        "name": spec.name,
+        "NAME": spec.name.upper(),
+        "digest": digest,
+        "nu": nu, "nm": M, "nv": nv, "ncoil": spec.n_coil,
+        "has_lower": 1 if spec.has_lower else 0,
+        "nrow_move": spec.rows_per_move, "nc": spec.nc,
+        "iterations": spec.iterations, "iterations_float": spec.iterations_float,
+        "polish": 1 if spec.polish else 0,
+        "H": [_lits(row) for row in H],
+        "L0": [_lits(L0[i, :i + 1]) for i in range(nv)],
+        "L0_inv_diag": _lits(1.0 / np.diag(L0)),
+        "c0": _lits(c0),
+        "ku_nnz": len(ku),
+        "ku_row": [str(j) for j, _, _ in ku], "ku_col": [str(p) for _, p, _ in ku],
+        "ku_val": [c_literal(v) for _, _, v in ku],
+        "kp_nnz": len(kp),
+        "kp_row": [str(t[0]) for t in kp], "kp_p": [str(t[1]) for t in kp],
+        "kp_q": [str(t[2]) for t in kp], "kp_val": [c_literal(t[3]) for t in kp],
+        "m_h": c_literal(m_h),
+        "d": prec["double"], "f": prec["float"],
+    }
+
+
+def _environment() -> jinja2.Environment:
+    return jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATE_DIR),
+                              undefined=jinja2.StrictUndefined, keep_trailing_newline=True,
+                              trim_blocks=True, lstrip_blocks=True, autoescape=False)
+
+
+def render_solver(spec: QpSolverSpec) -> Dict[str, str]:
+    """Render the solver sources: {file name: text}, byte-for-byte deterministic."""
+    ctx = solver_context(spec)
+    env = _environment()
+    return {out: env.get_template(tpl).render(**ctx) for tpl, out in solver_manifest(spec.name)}
+
+
+def write_solver(spec: QpSolverSpec, out_dir: str) -> List[str]:
+    """Render and write the solver into ``out_dir``; returns the written paths.
+
+    Files whose content is unchanged are left untouched (stable mtimes).
+    """
+    os.makedirs(out_dir, exist_ok=True)
+    paths = []
+    for fname, text in render_solver(spec).items():
+        path = os.path.join(out_dir, fname)
+        data = text.encode("utf-8")
+        old = None
+        if os.path.exists(path):
+            with open(path, "rb") as fh:
+                old = fh.read()
+        if old != data:
+            with open(path, "wb") as fh:
+                fh.write(data)
+        paths.append(path)
+    return paths

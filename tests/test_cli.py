@@ -1,0 +1,105 @@
+"""Command line: outputs, JSON contract and bad input (exit 2, one line, no traceback)."""
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from conftest import DC_MOTOR, ROOT
+
+CLI = [sys.executable, os.path.join(ROOT, "cli.py")]
+
+
+def run(*args, cwd=None):
+    return subprocess.run(CLI + list(args), capture_output=True, text=True, cwd=cwd or ROOT,
+                          timeout=120)
+
+
+def test_plants_lists_builtins_with_units():
+    out = run("plants")
+    assert out.returncode == 0
+    assert "amb_1dof" in out.stdout and "amb_cone" in out.stdout
+    assert "beta" in out.stdout and "rad" in out.stdout
+
+
+def test_design_json_has_the_contract_keys_and_round_trips():
+    out = run("design", "amb_cone", "--json")
+    assert out.returncode == 0, out.stderr
+    d = json.loads(out.stdout)
+    for key in ("name", "Ts", "A", "B", "Bd", "C", "Q", "R", "P", "N", "M", "H", "F", "G", "h",
+                "K", "L", "target", "i0", "i_max", "Ku"):
+        assert key in d, key
+    assert d["N"] == 30 and d["M"] == 2 and d["Ts"] == 0.25e-3
+    assert len(d["L"]) == 15 and len(d["K"]) == 5 and len(d["G"]) == 32
+    assert len(d["target"]) == 15 and len(d["target"][0]) == 10
+    # printed round-trip exact and sorted
+    assert out.stdout == json.dumps(d, sort_keys=True, indent=1) + "\n"
+
+
+def test_design_summary_and_out_file(tmp_path):
+    target = tmp_path / "design.json"
+    out = run("design", "amb_1dof", "--set", "Ts=1e-3", "--out", str(target))
+    assert out.returncode == 0, out.stderr
+    assert "controller 'amb_1dof'" in out.stdout
+    d = json.loads(target.read_text())
+    assert d["P"][0][0] == pytest.approx(98255756, rel=1e-3)
+
+
+def test_user_plant_from_path():
+    out = run("design", DC_MOTOR, "--json")
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout)["plant"] == "dc_motor"
+
+
+BAD = [
+    (["design", "amb_cone", "--set", "M=31"], "M"),
+    (["design", "amb_cone", "--set", "M=0"], "M"),
+    (["design", "amb_cone", "--set", "N=2.5"], "N"),
+    (["design", "amb_cone", "--set", "alpha=1.2"], "alpha"),
+    (["design", "amb_cone", "--set", "alpha=-0.1"], "alpha"),
+    (["design", "amb_cone", "--set", "alpha=[0.2,0.3]"], "alpha"),
+    (["design", "amb_cone", "--set", "alpha=nan"], "alpha"),
+    (["design", "amb_1dof", "--set", "Q=[[0,0],[0,0]]", "--set", "R=[[0]]"], "R"),
+    (["design", "amb_cone", "--set", "rho=-1"], "rho"),
+    (["design", "amb_cone", "--set", "rho=inf"], "rho"),
+    (["design", "amb_cone", "--set", "Ts=0"], "Ts"),
+    (["design", "amb_cone", "--set", "Ts=-1e-3"], "Ts"),
+    (["design", "amb_cone", "--set", "Ts=nan"], "Ts"),
+    (["design", "amb_cone", "--set", "m=0"], "m"),
+    (["design", "amb_cone", "--set", "g0=-1e-3"], "g0"),
+    (["design", "amb_cone", "--set", "i0=5"], "i0"),
+    (["design", "amb_cone", "--set", "i0=7"], "i0"),
+    (["design", "amb_cone", "--set", "P=foo"], "P"),
+    (["design", "amb_cone", "--set", "P=[[1,0],[0,1]]"], "P"),
+    (["design", "amb_cone", "--set", "estimator=ukf"], "estimator"),
+    (["design", "amb_cone", "--set", "var_wn=0"], "V0"),
+    (["design", "amb_cone", "--set", "var_wd=-1"], "var_wd"),
+    (["design", "amb_cone", "--set", "bogus=1"], "bogus"),
+    (["design", "amb_cone", "--set", "noequals"], "--set"),
+    (["design", "amb_cone", "--set", "name=1abc"], "name"),
+    (["design", "amb_1dof", "--set", "Q=[[1,0],[0,nan]]"], "Q"),
+    (["design", "amb_1dof", "--set", "Q=[[1,0,0]]"], "Q"),
+    (["design", "amb_1dof", "--set", "R=[[-1]]"], "R"),
+    (["design", "amb_1dof", "--set", "q0=nan"], "q0"),
+    (["design", "nonexistent_plant"], "plant"),
+    (["design", "missing/plant.py"], "plant"),
+]
+
+
+@pytest.mark.parametrize("argv, field", BAD, ids=[" ".join(a[1:]) for a, _ in BAD])
+def test_bad_input_exit_2_one_line_naming_the_field(argv, field, tmp_path):
+    out = run(*argv)
+    assert out.returncode == 2, (out.stdout, out.stderr)
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1, out.stderr
+    assert lines[0].startswith(f"error: {field}:"), lines[0]
+    assert "Traceback" not in out.stderr
+
+
+def test_out_file_is_not_half_written_on_error(tmp_path):
+    target = tmp_path / "design.json"
+    target.write_text("user data")
+    out = run("design", "amb_cone", "--set", "alpha=2", "--out", str(target))
+    assert out.returncode == 2
+    assert target.read_text() == "user data"
