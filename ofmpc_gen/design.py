@@ -19,6 +19,7 @@ from .errors import DesignError
 from .estimator import DerivativeFilter, Estimator, block_covariance, derivative_filter, kalman
 from .model import ContinuousLinearModel, DiscreteModel, discretise, linearise, transform
 from .options import resolve
+from .validate import per_channel
 from .plants import get_plant
 from .plants.base import CoilMap, PlantModel, PlantSpec
 from .qp import CondensedQP, PDGains, condense, first_move_gain, pd_gains
@@ -129,8 +130,7 @@ def _estimator(aug: AugmentedModel, o: Mapping[str, Any]) -> Estimator:
     if o["V0"] is not None:
         V0 = o["V0"]
     else:
-        V0 = np.diag(np.broadcast_to(np.asarray(o["var_wn"], float), (ny,)).copy()) \
-            if np.ndim(o["var_wn"]) <= 1 else o["var_wn"]
+        V0 = np.diag(per_channel("var_wn", o["var_wn"], ny, lower=0.0))
     return kalman(aug, W0, V0, o["rho"], o["estimator"])
 
 

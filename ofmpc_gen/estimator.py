@@ -18,7 +18,7 @@ from scipy.linalg import solve_discrete_are
 
 from .augment import AugmentedModel
 from .errors import DesignError
-from .validate import finite_scalar, matrix, psd
+from .validate import finite_scalar, matrix, per_channel, psd
 
 FORMS = ("predictor", "current")
 
@@ -69,13 +69,8 @@ def kalman(aug: AugmentedModel, W0, V0, rho: float = 0.0, form: str = "predictor
 
 def block_covariance(nx: int, nd: int, var_wx, var_wd) -> np.ndarray:
     """W0 = blockdiag(var_wx I, var_wd I) (eq. 4.17a) from scalars or per-channel lists."""
-    wx = np.broadcast_to(np.asarray(var_wx, dtype=float), (nx,)) if np.ndim(var_wx) == 0 \
-        else matrix("var_wx", var_wx, (nx,))
-    wd = np.broadcast_to(np.asarray(var_wd, dtype=float), (nd,)) if np.ndim(var_wd) == 0 \
-        else matrix("var_wd", var_wd, (nd,))
-    for name, v in (("var_wx", wx), ("var_wd", wd)):
-        if not np.all(np.isfinite(v)) or np.any(v < 0):
-            raise DesignError(name, "variances must be finite and >= 0")
+    wx = per_channel("var_wx", var_wx, nx, lower=0.0)
+    wd = per_channel("var_wd", var_wd, nd, lower=0.0)
     return np.diag(np.concatenate([wx, wd]))
 
 
@@ -92,8 +87,5 @@ class DerivativeFilter:
 
 
 def derivative_filter(tau_inv, ny: int, Ts: float) -> DerivativeFilter:
-    t = np.broadcast_to(np.asarray(tau_inv, dtype=float), (ny,)) if np.ndim(tau_inv) == 0 \
-        else matrix("pid_tau_inv", tau_inv, (ny,))
-    if np.any(~np.isfinite(t)) or np.any(t <= 0):
-        raise DesignError("pid_tau_inv", "derivative filter bandwidths 1/tau_f must be > 0 [1/s]")
+    t = per_channel("pid_tau_inv", tau_inv, ny, lower=0.0, lower_open=True)
     return DerivativeFilter(a=np.exp(-Ts * t), Ts=Ts)

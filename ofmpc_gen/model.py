@@ -111,7 +111,13 @@ def discretise(lin: ContinuousLinearModel, Ts: float) -> DiscreteModel:
     """Exact ZOH of (A, [B Bd]) with period ``Ts`` [s]; inputs and disturbances held."""
     Ts = positive("Ts", Ts)
     nu = lin.B.shape[1]
-    Ad, Bdisc = zoh(lin.A, np.hstack([lin.B, lin.Bd]), Ts)
+    with np.errstate(over="ignore", invalid="ignore"):
+        Ad, Bdisc = zoh(lin.A, np.hstack([lin.B, lin.Bd]), Ts)
+    growth = float(np.max(np.abs(Ad))) if np.all(np.isfinite(Ad)) else np.inf
+    if not np.all(np.isfinite(Bdisc)) or growth > 1e12:
+        fastest = float(np.max(np.linalg.eigvals(lin.A).real))
+        raise DesignError("Ts", f"{Ts:g} s is far too long for this plant (unstable pole at "
+                                f"{fastest:.4g} 1/s): the discrete model overflows; sample faster")
     return DiscreteModel(A=Ad, B=Bdisc[:, :nu], Bd=Bdisc[:, nu:], C=lin.C.copy(), Ts=Ts,
                          state_names=lin.state_names)
 

@@ -2,11 +2,8 @@
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass
 from typing import Any, Mapping, Optional
-
-import numpy as np
 
 from .errors import DesignError
 from .plants.base import PlantSpec
@@ -127,11 +124,3 @@ def resolve(spec: PlantSpec, overrides: Optional[Mapping[str, Any]]) -> Resolved
         raise DesignError("name", f"must be a C identifier (letters, digits, _), got {opts['name']!r}")
     return ResolvedOptions(plant_overrides=plant_ov, design=opts,
                            explicit=frozenset(overrides))
-
-
-def is_number(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
-
-
-def as_array(x) -> np.ndarray:
-    return np.asarray(x, dtype=float)

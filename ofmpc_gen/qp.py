@@ -23,6 +23,7 @@ from .errors import DesignError
 from .model import DiscreteModel
 from .plants.base import CoilMap
 from .targets import coil_rows
+from .validate import per_channel
 
 
 @dataclass(frozen=True)
@@ -82,14 +83,14 @@ def _state_rows(model: DiscreteModel, Sx, Su, powers, N, M, y_min, y_max):
             if bound is None:
                 continue
             G_rows.append(sign * Ck)
-            h_rows.append(sign * np.asarray(bound, float) * np.ones(ny))
+            h_rows.append(sign * bound)
             E_rows.append(-sign * np.hstack([Ax, Ad, Au, np.zeros((ny, nu))]))
     return G_rows, h_rows, E_rows
 
 
 def _rate_rows(nu, nx, nd, M, du_max):
     """|u_k - u_{k-1}| <= du_max for k = 0..M-1, u_{-1} = previous applied input."""
-    du = np.asarray(du_max, float) * np.ones(nu)
+    du = du_max
     G_rows, h_rows, E_rows = [], [], []
     for k in range(M):
         D = np.zeros((nu, nu * M))
@@ -107,6 +108,12 @@ def _rate_rows(nu, nx, nd, M, du_max):
 def condense(model: DiscreteModel, Q, R, P, N: int, M: int, coil: Optional[CoilMap] = None,
              y_min=None, y_max=None, du_max=None) -> CondensedQP:
     nx, nu, nd = model.nx, model.nu, model.nd
+    y_min = None if y_min is None else per_channel("y_min", y_min, model.ny)
+    y_max = None if y_max is None else per_channel("y_max", y_max, model.ny)
+    if y_min is not None and y_max is not None and np.any(y_min >= y_max):
+        raise DesignError("y_min", "must be below y_max on every output")
+    du_max = None if du_max is None else per_channel("du_max", du_max, nu, lower=0.0,
+                                                     lower_open=True)
     Sx, Su, powers = prediction_matrices(model.A, model.B, N, M)
     Qbar = np.kron(np.eye(N), Q)
     Qbar[-nx:, -nx:] = P
@@ -174,4 +181,6 @@ def pd_gains(K: np.ndarray, model: DiscreteModel, tau_inv) -> PDGains:
         kept[j, j] = kept[j, ny + j] = True
     dropped = np.max(np.abs(K[~kept])) if np.any(~kept) else 0.0
     tau = np.broadcast_to(np.asarray(tau_inv, float), (ny,)).copy()
-    return PDGains(Kp=Kp, Kd=Kd, tau_inv=tau, coupling=float(dropped / np.max(np.abs(Kp))))
+    kmax = float(np.max(np.abs(Kp)))
+    coupling = float(dropped / kmax) if kmax > 0 else float("inf") if dropped > 0 else 0.0
+    return PDGains(Kp=Kp, Kd=Kd, tau_inv=tau, coupling=coupling)

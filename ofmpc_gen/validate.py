@@ -76,3 +76,25 @@ def psd(field: str, a: np.ndarray, *, strict: bool = False, tol: float = 1e-12) 
         kind = "positive definite" if strict else "positive semidefinite"
         raise DesignError(field, f"must be {kind} (smallest eigenvalue {ev.min():.3g})")
     return a
+
+
+def per_channel(field: str, value, n: int, *, lower: Optional[float] = None,
+                lower_open: bool = False, upper: Optional[float] = None) -> np.ndarray:
+    """A scalar (broadcast) or a list of ``n`` finite numbers, each inside the bounds."""
+    try:
+        a = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise DesignError(field, f"must be a number or a list of {n} numbers, got {value!r}") from None
+    if a.ndim == 0:
+        a = np.full(n, float(a))
+    elif a.shape != (n,):
+        raise DesignError(field, f"must be a scalar or a list of {n} values, got shape "
+                                 f"{'x'.join(map(str, a.shape))}")
+    if not np.all(np.isfinite(a)):
+        raise DesignError(field, f"must be finite, got {a.tolist()}")
+    if lower is not None and (np.any(a < lower) or (lower_open and np.any(a == lower))):
+        raise DesignError(field, f"every value must be {'>' if lower_open else '>='} {lower:g}, "
+                                 f"got {a.tolist()}")
+    if upper is not None and np.any(a > upper):
+        raise DesignError(field, f"every value must be <= {upper:g}, got {a.tolist()}")
+    return a

@@ -19,19 +19,12 @@ from scipy.linalg import solve_discrete_are
 
 from .errors import DesignError
 from .model import DiscreteModel
-from .validate import finite_scalar, matrix, psd
+from .validate import finite_scalar, matrix, per_channel, psd
 
 
 def alpha_vector(alpha, n: int) -> np.ndarray:
-    a = np.asarray(alpha, dtype=float)
-    if a.ndim == 0:
-        a = np.full(n, float(a))
-    elif a.shape != (n,):
-        raise DesignError("alpha", f"must be a scalar or a list of {n} values (one per output), "
-                                   f"got {a.size} values")
-    if not np.all(np.isfinite(a)) or np.any(a < 0) or np.any(a > 1):
-        raise DesignError("alpha", f"every alpha must lie in [0, 1], got {a.tolist()}")
-    return a
+    """alpha as one value per output, each in [0, 1]."""
+    return per_channel("alpha", alpha, n, lower=0.0, upper=1.0)
 
 
 def alpha_weights(model: DiscreteModel, alpha, y_scale, u_max, y_frac=0.25, u_frac=0.5):
@@ -43,7 +36,7 @@ def alpha_weights(model: DiscreteModel, alpha, y_scale, u_max, y_frac=0.25, u_fr
     a = alpha_vector(alpha, ny)
     y_frac = finite_scalar("y_frac", y_frac, lower=0.0, lower_open=True)
     u_frac = finite_scalar("u_frac", u_frac, lower=0.0, lower_open=True)
-    y_scale = matrix("y_scale", np.broadcast_to(np.asarray(y_scale, float), (ny,)), (ny,))
+    y_scale = per_channel("y_scale", y_scale, ny, lower=0.0, lower_open=True)
     u_max = finite_scalar("u_max", u_max, lower=0.0, lower_open=True)
     Qy = np.diag(a / (y_frac * y_scale) ** 2)
     Q = model.C.T @ Qy @ model.C

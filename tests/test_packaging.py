@@ -1,0 +1,33 @@
+"""The package works installed from a wheel, templates included."""
+import os
+import subprocess
+import sys
+import zipfile
+
+from conftest import ROOT
+
+
+def test_wheel_contains_package_and_templates_and_runs(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w",
+                          str(tmp_path / "dist"), ROOT], capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr
+    wheels = list((tmp_path / "dist").glob("ofmpc_gen-*.whl"))
+    assert len(wheels) == 1
+    names = set(zipfile.ZipFile(wheels[0]).namelist())
+    for mod in ("ofmpc_gen/design.py", "ofmpc_gen/plants/amb_cone.py", "ofmpc_gen/cli.py"):
+        assert mod in names
+    for tpl in os.listdir(os.path.join(ROOT, "templates")):
+        assert f"ofmpc_gen/templates/{tpl}" in names, tpl
+    site = tmp_path / "site"
+    subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target",
+                    str(site), str(wheels[0])], check=True, timeout=300)
+    code = ("import ofmpc_gen, ofmpc_gen.paths as p; "
+            "assert 'site' in ofmpc_gen.__file__, ofmpc_gen.__file__; "
+            "assert p.templates_dir().is_dir(); "
+            "from ofmpc_gen.design import build_design; print(build_design('amb_cone').K.shape)")
+    env = dict(os.environ, PYTHONPATH=str(site))
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=tmp_path, env=env, timeout=120)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip() == "(5, 10)"
