@@ -10,6 +10,7 @@ import os
 import sys
 from typing import List, Optional
 
+from .build import BuildError
 from .errors import DesignError
 
 
@@ -25,6 +26,28 @@ def _parser() -> argparse.ArgumentParser:
                         "JSON (numbers, lists of rows) or words (P=dare)")
     d.add_argument("--json", action="store_true", help="print the design as JSON")
     d.add_argument("--out", metavar="FILE", help="also write the design JSON to FILE")
+    g = sub.add_parser("generate", help="design, certify the QP and write standalone C")
+    g.add_argument("plant", nargs="?", help="plant (as for design); omit with --all")
+    g.add_argument("--out", metavar="DIR", help="output folder (created or regenerated)")
+    g.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                   help="as for design")
+    g.add_argument("--all", action="store_true",
+                   help="the checked-in controllers (amb_1dof, amb_cone, amb_cone_m5)")
+    g.add_argument("--check", action="store_true",
+                   help="with --all: exit 1 when generated/ differs from a fresh generation")
+    g.add_argument("--root", default=None, metavar="DIR",
+                   help="with --all: where the checked-in controllers live (default generated/)")
+    g.add_argument("--recertify", action="store_true",
+                   help="re-run the certification even when the folder's certificate matches")
+    b = sub.add_parser("build", help="compile a generated folder (double and float, strict flags)")
+    b.add_argument("dir")
+    b.add_argument("--cc", default=None, help="C compiler (default $CC, cc, gcc or clang)")
+    v = sub.add_parser("verify", help="rebuild a generated folder, re-run its certificate "
+                                      "and the closed-loop check against the Python reference")
+    v.add_argument("dir")
+    v.add_argument("--json", action="store_true", help="print the report as JSON")
+    v.add_argument("--instances", type=int, default=None,
+                   help="QP instances to re-check (default: as many as the certificate)")
     return p
 
 
@@ -64,7 +87,71 @@ def _cmd_design(args) -> int:
     return 0
 
 
-COMMANDS = {"plants": _cmd_plants, "design": _cmd_design}
+def _default_root() -> str:
+    return os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "generated")
+
+
+def _cmd_generate(args) -> int:
+    from .generate import CHECKED_IN, check, generate
+    from .options import parse_sets
+    if args.all:
+        root = args.root or _default_root()
+        if args.check:
+            problems = check(root)
+            for p in problems:
+                print(f"out of date: {p}")
+            print("generated/ is up to date" if not problems else
+                  f"{len(problems)} differences: run 'python cli.py generate --all'")
+            return 1 if problems else 0
+        for name, (plant, sets) in CHECKED_IN.items():
+            _, cert = generate(plant, sets, os.path.join(root, name), recertify=args.recertify)
+            _print_certificate(name, cert.data)
+        return 0
+    if not args.plant or not args.out:
+        raise DesignError("generate", "give PLANT and --out DIR (or --all)")
+    _, cert = generate(args.plant, parse_sets(args.sets), args.out, recertify=args.recertify)
+    _print_certificate(args.out, cert.data)
+    return 0
+
+
+def _print_certificate(label: str, c: dict) -> None:
+    parts = [f"{label}: {c['instances']} QP instances ({100 * c['active_fraction']:.0f} % active)"]
+    for prec in ("double", "float"):
+        p = c[prec]
+        parts.append(f"{prec}: {p['iterations']} iterations, max |du0| {p['max_du0_A']:.3g} A, "
+                     f"max violation {p['max_violation_A']:.3g} A")
+    print("; ".join(parts))
+
+
+def _cmd_build(args) -> int:
+    from .cbuild import build_controller
+    for prec in ("double", "float"):
+        b = build_controller(args.dir, prec, cc=args.cc)
+        print(f"{prec}: {b.library.static_lib} (imports: {', '.join(b.imports) or 'none'}); "
+              f"example: {b.example}")
+    return 0
+
+
+def _cmd_verify(args) -> int:
+    from .verify import verify
+    rep = verify(args.dir, n=args.instances)
+    if args.json:
+        print(json.dumps(rep, sort_keys=True, indent=1))
+    else:
+        for prec in ("double", "float"):
+            r = rep[prec]
+            print(f"{prec}: {r['iterations']} iterations on {r['instances']} instances, max |du0| "
+                  f"{r['max_du0_A']:.3g} A (tol {r['tol_du0_A']:g}), max violation "
+                  f"{r['max_violation_A']:.3g} A: {'ok' if r['ok'] else 'FAILED'}")
+        cl = rep["closed_loop"]
+        print(f"closed loop vs Python reference ({cl['steps']} steps): max |du| {cl['max_du_A']:.3g} A, "
+              f"max |dx| {cl['max_dx']:.3g}, coils in [{cl['coil_min_A']:.4f}, "
+              f"{cl['coil_max_A']:.4f}] A: {'ok' if cl['ok'] else 'FAILED'}")
+    return 0 if rep["ok"] else 1
+
+
+COMMANDS = {"plants": _cmd_plants, "design": _cmd_design, "generate": _cmd_generate,
+            "build": _cmd_build, "verify": _cmd_verify}
 
 
 def main(argv: Optional[List[str]] = None) -> int:
@@ -74,6 +161,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     except DesignError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except BuildError as exc:
+        print(f"error: build: {exc}", file=sys.stderr)
+        return 3
 
 
 if __name__ == "__main__":  # pragma: no cover

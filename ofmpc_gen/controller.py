@@ -1,11 +1,12 @@
-"""Python reference controller: estimator -> targets -> QP (Clarabel).
+"""Python reference controller: estimator -> targets -> exact QP.
 
 This is what the generated C is compared with, so it is kept exact and plain.
 One call of :meth:`ReferenceController.step` is one control period:
 
 1. (current form only) measurement update xhat(k|k) = xhat(k|k-1) + Lc e(k);
 2. targets [xt; ut] = T [dhat; r] (or the constrained target QP);
-3. QP  min 1/2 z'Hz + g'z, g = F'(xhat - xt) - H ut_stack, G z <= h, solved by Clarabel;
+3. QP  min 1/2 z'Hz + g'z, g = F'(xhat - xt) - H ut_stack, G z <= h, solved exactly
+   (Clarabel + active-set polish, :mod:`ofmpc_gen.qp_exact`);
 4. time update with the input actually commanded: predictor form
    xhat(k+1|k) = Aaug xhat(k|k-1) + Baug u(k) + L e(k), current form
    xhat(k+1|k) = Aaug xhat(k|k) + Baug u(k).
@@ -19,50 +20,33 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Optional
 
-import clarabel
 import numpy as np
-from scipy import sparse
 
 from .design import ControllerDesign
+from .qp_exact import solve_exact
 from .targets import constrained_target
-
-
-def _clarabel_settings():
-    st = clarabel.DefaultSettings()
-    st.verbose = False
-    st.tol_gap_abs = 1e-12
-    st.tol_gap_rel = 1e-12
-    st.tol_feas = 1e-12
-    st.tol_ktratio = 1e-10
-    st.max_iter = 200
-    return st
 
 
 @dataclass
 class QPSolution:
     z: np.ndarray
     status: str
-    iterations: int
+    polished: bool
 
 
-class ClarabelQP:
-    """min 1/2 z'Hz + g'z s.t. G z <= h with constant H, G (Clarabel, tight tolerances)."""
+class ExactQP:
+    """min 1/2 z'Hz + g'z s.t. G z <= h: Clarabel followed by the active-set polish of
+    :func:`ofmpc_gen.qp_exact.solve_exact` (exact to rounding when the polish is accepted)."""
 
     def __init__(self, H: np.ndarray, G: np.ndarray):
-        self.P = sparse.csc_matrix(np.triu(H))
-        self.A = sparse.csc_matrix(G) if G.shape[0] else None
-        self.settings = _clarabel_settings()
-        self.nv = H.shape[0]
-        self.H = H
+        self.H = np.asarray(H, float)
+        self.G = np.asarray(G, float)
 
     def solve(self, g: np.ndarray, h: np.ndarray) -> QPSolution:
-        if self.A is None:
-            z = -np.linalg.solve(self.H, g)
-            return QPSolution(z=z, status="Solved", iterations=0)
-        cones = [clarabel.NonnegativeConeT(self.A.shape[0])]
-        sol = clarabel.DefaultSolver(self.P, np.asarray(g, float), self.A,
-                                     np.asarray(h, float), cones, self.settings).solve()
-        return QPSolution(z=np.array(sol.x), status=str(sol.status), iterations=int(sol.iterations))
+        if self.G.shape[0] == 0:
+            return QPSolution(z=-np.linalg.solve(self.H, g), status="Solved", polished=True)
+        sol = solve_exact(self.H, g, self.G, h)
+        return QPSolution(z=sol.z, status=sol.clarabel_status, polished=sol.polished)
 
 
 @dataclass
@@ -82,7 +66,7 @@ class ReferenceController:
         """``offset_free=False`` gives the seed's plain MPC (targets at the origin, Fig. 3.5 b)."""
         self.d = design
         self.offset_free = offset_free
-        self.qp_solver = qp_solver or ClarabelQP(design.qp.H, design.qp.G)
+        self.qp_solver = qp_solver or ExactQP(design.qp.H, design.qp.G)
         self.reset()
 
     def reset(self, xhat0: Optional[np.ndarray] = None):

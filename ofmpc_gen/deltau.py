@@ -20,7 +20,7 @@ from typing import Any, Mapping, Optional
 import numpy as np
 
 from .augment import AugmentedModel, _unobservable_modes
-from .controller import ClarabelQP, StepInfo
+from .controller import ExactQP, StepInfo
 from .errors import DesignError
 from .estimator import Estimator, kalman
 from .model import DiscreteModel, discretise, linearise, transform
@@ -132,7 +132,7 @@ class DeltaUController:
 
     def __init__(self, design: DeltaUDesign):
         self.d = design
-        self.qp = ClarabelQP(design.H, design.G)
+        self.qp = ExactQP(design.H, design.G)
         self.xi = np.zeros(design.aug.Aaug.shape[0])
         self.u_prev = np.zeros(design.model.nu)
 

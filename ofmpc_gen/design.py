@@ -47,6 +47,8 @@ class ControllerDesign:
     pd: Optional[PDGains]
     dfilter: Optional[DerivativeFilter]
     coil: Optional[CoilMap]
+    plant_ref: str = ""
+    overrides: Mapping[str, Any] = None
 
     @property
     def N(self) -> int:
@@ -72,6 +74,17 @@ class ControllerDesign:
         return json.dumps(self.to_dict(), sort_keys=True, indent=1, allow_nan=False) + "\n"
 
 
+def _jsonable(v):
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return np.asarray(v, dtype=float).tolist() if not isinstance(v, (list, tuple)) \
+            else [_jsonable(x) for x in v]
+    if isinstance(v, (np.floating, np.integer)):
+        return v.item()
+    return v
+
+
 def _mat(a: np.ndarray):
     a = np.asarray(a, dtype=float)
     return a.tolist()
@@ -92,6 +105,7 @@ def design_to_dict(d: ControllerDesign) -> dict:
         "params": {k: float(v) for k, v in d.plant.params.items()},
         "f0": _mat(d.linear.f0), "estimator_spectral_radius": d.est.spectral_radius,
         "closed_loop_spectral_radius": d.closed_loop_radius,
+        "plant_ref": d.plant_ref, "overrides": _jsonable(d.overrides or {}),
     }
     if d.qp.E.size:
         out["E"] = _mat(d.qp.E)
@@ -164,7 +178,9 @@ def build_design(plant: "str | PlantSpec", overrides: Optional[Mapping[str, Any]
         raise DesignError("observer", "the reduced observer needs states [y; dy/dt]")
     return ControllerDesign(name=o["name"], plant=pm, options=dict(o), linear=lin, model=model,
                             aug=aug, est=est, targets=sel, Q=Q, R=R, P=P, qp=qp, K=K, pd=pd,
-                            dfilter=dfilt, coil=pm.coil)
+                            dfilter=dfilt, coil=pm.coil,
+                            plant_ref=plant if isinstance(plant, str) else spec.name,
+                            overrides=dict(overrides or {}))
 
 
 __all__ = ["ControllerDesign", "build_design", "design_to_dict"]

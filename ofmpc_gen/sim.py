@@ -17,8 +17,13 @@ from .plants.base import PlantModel
 from .validate import int_in, positive
 
 
-def rk4_step(plant: PlantModel, Ts: float, substeps: int = 4) -> ca.Function:
-    """CasADi function (x, u, d, w) -> x after Ts, RK4 with ``substeps`` sub-steps."""
+def rk4_step(plant: PlantModel, Ts: float, substeps: int = 4,
+             name: Optional[str] = None) -> ca.Function:
+    """CasADi function (x, u, d, w) -> x after Ts, RK4 with ``substeps`` sub-steps.
+
+    The same function is turned into C for the generated plant, so the Python
+    simulation and the C plant integrate identically.
+    """
     Ts = positive("Ts", Ts)
     substeps = int_in("substeps", substeps, 1, 1000)
     f = plant.f_function()
@@ -32,7 +37,8 @@ def rk4_step(plant: PlantModel, Ts: float, substeps: int = 4) -> ca.Function:
         k3 = f(xk + h / 2 * k2, u, d, w)
         k4 = f(xk + h * k3, u, d, w)
         xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function(f"{plant.name}_rk4", [x, u, d, w], [xk], ["x", "u", "d", "w"], ["xnext"])
+    return ca.Function(name or f"{plant.name}_rk4", [x, u, d, w], [xk], ["x", "u", "d", "w"],
+                       ["xnext"])
 
 
 @dataclass
