@@ -24,6 +24,7 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    help="override a design option or plant parameter (repeatable); values are "
                         "JSON (numbers, lists of rows) or words (P=dare)")
+    d.add_argument("--config", metavar="FILE", help="JSON object of settings (--set wins)")
     d.add_argument("--json", action="store_true", help="print the design as JSON")
     d.add_argument("--out", metavar="FILE", help="also write the design JSON to FILE")
     g = sub.add_parser("generate", help="design, certify the QP and write standalone C")
@@ -31,6 +32,7 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("--out", metavar="DIR", help="output folder (created or regenerated)")
     g.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    help="as for design")
+    g.add_argument("--config", metavar="FILE", help="JSON object of settings (--set wins)")
     g.add_argument("--all", action="store_true",
                    help="the checked-in controllers (amb_1dof, amb_cone, amb_cone_m5)")
     g.add_argument("--check", action="store_true",
@@ -49,6 +51,11 @@ def _parser() -> argparse.ArgumentParser:
     v.add_argument("--instances", type=int, default=None,
                    help="QP instances to re-check (default: as many as the certificate)")
     return p
+
+
+def _settings(args) -> dict:
+    from .options import load_config, parse_sets
+    return {**load_config(args.config), **parse_sets(args.sets)}
 
 
 def _cmd_plants(args) -> int:
@@ -72,9 +79,8 @@ def _write_atomic(path: str, text: str) -> None:
 
 def _cmd_design(args) -> int:
     from .design import build_design
-    from .options import parse_sets
     from .summary import design_summary
-    design = build_design(args.plant, parse_sets(args.sets))
+    design = build_design(args.plant, _settings(args))
     text = design.to_json()
     if args.out:
         _write_atomic(args.out, text)
@@ -93,7 +99,6 @@ def _default_root() -> str:
 
 def _cmd_generate(args) -> int:
     from .generate import CHECKED_IN, check, generate
-    from .options import parse_sets
     if args.all:
         root = args.root or _default_root()
         if args.check:
@@ -109,7 +114,7 @@ def _cmd_generate(args) -> int:
         return 0
     if not args.plant or not args.out:
         raise DesignError("generate", "give PLANT and --out DIR (or --all)")
-    _, cert = generate(args.plant, parse_sets(args.sets), args.out, recertify=args.recertify)
+    _, cert = generate(args.plant, _settings(args), args.out, recertify=args.recertify)
     _print_certificate(args.out, cert.data)
     return 0
 

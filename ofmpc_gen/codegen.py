@@ -94,7 +94,20 @@ def data_arrays(design: ControllerDesign) -> List[CArray]:
         c_array("T", "target map [xt; ut] = T [d; r] (design.json target)", design.targets.T),
         c_array("Ft", "F' of the condensed QP, g = F'(x - xt) - Hu ut (design.json F)", qp.F.T),
         c_array("Hu", "H [I; ...; I]: the input-target part of g (design.json H)", Hu),
+        c_array("y_limit", "physical range of each measurement, |y| beyond it is a sensor "
+                           "fault (plant output_scale: the nominal air gap)", y_limit(design)),
     ]
+
+
+def y_limit(design: ControllerDesign) -> np.ndarray:
+    """|y_i| above this is physically impossible (rotor beyond its gap): a sensor fault.
+
+    The plant's output_scale (nominal air gap); a plant without one gets no range check
+    (the largest finite real, so that only non-finite values are rejected)."""
+    scale = design.plant.output_scale
+    if scale is None:
+        return np.full(design.model.ny, float(np.finfo(np.float32).max))
+    return np.asarray(scale, float) * np.ones(design.model.ny)
 
 
 def _names(seq) -> str:
@@ -115,6 +128,8 @@ def controller_context(design: ControllerDesign, design_json: str, plant_ctx: di
         "output_names": _names(design.plant.output_names),
         "dist_names": _names(design.plant.dist_names),
         "arrays": data_arrays(design),
+        "y_limit_doc": "the nominal air gap" if design.plant.output_scale is not None
+        else "no physical range given by the plant",
         "i0": [c_literal(v) for v in design.coil.i0],
         "Ku": [[c_literal(v) for v in row] for row in design.coil.Ku],
         **plant_ctx,

@@ -76,6 +76,16 @@ class ReferenceController:
         self.y_prev: Optional[np.ndarray] = None
         self.v_filt = np.zeros(self.d.model.ny)
 
+    def _measurement_fault(self, y: np.ndarray) -> str:
+        """'' or why y is rejected: non-finite, or beyond the physical range (the gap),
+        the same rule as the generated C (status BAD_MEASUREMENT / OUT_OF_RANGE)."""
+        if not np.all(np.isfinite(y)):
+            return "non-finite"
+        scale = self.d.plant.output_scale
+        if scale is not None and np.any(np.abs(y) > scale):
+            return "out of range"
+        return ""
+
     def _reduced_state(self, y: np.ndarray) -> np.ndarray:
         f = self.d.dfilter
         if self.y_prev is None:
@@ -91,6 +101,9 @@ class ReferenceController:
         r = np.zeros(d.targets.Hsel.shape[0]) if r is None else np.asarray(r, float)
         nx = d.model.nx
         innov = y - d.aug.Caug @ self.xa
+        self.fault = self._measurement_fault(y)
+        if self.fault:               # sensor fault: no measurement update, predict only
+            innov = np.zeros_like(innov)
         xa_now = self.xa + d.est.Lc @ innov if d.est.form == "current" else self.xa
         xhat, dhat = xa_now[:nx], xa_now[nx:]
         if not self.offset_free:
@@ -99,7 +112,10 @@ class ReferenceController:
             xt, ut = constrained_target(d.model, d.aug, d.targets, d.coil, dhat, r)
         else:
             xt, ut = d.targets(dhat, r)
-        xq = self._reduced_state(y) if d.options["observer"] == "reduced" else xhat
+        if d.options["observer"] == "reduced":
+            xq = self._reduced_state(d.aug.Caug @ xa_now if self.fault else y)
+        else:
+            xq = xhat
         g = d.qp.gradient(xq - xt, ut)
         theta = np.concatenate([xq, dhat, ut, self.u_prev])
         sol = self.qp_solver.solve(g, d.qp.rhs(theta))

@@ -60,6 +60,27 @@ def parse_value(text: str) -> Any:
         return text
 
 
+def load_config(path: Optional[str]) -> dict:
+    """A JSON object of KEY: VALUE design settings (the same keys as --set)."""
+    if path is None:
+        return {}
+    try:
+        with open(path, encoding="utf-8") as fh:
+            text = fh.read()
+    except OSError as exc:
+        raise DesignError("--config", f"cannot read {path!r}: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise DesignError("--config", f"{path!r} is not UTF-8 text") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise DesignError("--config", f"{path!r} is not valid JSON (line {exc.lineno}, column "
+                                      f"{exc.colno}: {exc.msg})") from None
+    if not isinstance(data, dict):
+        raise DesignError("--config", f"{path!r} must hold a JSON object of KEY: VALUE settings")
+    return data
+
+
 def parse_sets(items) -> dict:
     """['Ts=1e-3', 'alpha=[0.2,0.2,0.2,0.2,0.2]'] -> {'Ts': 0.001, 'alpha': [...]}"""
     out = {}

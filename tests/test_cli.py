@@ -97,6 +97,44 @@ def test_bad_input_exit_2_one_line_naming_the_field(argv, field, tmp_path):
     assert "Traceback" not in out.stderr
 
 
+CONFIGS = [
+    ("{not json", "--config"),
+    ("[1, 2, 3]", "--config"),
+    ('{"alpha": 3}', "alpha"),
+    ('{"N": "twelve"}', "N"),
+    (b"\xff\xfe\x00binary", "--config"),
+]
+
+
+@pytest.mark.parametrize("content, field", CONFIGS)
+def test_malformed_config_files(tmp_path, content, field):
+    path = tmp_path / "cfg.json"
+    if isinstance(content, bytes):
+        path.write_bytes(content)
+    else:
+        path.write_text(content)
+    out = run("design", "amb_cone", "--config", str(path))
+    assert out.returncode == 2
+    assert out.stderr.startswith(f"error: {field}:") and "Traceback" not in out.stderr
+
+
+def test_unreadable_config_and_set_overrides_config(tmp_path):
+    out = run("design", "amb_cone", "--config", str(tmp_path / "missing.json"))
+    assert out.returncode == 2 and out.stderr.startswith("error: --config:")
+    path = tmp_path / "cfg.json"
+    path.write_text('{"M": 3, "alpha": 0.2}')
+    out = run("design", "amb_cone", "--config", str(path), "--set", "M=4", "--json")
+    d = json.loads(out.stdout)
+    assert d["M"] == 4 and d["overrides"]["alpha"] == 0.2
+
+
+def test_generate_refuses_a_folder_with_foreign_files(tmp_path):
+    (tmp_path / "mine.c").write_text("int x;")
+    out = run("generate", "amb_1dof", "--out", str(tmp_path))
+    assert out.returncode == 2 and out.stderr.startswith("error: --out:")
+    assert (tmp_path / "mine.c").read_text() == "int x;"
+
+
 def test_out_file_is_not_half_written_on_error(tmp_path):
     target = tmp_path / "design.json"
     target.write_text("user data")

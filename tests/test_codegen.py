@@ -80,12 +80,14 @@ def test_compiled_controller_equals_python_reference_in_closed_loop(built):
     d, out, _ = built
     x0 = d.plant.x0.copy()
     x0[:d.plant.ny] = -0.3 * d.plant.output_scale
-    pulse = lambda t: (np.full(d.plant.nd, 2.0) if 0.05 <= t < 0.052 else np.zeros(d.plant.nd))
+    kick = np.array([2.0, 2.0, 2.0, 0.02, 0.02])[:d.plant.nd]   # N, N, N, N m, N m
+    pulse = lambda t: (kick if 0.05 <= t < 0.052 else np.zeros(d.plant.nd))
     kw = dict(x0=x0, disturbance=pulse, noise=0.01 * float(d.plant.output_scale[0]), seed=5)
     rc = simulate(d.plant, CController(out), d.Ts, 600, **kw)
     rp = simulate(d.plant, ReferenceController(d), d.Ts, 600, **kw)
     assert np.max(np.abs(rc.u - rp.u)) <= 1e-6
     assert np.max(np.abs(rc.x - rp.x)) <= 1e-9
+    assert np.max(np.abs(rc.y)) < 0.5 * d.plant.output_scale[0]   # a real, stable run
     i = rc.coil_currents(d.coil)
     assert i.max() <= d.coil.i_max + 1e-12
     if d.coil.i_min is not None:
@@ -116,6 +118,12 @@ def test_bad_measurement_is_flagged_and_output_stays_feasible(built):
     assert np.all(i <= d.coil.i_max + 1e-12)
     u3, info = c.step(y)
     assert c.statuses[-1] & 2 == 0 and np.all(np.isfinite(info.xhat))
+    y_far = y.copy()
+    y_far[-1] = 1.5 * d.plant.output_scale[-1]     # beyond the air gap: a sensor fault
+    c.step(y_far)
+    assert c.statuses[-1] & 8
+    c.step(y, np.full(d.model.ny, np.inf))
+    assert c.statuses[-1] & 4
 
 
 @pytest.mark.parametrize("sets, field", [({"observer": "reduced"}, "observer"),
