@@ -1,5 +1,5 @@
 # Two commands do everything on a fresh machine with Python 3.11 and gcc:
-#   make demo   set up .venv, design the default plant (amb_cone), write design.json
+#   make demo   set up .venv; design, generate, build, verify and simulate the default plant
 #   make test   set up .venv, run the whole test suite
 PYTHON ?= python3
 VENV   := .venv
@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml constraints.txt
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(PY) cli.py design amb_cone --out design.json
+	$(PY) cli.py demo
 
 test: $(STAMP)
 	$(PY) -m pytest -n 2 -q tests

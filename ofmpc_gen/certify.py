@@ -9,15 +9,37 @@ constructed constraint-active and degenerate cases -- and compared with
 - ``dz``: max |z - z*| over all entries [A];
 - ``violation``: max(G z - h) of the returned z, evaluated in double [A].
 
-The smallest iteration count for which every instance meets the tolerances
-(default 1e-6 A and 1e-9 A in double, 1e-3 A in float) is the certified count.
+The smallest interior-point iteration count k for which k and the next
+``confirm`` counts meet the tolerances on every instance (default 1e-6 A and
+1e-9 A in double, 1e-3 A in float) is the certified count; the polish step
+count is the spec's (``QpSolverSpec.polish_steps``).
+
+Measured on 10,000 instances (``sample_instances``, seed 2020; 98 % of them with
+an active constraint for the cone rig), default polish (8 steps double, 6 float):
+
+============  =========  ===========  ==============================  ==============
+controller    precision  certified k  max |du0| / max violation at k  least work
+                         (default     (instances)                     (k, steps),
+                         steps)                                       certify_schedule
+============  =========  ===========  ==============================  ==============
+amb_cone      double     4 (8)        3.0e-9 A / 0  (k = 4..15 pass)  (5, 5)
+amb_cone      float      7 (6)        5.6e-5 A / 0  (k = 4..6 fail)   (7, 3)
+amb_cone M=5  double     5 (8)        6.0e-9 A / 0                    (5, 7)
+amb_cone M=5  float      5 (6)        5.5e-5 A / 0                    (6, 5)
+amb_1dof      double     1 (8)        1.3e-9 A / 0                    (1, 4)
+amb_1dof      float      1 (6)        1.2e-5 A / 0                    (2, 3)
+============  =========  ===========  ==============================  ==============
+
+Without the polish the interior point alone stalls on the degenerate instances:
+3.6e-5 A in double and 0.19 A in float after 50 iterations (cone rig).
+Re-run :func:`certify` for current figures; this table is a record, not an input.
 """
 from __future__ import annotations
 
 import ctypes
 import os
 import tempfile
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
@@ -235,12 +257,14 @@ class CompiledQp:
 
 def build_solver(spec: QpSolverSpec, out_dir: str, precision: str = "double", *,
                  iterations: Optional[int] = None, polish: Optional[bool] = None,
-                 cc: Optional[str] = None) -> CompiledQp:
+                 polish_steps: Optional[int] = None, cc: Optional[str] = None,
+                 defines: Sequence[str] = ()) -> CompiledQp:
     """Render, compile (strict flags) and load the solver; ``iterations``/``polish``
     override the generated defaults with -D macros."""
     src_dir = os.path.join(out_dir, "src")
     paths = write_solver(spec, src_dir)
     up = spec.name.upper()
+    extra = list(defines)
     defines = []
     if precision == "float":
         defines.append(f"{up}_USE_FLOAT")
@@ -250,7 +274,11 @@ def build_solver(spec: QpSolverSpec, out_dir: str, precision: str = "double", *,
         defines.append(f"{up}_QP_ITERATIONS={int(iterations)}")
     if polish is not None:
         defines.append(f"{up}_QP_POLISH={1 if polish else 0}")
-    tag = f"{precision}_it{iterations}_p{polish}"
+    if polish_steps is not None:
+        defines.append(f"{up}_QP_POLISH_STEPS={int(polish_steps)}")
+    defines += extra
+    tag = f"{precision}_it{iterations}_p{polish}_s{polish_steps}" + ("_" + "_".join(
+        "".join(ch if ch.isalnum() else "-" for ch in d) for d in extra) if extra else "")
     res = compile_library([p for p in paths if p.endswith(".c")], os.path.join(out_dir, tag),
                           f"{spec.name}_qp_{tag}", cc=cc, defines=defines)
     return CompiledQp(res.shared_lib, spec, precision)
@@ -317,6 +345,8 @@ class Certificate:
     tol_violation: float
     n: int
     scan: Tuple[Comparison, ...]
+    #: equality-QP solves of the polish the scan was run with
+    polish_steps: Optional[int] = None
 
     @property
     def certified(self) -> Optional[Comparison]:
@@ -327,16 +357,19 @@ class Certificate:
 
 
 def certify(problem: QpProblem, *, n: int = 10000, seed: int = 0,
-            iterations: Sequence[int] = tuple(range(4, 31)), precision: str = "double",
+            iterations: Sequence[int] = tuple(range(1, 31)), precision: str = "double",
             polish: bool = True, tol_du0: Optional[float] = None, tol_violation: float = 1e-9,
             workdir: Optional[str] = None, gs: Optional[np.ndarray] = None,
             refs: Optional[Sequence[ExactSolution]] = None, confirm: int = 2,
-            stop: bool = True) -> Certificate:
+            stop: bool = True, polish_steps: Optional[int] = None,
+            refs_rounded: Optional[Sequence[ExactSolution]] = None) -> Certificate:
     """Smallest fixed iteration count that meets the tolerances on ``n`` instances.
 
     The count k is certified when k and the next ``confirm`` counts all pass
     (the error is not monotone in k near convergence, so a lone pass is not
     trusted).  ``tol_du0`` defaults to 1e-6 A (double) / 1e-3 A (float).
+    ``polish_steps`` overrides the spec's count for this precision;
+    ``refs_rounded`` (float only) are the references for the float-rounded g.
     """
     if tol_du0 is None:
         tol_du0 = 1e-6 if precision == "double" else 1e-3
@@ -344,17 +377,19 @@ def certify(problem: QpProblem, *, n: int = 10000, seed: int = 0,
         gs = sample_instances(problem, n, seed)
     if refs is None:
         refs = exact_solutions(problem, gs)
-    refs_r = None
-    if precision == "float":
-        gs_r = gs.astype(np.float32).astype(float)
-        refs_r = exact_solutions(problem, gs_r)
+    refs_r = refs_rounded
+    if precision == "float" and refs_r is None:
+        refs_r = exact_solutions(problem, gs.astype(np.float32).astype(float))
+    steps = polish_steps if polish_steps is not None else (
+        problem.spec.polish_steps if precision == "double" else problem.spec.polish_steps_float)
     tmp = tempfile.TemporaryDirectory() if workdir is None else None
     wd = tmp.name if tmp is not None else workdir
     scan: List[Comparison] = []
     chosen = None
     try:
         for k in iterations:
-            solver = build_solver(problem.spec, wd, precision, iterations=k, polish=polish)
+            solver = build_solver(problem.spec, wd, precision, iterations=k, polish=polish,
+                                  polish_steps=steps)
             c = compare(solver, problem, gs, refs, refs_r, iterations=k, polish=polish)
             scan.append(c)
             passing = [s.passes(tol_du0, tol_violation) for s in scan]
@@ -368,4 +403,41 @@ def certify(problem: QpProblem, *, n: int = 10000, seed: int = 0,
         if tmp is not None:
             tmp.cleanup()
     return Certificate(precision=precision, iterations=chosen, tol_du0=tol_du0,
-                       tol_violation=tol_violation, n=len(gs), scan=tuple(scan))
+                       tol_violation=tol_violation, n=len(gs), scan=tuple(scan),
+                       polish_steps=steps if polish else 0)
+
+
+#: Work of one polish step relative to one interior-point iteration (callgrind, cone rig,
+#: x86-64 -O2: 13.3k vs 12.4k instructions).
+POLISH_STEP_COST = 1.07
+
+
+def certify_schedule(problem: QpProblem, *, steps: Sequence[int] = tuple(range(1, 11)),
+                     iterations: Sequence[int] = tuple(range(1, 21)),
+                     precision: str = "double", gs: Optional[np.ndarray] = None,
+                     refs: Optional[Sequence[ExactSolution]] = None, n: int = 10000,
+                     seed: int = 0, **kwargs) -> Certificate:
+    """Certify (iterations, polish steps) jointly: the certified pair of least work.
+
+    For each polish step count s the smallest certified k is found (as in
+    :func:`certify`); the pair minimising k + POLISH_STEP_COST s wins (ties: fewer
+    steps).  The pair is certified only if s + 1 steps also certify at that k.
+    """
+    if gs is None:
+        gs = sample_instances(problem, n, seed)
+    if refs is None:
+        refs = exact_solutions(problem, gs)
+    refs_r = None
+    if precision == "float":
+        refs_r = exact_solutions(problem, gs.astype(np.float32).astype(float))
+    certs = {}
+    for s in steps:
+        certs[s] = certify(problem, gs=gs, refs=refs, refs_rounded=refs_r, precision=precision,
+                           iterations=iterations, polish_steps=s, **kwargs)
+    ok = [s for s in steps if certs[s].iterations is not None]
+    ok.sort(key=lambda s: (certs[s].iterations + POLISH_STEP_COST * s, s))
+    for s in ok:
+        nxt = certs.get(s + 1)
+        if nxt is None or (nxt.iterations is not None and nxt.iterations <= certs[s].iterations):
+            return certs[s]
+    return certs[steps[-1]]

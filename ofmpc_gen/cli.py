@@ -44,6 +44,11 @@ def _parser() -> argparse.ArgumentParser:
     b = sub.add_parser("build", help="compile a generated folder (double and float, strict flags)")
     b.add_argument("dir")
     b.add_argument("--cc", default=None, help="C compiler (default $CC, cc, gcc or clang)")
+    from . import cli_sim
+    cli_sim.add_parsers(sub)
+    m = sub.add_parser("demo", help="the main job on the default plant: design, generate, build, "
+                                    "verify, simulate (what make demo runs)")
+    m.add_argument("--out", default="demo", metavar="DIR", help="where to generate (default demo/)")
     v = sub.add_parser("verify", help="rebuild a generated folder, re-run its certificate "
                                       "and the closed-loop check against the Python reference")
     v.add_argument("dir")
@@ -93,14 +98,10 @@ def _cmd_design(args) -> int:
     return 0
 
 
-def _default_root() -> str:
-    return os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "generated")
-
-
 def _cmd_generate(args) -> int:
-    from .generate import CHECKED_IN, check, generate
+    from .generate import CHECKED_IN, check, checked_in_root, generate
     if args.all:
-        root = args.root or _default_root()
+        root = args.root or checked_in_root()
         if args.check:
             problems = check(root)
             for p in problems:
@@ -155,14 +156,24 @@ def _cmd_verify(args) -> int:
     return 0 if rep["ok"] else 1
 
 
-COMMANDS = {"plants": _cmd_plants, "design": _cmd_design, "generate": _cmd_generate,
+def _cmd_demo(args) -> int:
+    from .demo import run_demo
+    return 0 if run_demo(args.out) else 1
+
+
+COMMANDS = {"demo": _cmd_demo, "plants": _cmd_plants, "design": _cmd_design, "generate": _cmd_generate,
             "build": _cmd_build, "verify": _cmd_verify}
+
+
+def _commands() -> dict:
+    from . import cli_sim
+    return {**COMMANDS, **cli_sim.COMMANDS}
 
 
 def main(argv: Optional[List[str]] = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        return COMMANDS[args.command](args)
+        return _commands()[args.command](args)
     except DesignError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

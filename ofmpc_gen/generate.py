@@ -35,38 +35,61 @@ CHECKED_IN: Dict[str, Tuple[str, Dict[str, object]]] = {
 
 CERT_INSTANCES = 10000
 CERT_SEED = 2020
+#: Bump when the certification instances or criteria change (it is part of the digest).
+CERT_SCHEME = "envelope_run v2 + certify.sample_instances, tolerances 1e-6 / 1e-9 / 1e-3 A"
 
 
 def certificate_digest(design_json: str) -> str:
     """What the certificate depends on: the design and the QP solver templates."""
     h = hashlib.sha256(design_json.encode())
+    h.update(CERT_SCHEME.encode())
     for tpl in ("qp_solver.h.j2", "qp_solver.c.j2"):
         with open(templates_dir() / tpl, "rb") as fh:
             h.update(fh.read())
     return h.hexdigest()
 
 
-def scenario_gradients(design: ControllerDesign, steps: int = 1500, seed: int = 1) -> np.ndarray:
-    """QP linear terms g met in a closed-loop run of the reference controller on the
-    nonlinear plant: start 40 % of the clearance off centre on every output, noise,
-    and disturbance pulses on every channel (lift-up + impacts)."""
+def disturbance_reach(design: ControllerDesign) -> np.ndarray:
+    """Per disturbance channel, the constant disturbance whose input target just reaches a
+    coil limit (the actuator's static reach on that channel)."""
+    nx = design.model.nx
+    Tu = design.targets.T[nx:, :design.model.nd]          # ut = Tu d (r = 0)
+    Gu = np.vstack([design.coil.Ku, -design.coil.Ku]) if design.coil.i_min is not None \
+        else design.coil.Ku
+    hu = np.concatenate([design.coil.i_max - design.coil.i0, design.coil.i0 - design.coil.i_min]) \
+        if design.coil.i_min is not None else design.coil.i_max - design.coil.i0
+    use = np.abs(Gu @ Tu)                                   # coil current per unit d_j
+    return np.array([np.min(hu[use[:, j] > 0] / use[use[:, j] > 0, j]) for j in range(Tu.shape[1])])
+
+
+def envelope_run(design: ControllerDesign, controller, steps: int = 1500, seed: int = 1):
+    """A lift-up and impacts on the nonlinear plant: every output starts 40 % of its scale
+    off centre, all to the same (random) side as when resting on a backup bearing (a
+    tilt of that size would close the gap at the bearings: not a state the rig can be
+    in), measurement noise of 1 % of the scale, and one 2-period pulse per disturbance
+    channel at its full static reach."""
     plant = design.plant
     rng = np.random.default_rng(seed)
-    x0 = plant.x0.copy()
     scale = plant.output_scale if plant.output_scale is not None else np.ones(plant.ny)
-    x0[:plant.ny] = -0.4 * scale * np.sign(rng.standard_normal(plant.ny))
+    q0 = np.zeros(plant.nx)
+    q0[:plant.ny] = -0.4 * scale * rng.choice([-1.0, 1.0])
+    Tx = plant.state_transform
+    x0 = plant.x0 + (np.linalg.solve(Tx, q0) if Tx is not None else q0)
+    reach = disturbance_reach(design)
     pulse = np.zeros((steps, plant.nd))
-    lin_bd = np.abs(design.linear.Bd).max(axis=0)
-    lin_b = np.abs(design.linear.B).max()
-    for j in range(plant.nd):           # one pulse per channel, about 2 A worth of force
+    for j in range(plant.nd):
         k0 = int(steps * (0.3 + 0.6 * j / max(1, plant.nd)))
-        pulse[k0:k0 + 8, j] = 2.0 * lin_b / max(lin_bd[j], 1e-30) * rng.choice([-1, 1])
-    ctrl = ReferenceController(design)
-    res = simulate(plant, ctrl, design.Ts, steps, x0=x0,
-                   disturbance=lambda t: pulse[min(int(round(t / design.Ts)), steps - 1)],
-                   noise=0.01 * float(np.min(scale)), seed=seed)
-    xt = np.array([design.targets(dh, np.zeros(design.targets.Hsel.shape[0]))[0]
-                   for dh in res.dhat])
+        pulse[k0:k0 + 2, j] = reach[j] * rng.choice([-1.0, 1.0])
+    return simulate(plant, controller, design.Ts, steps, x0=x0,
+                    disturbance=lambda t: pulse[min(int(round(t / design.Ts)), steps - 1)],
+                    noise=0.01 * float(np.min(scale)), seed=seed)
+
+
+def scenario_gradients(design: ControllerDesign, steps: int = 1500, seed: int = 1) -> np.ndarray:
+    """QP linear terms g met in :func:`envelope_run` with the reference controller."""
+    res = envelope_run(design, ReferenceController(design), steps, seed)
+    nr = design.targets.Hsel.shape[0]
+    xt = np.array([design.targets(dh, np.zeros(nr))[0] for dh in res.dhat])
     return np.array([design.qp.gradient(x - t, u) for x, t, u in zip(res.xhat, xt, res.ut)])
 
 
@@ -145,13 +168,26 @@ def _existing_certificate(out_dir: str, digest: str) -> Optional[Certification]:
     return Certification(data) if data.get("input_digest") == digest else None
 
 
+def checked_in_root() -> str:
+    return os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "generated")
+
+
+def _known_certificate(out_dir: str, name: str, digest: str) -> Optional[Certification]:
+    """A certificate with the same input digest, in ``out_dir`` or in generated/<name>."""
+    for folder in (out_dir, os.path.join(checked_in_root(), name)):
+        cert = _existing_certificate(folder, digest)
+        if cert is not None:
+            return cert
+    return None
+
+
 def generate(plant: str, overrides: Mapping[str, object], out_dir: str, *,
              recertify: bool = False) -> Tuple[List[str], Certification]:
-    """Design, certify (or reuse a matching certificate in ``out_dir``), render, write."""
+    """Design, certify (or reuse a certificate with the same input digest), render, write."""
     design = build_design(plant, overrides)
     check_generatable(design)
     digest = certificate_digest(design.to_json())
-    cert = None if recertify else _existing_certificate(out_dir, digest)
+    cert = None if recertify else _known_certificate(out_dir, design.name, digest)
     if cert is None:
         cert = run_certification(design, digest)
     return write_tree(out_dir, render_all(design, cert)), cert

@@ -3,14 +3,16 @@
     minimise 1/2 z'Hz + g'z   subject to   G z <= h
 
 Clarabel is run at tight tolerances; its solution identifies an active set, on
-which the equality-constrained QP is solved exactly (KKT system by least
-squares, multipliers by non-negative least squares, so that linearly dependent
-active rows -- degenerate vertices of the coil polytope -- are handled).  The
-polished point is accepted only if it is primal feasible and its multipliers
-are non-negative within tight tolerances; otherwise the next candidate active
-set is tried and, failing all, Clarabel's own point is returned with
-``polished = False``.  Every result carries its KKT residuals, so a caller can
-see how exact "exact" is.
+which the equality-constrained QP is solved exactly (null-space method, then
+multipliers by non-negative least squares, so that linearly dependent active
+rows -- degenerate vertices of the coil polytope -- are handled).  The polished
+point is accepted only if it is primal feasible (1e-12) and a multiplier
+vector >= 0 makes it stationary (NNLS residual 1e-11, relative).  Candidate
+sets, in order: {lam > s} and three threshold variants; then primal-dual
+active-set updates from Clarabel's set; then every subset of the rows Clarabel
+cannot resolve (slack and multiplier both small, at most MAX_AMBIGUOUS rows).
+Failing all, Clarabel's own point is returned with ``polished = False``.
+Every result carries its KKT residuals, so a caller can see how exact "exact" is.
 
 Because H is positive definite the minimiser is unique, and for any feasible z
 and any multipliers lam >= 0 (weak duality, strong convexity with modulus
@@ -39,6 +41,10 @@ CLARABEL_TOL = 1e-12
 #: Acceptance tolerances of the polish, relative to the data scale.
 POLISH_FEAS_TOL = 1e-12
 POLISH_DUAL_TOL = 1e-11
+#: Largest number of unresolved rows whose subsets are enumerated.
+MAX_AMBIGUOUS = 12
+#: Primal-dual active-set iterations tried before the enumeration.
+PDAS_ITERATIONS = 30
 
 
 @dataclass(frozen=True)
@@ -94,8 +100,9 @@ def error_bound(H, g, G, h, z, lam, m: Optional[float] = None) -> float:
     """A posteriori bound on |z - z*|_2 from weak duality (module docstring)."""
     m = strong_convexity(H) if m is None else m
     slack = h - G @ z
-    if np.min(slack, initial=0.0) < 0.0:
-        return float("inf")
+    if np.min(slack, initial=0.0) < -1e-12 * max(1.0, float(np.max(np.abs(h), initial=0.0))):
+        return float("inf")  # not feasible: no bound
+    slack = np.maximum(slack, 0.0)  # rounding-level violations count as active
     lp = np.maximum(lam, 0.0)
     rd = H @ z + g + G.T @ lp
     gap = float(lp @ slack)
@@ -195,7 +202,17 @@ def solve_exact(H, g, G, h) -> ExactSolution:
                 (slack < 1e-7 * scale_h) & (lc > 1e-7 * scale_g)):
         if not any(np.array_equal(act, c) for c in candidates):
             candidates.append(act)
-    for act in candidates:
+    # Rows Clarabel cannot resolve (slack and multiplier both small and comparable):
+    # enumerate their subsets after the simple candidates (at most 2^MAX_AMBIGUOUS).
+    amb = np.where((slack < 1e-4 * scale_h) & (lc < 1e-4 * scale_g)
+                   & (lc < 1e4 * np.abs(slack)) & (np.abs(slack) < 1e4 * lc))[0]
+    if 0 < amb.size <= MAX_AMBIGUOUS:
+        base = (lc > slack) & ~np.isin(np.arange(G.shape[0]), amb)
+        for mask in sorted(range(1, 2 ** amb.size), key=lambda b: (-bin(b).count("1"), b)):
+            act = base.copy()
+            act[amb[[bool(mask >> k & 1) for k in range(amb.size)]]] = True
+            candidates.append(act)
+    def attempt(act):
         z, lamA, rnorm = _equality_qp(H, g, G[act], h[act])
         lam = np.zeros(G.shape[0])
         lam[act] = lamA
@@ -204,6 +221,34 @@ def solve_exact(H, g, G, h) -> ExactSolution:
             return ExactSolution(z=z, lam=lam, active=act.copy(), polished=True,
                                  residuals=kkt_residuals(H, g, G, h, z, lam, m),
                                  clarabel_status=status)
+        return None
+
+    for act in candidates[:4]:
+        sol = attempt(act)
+        if sol is not None:
+            return sol
+    # Primal-dual active-set iterations from Clarabel's set (signed least-squares
+    # multipliers drive the update; acceptance is the exact NNLS test above).
+    act = candidates[0].copy()
+    seen = []
+    for _ in range(PDAS_ITERATIONS):
+        sol = attempt(act)
+        if sol is not None:
+            return sol
+        z, _, _ = _equality_qp(H, g, G[act], h[act])
+        lam = np.zeros(G.shape[0])
+        if act.any():
+            lam[act] = np.linalg.lstsq(G[act].T, -(H @ z + g), rcond=None)[0]
+        c = scale_g / scale_h  # ties (tight row, zero multiplier) leave the set
+        new = (lam + c * (G @ z - h)) > c * POLISH_FEAS_TOL * scale_h
+        if any(np.array_equal(new, a) for a in seen):
+            break
+        seen.append(new)
+        act = new
+    for act in candidates[4:]:
+        sol = attempt(act)
+        if sol is not None:
+            return sol
     lam = np.maximum(lc, 0.0)
     return ExactSolution(z=zc, lam=lam, active=lc > slack, polished=False,
                          residuals=kkt_residuals(H, g, G, h, zc, lam, m),

@@ -16,18 +16,16 @@ from __future__ import annotations
 
 import hashlib
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Dict, List, Optional, Tuple
 
 import jinja2
 import numpy as np
 
 from .errors import DesignError
-from .validate import int_in, matrix, positive, psd
+from .paths import templates_dir
+from .validate import int_in, matrix, psd
 
-#: Where the templates live (top-level ``templates/``, next to the package).
-TEMPLATE_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
-                            "templates")
 
 #: Machine epsilons of the two builds.
 EPS = {"double": float(np.finfo(np.float64).eps), "float": float(np.finfo(np.float32).eps)}
@@ -36,6 +34,20 @@ EPS = {"double": float(np.finfo(np.float64).eps), "float": float(np.finfo(np.flo
 #: of iterative-refinement passes, per precision (measured in certify.py runs).
 POLISH_DELTA = {"double": 1e-9, "float": 1e-4}
 POLISH_REFINE = {"double": 2, "float": 3}
+#: Cap of lam/s in the Newton matrix (relative to max diag(H) / |Ku_j|^2): keeps the
+#: Cholesky factorisation well defined once the iterate has converged.
+W_MAX = {"double": 1e12, "float": 1e5}
+#: Smallest centring target sigma*mu, relative to lam_scale^2 / W_MAX (below it a
+#: typical active row would need lam/s above the cap).
+MU_MIN = {"double": 1e-18, "float": 1e-3}
+#: Polish acceptance: multipliers >= -TOL_LAM lam_scale, G z - h <= TOL_FEAS max(h).
+TOL_LAM = {"double": 1e-9, "float": 1e-5}
+TOL_FEAS = {"double": 1e-11, "float": 1e-5}
+#: Polish acceptance: stationarity relative to |g|.
+TOL_STAT = {"double": 1e-11, "float": 1e-5}
+#: Status tolerances: stationarity relative to |g|, gap relative to |g| |h|.
+TOL_DUAL = {"double": 1e-9, "float": 1e-4}
+TOL_GAP = {"double": 1e-10, "float": 5e-4}
 
 
 @dataclass(frozen=True)
@@ -65,10 +77,9 @@ class QpSolverSpec:
     polish : bool
         Emit the final active-set polish (on by default; ``-D<NAME>_QP_POLISH=0``
         switches it off at compile time).
-    tol_z : float
-        Status OK when the a posteriori bound on |z - z*|_2 is below this [A] (double).
-    tol_z_float : float
-        Same for the float build [A].
+    polish_steps, polish_steps_float : int
+        Equality-QP solves of the polish: the set the last iterate identifies, then
+        primal-dual active-set updates (always all run: fixed work).
     """
 
     name: str
@@ -81,8 +92,8 @@ class QpSolverSpec:
     iterations: int = 12
     iterations_float: int = 12
     polish: bool = True
-    tol_z: float = 1e-6
-    tol_z_float: float = 1e-3
+    polish_steps: int = 8
+    polish_steps_float: int = 6
 
     def __post_init__(self):
         if not (isinstance(self.name, str) and self.name.isidentifier() and self.name.isascii()):
@@ -105,8 +116,8 @@ class QpSolverSpec:
         object.__setattr__(self, "M", M)
         int_in("iterations", self.iterations, 1, 200)
         int_in("iterations_float", self.iterations_float, 1, 200)
-        positive("tol_z", self.tol_z)
-        positive("tol_z_float", self.tol_z_float)
+        int_in("polish_steps", self.polish_steps, 1, 50)
+        int_in("polish_steps_float", self.polish_steps_float, 1, 50)
 
     @property
     def nu(self) -> int:
@@ -161,11 +172,27 @@ def spec_from_design(design, *, name: Optional[str] = None, **options) -> QpSolv
     Uses ``design.qp.H``, ``design.coil`` (Ku, i0, i_max, i_min) and ``design.M``.
     """
     coil = design.coil
-    return QpSolverSpec(name=name or design.name, H=np.asarray(design.qp.H, float),
+    if coil is None:
+        raise DesignError("coil", "the generated QP solver needs coil-current limits")
+    spec = QpSolverSpec(name=name or design.name, H=np.asarray(design.qp.H, float),
                         Ku=np.asarray(coil.Ku, float), i0=np.asarray(coil.i0, float),
                         i_max=float(coil.i_max),
                         i_min=None if coil.i_min is None else float(coil.i_min),
                         M=int(design.M), **options)
+    E = getattr(design.qp, "E", None)
+    if E is not None and np.size(E) and np.any(np.asarray(E) != 0.0):
+        raise DesignError("qp", "the generated solver needs a constant h (this design's "
+                                "constraint bounds depend on the state: h + E theta)")
+    G, h = getattr(design.qp, "G", None), getattr(design.qp, "h", None)
+    if G is not None and h is not None:
+        G, h = np.asarray(G, float), np.asarray(h, float).reshape(-1)
+        scale = max(1.0, float(np.max(np.abs(spec.h()))))
+        if G.shape != (spec.nc, spec.nv) or not np.allclose(G, spec.G(), rtol=0, atol=0) \
+                or not np.allclose(h, spec.h(), rtol=0, atol=1e-12 * scale):
+            raise DesignError("qp", "the design's G, h are not the per-move coil rows "
+                                    "kron(I_M, [Ku; -Ku]), [i_max - i0; i0 - i_min] the "
+                                    "generated solver implements")
+    return spec
 
 
 # ----------------------------------------------------------------------------- printing
@@ -212,30 +239,37 @@ def solver_context(spec: QpSolverSpec) -> Dict[str, object]:
     m_h = float(np.linalg.eigvalsh(H)[0])
     hmax = float(np.max(np.diag(H)))
     prec = {}
+    scale_d = hmax * float(np.max(h))             # typical size of H z and g
+    knorm2 = float(np.max(np.sum(Ku ** 2, axis=1)))  # largest |Ku_j|^2
+    lam_scale = scale_d / knorm2 ** 0.5             # typical multiplier
     for p in ("double", "float"):
         eps = EPS[p]
         bup = spec.b_up if p == "double" else _float_safe_below(spec.b_up)
         blo = spec.b_lo if (p == "double" or spec.b_lo is None) else _float_safe_below(spec.b_lo)
         delta = POLISH_DELTA[p] * hmax
-        tiny = 1e-150 if p == "double" else 1e-18
+        tiny = 1e-40 if p == "double" else 1e-20
         prec[p] = {
             "b_up": _lits(bup),
             "b_lo": _lits(blo) if blo is not None else [],
             "inv_delta": c_literal(1.0 / delta),
             "refine": POLISH_REFINE[p],
+            "eps_h": c_literal(eps * float(np.max(h))),
             # shrink when a + gamma * sum|Ku_ji u_i| > b: covers the rounding of a row product
             "gamma": c_literal((2 * nnz_row + 4) * eps),
             "floor": c_literal(tiny),
             "pivmin": c_literal(hmax * eps),
-            "tol_lam": c_literal(1e3 * eps ** 0.5 * max(1.0, hmax) if p == "float"
-                                 else 1e-9 * max(1.0, hmax)),
-            "tol_feas": c_literal(1e3 * eps * float(np.max(h)) if p == "float"
-                                  else 1e-11 * float(np.max(h))),
-            "tol_z": c_literal(spec.tol_z if p == "double" else spec.tol_z_float),
+            "tol_lam": c_literal(TOL_LAM[p] * lam_scale),
+            "tol_feas": c_literal(TOL_FEAS[p] * float(np.max(h))),
+            "tol_dual": c_literal(TOL_DUAL[p] * scale_d),
+            "tol_stat": c_literal(TOL_STAT[p] * scale_d),
+            "tol_gap": c_literal(TOL_GAP[p] * scale_d * float(np.max(h))),
+            "w_max": c_literal(W_MAX[p] * hmax / knorm2),
+            "mu_min": c_literal(MU_MIN[p] * lam_scale ** 2 / (W_MAX[p] * hmax / knorm2)),
         }
     digest = hashlib.sha256(repr((spec.name, _lits(H), _lits(Ku), _lits(spec.i0), spec.i_max,
                                   spec.i_min, M, spec.iterations, spec.iterations_float,
-                                  spec.polish, spec.tol_z, spec.tol_z_float)).encode()
+                                  spec.polish, spec.polish_steps, spec.polish_steps_float)
+                                 ).encode()
                             ).hexdigest()[:16]
     return {
         "name": spec.name,
@@ -246,6 +280,10 @@ def solver_context(spec: QpSolverSpec) -> Dict[str, object]:
         "nrow_move": spec.rows_per_move, "nc": spec.nc,
         "iterations": spec.iterations, "iterations_float": spec.iterations_float,
         "polish": 1 if spec.polish else 0,
+        "polish_steps": spec.polish_steps, "polish_steps_float": spec.polish_steps_float,
+        "pdas_c": c_literal(hmax / float(np.max(h))),
+        "merit_rp": c_literal(hmax * float(np.max(h)) / float(np.max(np.sum(Ku ** 2, axis=1))) ** 0.5),
+        "merit_rd": c_literal(float(np.max(h))),
         "H": [_lits(row) for row in H],
         "L0": [_lits(L0[i, :i + 1]) for i in range(nv)],
         "L0_inv_diag": _lits(1.0 / np.diag(L0)),
@@ -262,7 +300,7 @@ def solver_context(spec: QpSolverSpec) -> Dict[str, object]:
 
 
 def _environment() -> jinja2.Environment:
-    return jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATE_DIR),
+    return jinja2.Environment(loader=jinja2.FileSystemLoader(str(templates_dir())),
                               undefined=jinja2.StrictUndefined, keep_trailing_newline=True,
                               trim_blocks=True, lstrip_blocks=True, autoescape=False)
 

@@ -23,8 +23,7 @@ from .certify import compare, exact_solutions, problem_from_design, sample_insta
 from .controller import ReferenceController
 from .design import build_design
 from .errors import DesignError
-from .generate import scenario_gradients
-from .sim import simulate
+from .generate import envelope_run, scenario_gradients
 
 
 def load_design(out_dir: str):
@@ -41,23 +40,12 @@ def load_design(out_dir: str):
 
 def closed_loop_agreement(design, out_dir: str, steps: int = 1200, seed: int = 4) -> dict:
     """Compiled vs Python reference on the same nonlinear run (same noise, same impacts)."""
-    plant = design.plant
-    x0 = plant.x0.copy()
-    scale = plant.output_scale if plant.output_scale is not None else np.ones(plant.ny)
-    x0[:plant.ny] = -0.4 * scale
-    pulse = np.zeros((steps, plant.nd))
-    kick = 0.5 * np.abs(design.linear.B).max() / np.maximum(np.abs(design.linear.Bd).max(axis=0),
-                                                           1e-30)
-    for j in range(plant.nd):
-        k0 = steps // 3 + j * steps // (2 * plant.nd)
-        pulse[k0:k0 + 6, j] = kick[j]
-    dist = lambda t: pulse[min(int(round(t / design.Ts)), steps - 1)]
-    kw = dict(x0=x0, disturbance=dist, noise=0.01 * float(np.min(scale)), seed=seed)
-    rc = simulate(plant, CController(out_dir), design.Ts, steps, **kw)
-    rp = simulate(plant, ReferenceController(design), design.Ts, steps, **kw)
+    rc = envelope_run(design, CController(out_dir), steps, seed)
+    rp = envelope_run(design, ReferenceController(design), steps, seed)
     coil = rc.coil_currents(design.coil)
     return {"steps": steps, "max_du_A": float(np.max(np.abs(rc.u - rp.u))),
             "max_dx": float(np.max(np.abs(rc.x - rp.x))),
+            "max_abs_y": float(np.max(np.abs(rc.y))),
             "coil_min_A": float(coil.min()), "coil_max_A": float(coil.max())}
 
 

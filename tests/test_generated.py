@@ -1,0 +1,32 @@
+"""generated/ is what the generator writes today (CI proves it is up to date)."""
+import json
+import os
+import subprocess
+import sys
+
+from conftest import ROOT
+from ofmpc_gen.generate import CHECKED_IN, check, checked_in_root
+
+
+def test_checked_in_controllers_are_current():
+    problems = check(checked_in_root())
+    assert problems == [], "run 'python cli.py generate --all':\n" + "\n".join(problems)
+
+
+def test_check_command_exit_codes(tmp_path):
+    ok = subprocess.run([sys.executable, os.path.join(ROOT, "cli.py"), "generate", "--all",
+                         "--check"], capture_output=True, text=True, timeout=300)
+    assert ok.returncode == 0, ok.stdout + ok.stderr
+    bad = subprocess.run([sys.executable, os.path.join(ROOT, "cli.py"), "generate", "--all",
+                          "--check", "--root", str(tmp_path)], capture_output=True, text=True,
+                         timeout=300)
+    assert bad.returncode == 1 and "out of date" in bad.stdout
+
+
+def test_certificates_meet_their_tolerances():
+    for name in CHECKED_IN:
+        with open(os.path.join(checked_in_root(), name, "certificate.json")) as fh:
+            c = json.load(fh)
+        assert c["instances"] >= 10000
+        assert c["double"]["max_du0_A"] <= 1e-6 and c["double"]["max_violation_A"] <= 1e-9
+        assert c["float"]["max_du0_A"] <= c["float"]["tol_du0_A"]
