@@ -14,6 +14,7 @@ from .verify import verify
 
 
 def run_demo(out_root: str = "demo", plant: str = "amb_cone", say: Callable = print) -> bool:
+    """Run the main job; returns True when every check passed."""
     design = build_design(plant, {})
     say(design_summary(design))
     with open("design.json", "w", encoding="utf-8") as fh:
@@ -41,5 +42,13 @@ def run_demo(out_root: str = "demo", plant: str = "amb_cone", say: Callable = pr
         f"closed loop (nonlinear plant, lift-up + impacts + noise, compiled C vs Python): "
         f"max |du| = {cl['max_du_A']:.3g} A, max |dx| = {cl['max_dx']:.3g} m, coil currents "
         f"in [{cl['coil_min_A']:.3f}, {cl['coil_max_A']:.3f}] A")
-    say("demo " + ("passed" if rep["ok"] else "FAILED"))
-    return bool(rep["ok"])
+    from .scenarios import run
+    res = run("cone-liftup", {"alpha": design.options["alpha"]}, out_dir, quick=True)
+    m = res.metrics
+    say(f"simulate cone-liftup --c {out_dir} (seed Fig. 4.6, shortened): final offset "
+        f"{m['final_offset_um']:.3g} um, settled in {m['settle_s']:.3g} s, coil currents in "
+        f"[{m['coil_min_A']:.3g}, {m['coil_max_A']:.4g}] A, weight estimate error "
+        f"{m['weight_est_err_pct']:.2g} %")
+    ok = bool(rep["ok"]) and all(c.holds for c in res.claims)
+    say("demo " + ("passed" if ok else "FAILED"))
+    return ok
