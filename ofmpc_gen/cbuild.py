@@ -61,7 +61,7 @@ def build_controller(out_dir: str, precision: str = "double", *, cc: Optional[st
         raise DesignError("precision", f"must be 'double' or 'float', got {precision!r}")
     name = controller_name(out_dir)
     srcs = [os.path.join(out_dir, f) for f in (f"{name}.c", f"{name}_data.c", f"{name}_qp.c")]
-    defines = list(extra_defines) + ([f"{name.upper()}_USE_FLOAT"] if precision == "float" else [])
+    defines = list(extra_defines) + [f"{name.upper()}_USE_{precision.upper()}"]
     bdir = os.path.join(out_dir, "build", precision)
     lib = compile_library(srcs, bdir, name, cc=cc, defines=defines, opt=opt)
     imports = undefined_symbols(lib.static_lib)

@@ -268,7 +268,9 @@ def build_solver(spec: QpSolverSpec, out_dir: str, precision: str = "double", *,
     defines = []
     if precision == "float":
         defines.append(f"{up}_USE_FLOAT")
-    elif precision != "double":
+    elif precision == "double":
+        defines.append(f"{up}_USE_DOUBLE")
+    else:
         raise DesignError("precision", f"must be 'double' or 'float', got {precision!r}")
     if iterations is not None:
         defines.append(f"{up}_QP_ITERATIONS={int(iterations)}")

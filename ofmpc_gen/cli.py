@@ -39,6 +39,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="with --all: exit 1 when generated/ differs from a fresh generation")
     g.add_argument("--root", default=None, metavar="DIR",
                    help="with --all: where the checked-in controllers live (default generated/)")
+    g.add_argument("--float", dest="default_float", action="store_true",
+                   help="make float the default real type of the generated headers "
+                        "(-D<NAME>_USE_DOUBLE still selects double)")
     g.add_argument("--recertify", action="store_true",
                    help="re-run the certification even when the folder's certificate matches")
     b = sub.add_parser("build", help="compile a generated folder (double and float, strict flags)")
@@ -115,7 +118,8 @@ def _cmd_generate(args) -> int:
         return 0
     if not args.plant or not args.out:
         raise DesignError("generate", "give PLANT and --out DIR (or --all)")
-    _, cert = generate(args.plant, _settings(args), args.out, recertify=args.recertify)
+    _, cert = generate(args.plant, _settings(args), args.out, recertify=args.recertify,
+                       default_float=args.default_float)
     _print_certificate(args.out, cert.data)
     return 0
 

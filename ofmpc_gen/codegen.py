@@ -156,9 +156,9 @@ def render_controller(design: ControllerDesign, qp_spec: QpSolverSpec, design_js
 
 
 def qp_spec(design: ControllerDesign, iterations: int, iterations_float: int,
-            polish: bool = True) -> QpSolverSpec:
+            polish: bool = True, default_float: bool = False) -> QpSolverSpec:
     return spec_from_design(design, iterations=iterations, iterations_float=iterations_float,
-                            polish=polish)
+                            polish=polish, default_float=default_float)
 
 
 __all__ = ["controller_manifest", "render_controller", "qp_spec", "check_generatable",

@@ -139,9 +139,11 @@ def run_certification(design: ControllerDesign, digest: str, n: int = CERT_INSTA
     return Certification(out)
 
 
-def render_all(design: ControllerDesign, cert: Certification) -> Dict[str, str]:
+def render_all(design: ControllerDesign, cert: Certification,
+               default_float: bool = False) -> Dict[str, str]:
+    """Every generated file; ``default_float`` makes float the real type of the headers."""
     design_json = design.to_json()
-    spec = qp_spec(design, cert.iterations, cert.iterations_float)
+    spec = qp_spec(design, cert.iterations, cert.iterations_float, default_float=default_float)
     plant_files, pctx = plant_sources(design)
     ctx = dict(pctx)
     x_init = [0.0] * design.plant.nx
@@ -182,7 +184,8 @@ def _known_certificate(out_dir: str, name: str, digest: str) -> Optional[Certifi
 
 
 def generate(plant: str, overrides: Mapping[str, object], out_dir: str, *,
-             recertify: bool = False) -> Tuple[List[str], Certification]:
+             recertify: bool = False, default_float: bool = False
+             ) -> Tuple[List[str], Certification]:
     """Design, certify (or reuse a certificate with the same input digest), render, write."""
     design = build_design(plant, overrides)
     check_generatable(design)
@@ -190,7 +193,7 @@ def generate(plant: str, overrides: Mapping[str, object], out_dir: str, *,
     cert = None if recertify else _known_certificate(out_dir, design.name, digest)
     if cert is None:
         cert = run_certification(design, digest)
-    return write_tree(out_dir, render_all(design, cert)), cert
+    return write_tree(out_dir, render_all(design, cert, default_float)), cert
 
 
 def check(root: str) -> List[str]:

@@ -94,6 +94,7 @@ class QpSolverSpec:
     polish: bool = True
     polish_steps: int = 8
     polish_steps_float: int = 6
+    default_float: bool = False
 
     def __post_init__(self):
         if not (isinstance(self.name, str) and self.name.isidentifier() and self.name.isascii()):
@@ -221,7 +222,8 @@ def _float_safe_below(values) -> np.ndarray:
 
 def solver_manifest(name: str) -> List[Tuple[str, str]]:
     """(template, output file) pairs emitted for the QP solver."""
-    return [("qp_solver.h.j2", f"{name}_qp.h"), ("qp_solver.c.j2", f"{name}_qp.c")]
+    return [("qp_config.h.j2", f"{name}_config.h"), ("qp_solver.h.j2", f"{name}_qp.h"),
+            ("qp_solver.c.j2", f"{name}_qp.c")]
 
 
 def solver_context(spec: QpSolverSpec) -> Dict[str, object]:
@@ -280,6 +282,7 @@ def solver_context(spec: QpSolverSpec) -> Dict[str, object]:
         "nrow_move": spec.rows_per_move, "nc": spec.nc,
         "iterations": spec.iterations, "iterations_float": spec.iterations_float,
         "polish": 1 if spec.polish else 0,
+        "default_float": 1 if spec.default_float else 0,
         "polish_steps": spec.polish_steps, "polish_steps_float": spec.polish_steps_float,
         "pdas_c": c_literal(hmax / float(np.max(h))),
         "merit_rp": c_literal(hmax * float(np.max(h)) / float(np.max(np.sum(Ku ** 2, axis=1))) ** 0.5),

@@ -28,11 +28,29 @@ def built(request, tmp_path_factory):
     return d, out, builds
 
 
+def test_float_default_header(tmp_path):
+    d = build_design("amb_1dof", {})
+    out = str(tmp_path / "f")
+    write_tree(out, render_all(d, FIXED, default_float=True))
+    probe = tmp_path / "probe.c"
+    probe.write_text('#include "amb_1dof.h"\n'
+                     'typedef char is_float[sizeof(amb_1dof_real) == sizeof(float) ? 1 : -1];\n')
+    subprocess.run(["cc", "-std=c99", "-Werror", "-I", out, "-c", str(probe), "-o",
+                    str(tmp_path / "p.o")], check=True)
+    probe.write_text('#include "amb_1dof.h"\n'
+                     'typedef char is_double[sizeof(amb_1dof_real) == sizeof(double) ? 1 : -1];\n')
+    subprocess.run(["cc", "-std=c99", "-Werror", "-DAMB_1DOF_USE_DOUBLE", "-I", out, "-c",
+                    str(probe), "-o", str(tmp_path / "p.o")], check=True)
+    b = build_controller(out, "double", example=False)   # -D..._USE_DOUBLE wins
+    assert b.imports == ["sqrt"]
+
+
 def test_render_is_deterministic():
     d = build_design("amb_cone", {"M": 3})
     a, b = render_all(d, FIXED), render_all(build_design("amb_cone", {"M": 3}), FIXED)
     assert a == b
     assert {"amb_cone.h", "amb_cone.c", "amb_cone_data.c", "amb_cone_qp.c", "amb_cone_plant.c",
+            "amb_cone_config.h",
             "amb_cone_plant_model.c", "example_main.c", "Makefile", "amb_cone.cmake",
             "design.json", "certificate.json"} <= set(a)
 

@@ -36,6 +36,8 @@ PARAMS = (
     positive_param("i0", 0.5, "A", "bias current"),
     Param("pole_angle", math.pi / 8, "rad", "angle of each pole to the centre line (alpha)",
           lower=0.0, upper=math.pi / 2, lower_open=False),
+    positive_param("force_scale", 1.0, "-",
+                   "multiplies Gamma (model-mismatch studies; 1 = nominal)"),
     positive_param("i_max", 2.0, "A",
                    "coil current limit (not in Table 3.1; chosen so that the seed's "
                    "0.7 A disturbance steps and one-coil-off load tests stay inside it)"),
@@ -43,8 +45,8 @@ PARAMS = (
 
 
 def force_constant(p: Mapping[str, float]) -> float:
-    """Gamma = mu0 n^2 S / 4 [N m^2 / A^2] (see module docstring)."""
-    return MU0 * p["n"] ** 2 * p["S"] / 4.0
+    """Gamma = mu0 n^2 S / 4 [N m^2 / A^2] (see module docstring), times ``force_scale``."""
+    return p.get("force_scale", 1.0) * MU0 * p["n"] ** 2 * p["S"] / 4.0
 
 
 def linear_factors(p: Mapping[str, float]) -> tuple:

@@ -66,12 +66,14 @@ PARAMS = (
     Param("omega", 0.0, "rad/s", "spin speed at which the model is linearised"),
     Param("f_cl", 0.0, "Hz", "coil current-loop bandwidth of eq. (4.6); 0 = ideal currents",
           lower=0.0),
+    positive_param("force_scale", 1.0, "-",
+                   "multiplies the force constant K (model-mismatch studies; 1 = nominal)"),
 )
 
 
 def force_constant(p: Mapping[str, float]) -> float:
-    """K = mu0 S N^2 cos(sigma) / 4 [N m^2 / A^2], eq. (4.2)."""
-    return MU0 * p["S"] * p["Nt"] ** 2 * math.cos(p["sigma"]) / 4.0
+    """K = mu0 S N^2 cos(sigma) / 4 [N m^2 / A^2], eq. (4.2), times ``force_scale``."""
+    return p.get("force_scale", 1.0) * MU0 * p["S"] * p["Nt"] ** 2 * math.cos(p["sigma"]) / 4.0
 
 
 def sensor_matrix(p: Mapping[str, float]) -> np.ndarray:
