@@ -69,7 +69,7 @@ def prediction_matrices(A: np.ndarray, B: np.ndarray, N: int, M: int):
 
 def _state_rows(model: DiscreteModel, Sx, Su, powers, N, M, y_min, y_max):
     """Output constraints y_min <= C x_k <= y_max, k = 1..N, as rows in z with E."""
-    nx, nu, nd = model.nx, model.nu, model.nd
+    nx, nu = model.nx, model.nu
     ny = model.ny
     C = model.C
     G_rows, h_rows, E_rows = [], [], []

@@ -143,7 +143,7 @@ def _equality_qp(H, g, GA, hA):
     Returns z and multipliers lam >= 0 (NNLS on GA' lam = -(H z + g)) with
     the NNLS residual norm.
     """
-    nv, na = H.shape[0], GA.shape[0]
+    na = GA.shape[0]
     if na == 0:
         z = np.linalg.solve(H, -g)
         return z, np.zeros(0), 0.0

@@ -86,7 +86,7 @@ def simulate(plant: PlantModel, controller, Ts: float, steps: int, *,
     step = rk4_step(plant, Ts, substeps)
     h = plant.h_function()
     x = plant.x0.copy() if x0 is None else np.asarray(x0, float).copy()
-    nd, nu, ny = plant.nd, plant.nu, plant.ny
+    nd, ny = plant.nd, plant.ny
     wn = _noise(noise_kind, float(noise), (steps, ny), seed)
     cols = {k: [] for k in ("t", "x", "y", "u", "d", "xhat", "dhat", "ut", "st")}
     for k in range(steps):

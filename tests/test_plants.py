@@ -1,7 +1,6 @@
 """Plant models: parameters, linear factors, Jacobians against finite differences."""
 import math
 
-import casadi as ca
 import numpy as np
 import pytest
 

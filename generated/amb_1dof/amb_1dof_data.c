@@ -1,5 +1,5 @@
 /* amb_1dof_data.c -- constants of controller "amb_1dof", printed round-trip exact
- * from design.json (digest 79848ce818bbb245). Matrices are row-major. Do not edit. */
+ * from design.json (digest 16aef868799e108a). Matrices are row-major. Do not edit. */
 #include "amb_1dof_data.h"
 
 #define LIT(x) ((amb_1dof_real)(x))

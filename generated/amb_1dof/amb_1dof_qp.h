@@ -21,6 +21,7 @@
 #define AMB_1DOF_QP_H
 
 #include <stddef.h>
+#include "amb_1dof_config.h"
 
 #ifndef AMB_1DOF_REAL_DEFINED
 #define AMB_1DOF_REAL_DEFINED

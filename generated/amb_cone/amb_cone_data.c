@@ -1,5 +1,5 @@
 /* amb_cone_data.c -- constants of controller "amb_cone", printed round-trip exact
- * from design.json (digest c65685530c5beb48). Matrices are row-major. Do not edit. */
+ * from design.json (digest abe4f312a1bea182). Matrices are row-major. Do not edit. */
 #include "amb_cone_data.h"
 
 #define LIT(x) ((amb_cone_real)(x))

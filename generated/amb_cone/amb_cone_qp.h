@@ -21,6 +21,7 @@
 #define AMB_CONE_QP_H
 
 #include <stddef.h>
+#include "amb_cone_config.h"
 
 #ifndef AMB_CONE_REAL_DEFINED
 #define AMB_CONE_REAL_DEFINED

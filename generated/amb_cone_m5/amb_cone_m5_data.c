@@ -1,5 +1,5 @@
 /* amb_cone_m5_data.c -- constants of controller "amb_cone_m5", printed round-trip exact
- * from design.json (digest c4a3d242c8c638e5). Matrices are row-major. Do not edit. */
+ * from design.json (digest e027b54c88bf945e). Matrices are row-major. Do not edit. */
 #include "amb_cone_m5_data.h"
 
 #define LIT(x) ((amb_cone_m5_real)(x))
