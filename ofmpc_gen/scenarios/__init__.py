@@ -64,7 +64,7 @@ from . import amb1dof, cone, pid, sensitivity  # noqa: E402  (registry needs the
 
 #: name -> (function, default scenario parameters, one-line description)
 SCENARIOS: Dict[str, tuple] = {}
-for _mod in (amb1dof, cone, pid, sensitivity):
+for _mod in (amb1dof, cone, pid, sensitivity, __import__(__name__ + ".faults", None, None, ["*"])):
     SCENARIOS.update(_mod.SCENARIOS)
 
 
