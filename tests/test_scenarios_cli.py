@@ -73,20 +73,14 @@ def test_write_report(tmp_path):
 
 
 def test_compiled_controller_smoke(tmp_path):
-    """--c with the checked-in cone controller (alpha = 0.5, rho = 1); skipped while
-    generated/amb_cone does not exist or does not build (the C generator is issue 3)."""
+    """--c with the checked-in cone controller (alpha = 0.5, rho = 1)."""
     src = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                        "generated", "amb_cone")
-    if not os.path.isfile(os.path.join(src, "design.json")):
-        pytest.skip("generated/amb_cone not present (python cli.py generate --all)")
     import shutil
     dst = str(tmp_path / "amb_cone")
-    shutil.copytree(src, dst)
-    try:
-        from ofmpc_gen.cbuild import build_controller
-        build_controller(dst, "double")
-    except Exception as exc:
-        pytest.skip(f"generated/amb_cone does not build: {type(exc).__name__}: {exc}")
+    shutil.copytree(src, dst, ignore=shutil.ignore_patterns("build"))
+    from ofmpc_gen.cbuild import build_controller
+    build_controller(dst, "double")
     sets = {"alpha": 0.5, "ramp_s": 0.25, "pre_s": 0.2}
     ref = run("cone-runup", sets, None, quick=True).metrics
     c = run("cone-runup", sets, dst, quick=True).metrics
