@@ -47,8 +47,12 @@ def _parser() -> argparse.ArgumentParser:
     b = sub.add_parser("build", help="compile a generated folder (double and float, strict flags)")
     b.add_argument("dir")
     b.add_argument("--cc", default=None, help="C compiler (default $CC, cc, gcc or clang)")
-    from . import cli_sim
+    b.add_argument("--target", choices=["host", "cortex-m4f", "cortex-m7"], default="host",
+                   help="host (default); cortex-m4f (float) or cortex-m7 (double) cross-builds "
+                        "with arm-none-eabi-gcc and reports flash and RAM")
+    from . import cli_bench, cli_sim
     cli_sim.add_parsers(sub)
+    cli_bench.add_parsers(sub)
     m = sub.add_parser("demo", help="the main job on the default plant: design, generate, build, "
                                     "verify, simulate (what make demo runs)")
     m.add_argument("--out", default="demo", metavar="DIR", help="where to generate (default demo/)")
@@ -135,6 +139,9 @@ def _print_certificate(label: str, c: dict) -> None:
 
 def _cmd_build(args) -> int:
     from .cbuild import build_controller
+    if args.target != "host":
+        from .cli_bench import mcu_command
+        return mcu_command(args.dir, args.target)
     for prec in ("double", "float"):
         b = build_controller(args.dir, prec, cc=args.cc)
         print(f"{prec}: {b.library.static_lib} (imports: {', '.join(b.imports) or 'none'}); "
@@ -170,8 +177,8 @@ COMMANDS = {"demo": _cmd_demo, "plants": _cmd_plants, "design": _cmd_design, "ge
 
 
 def _commands() -> dict:
-    from . import cli_sim
-    return {**COMMANDS, **cli_sim.COMMANDS}
+    from . import cli_bench, cli_sim
+    return {**COMMANDS, **cli_sim.COMMANDS, **cli_bench.COMMANDS}
 
 
 def main(argv: Optional[List[str]] = None) -> int:

@@ -1,0 +1,123 @@
+"""The benchmark's instance set: the same QPs for every solver.
+
+Per controller: the linear terms g met in a closed-loop run of the reference
+controller on the nonlinear plant (start off centre, noise, a disturbance pulse
+on every channel: the run of :func:`ofmpc_gen.generate.scenario_gradients`),
+plus :func:`ofmpc_gen.certify.sample_instances` (operating envelope, saturating
+states, constructed constraint-active and degenerate cases).  The measurements
+y of the closed-loop run drive the whole-``step`` benchmark.  Every g has its
+exact reference solution (:func:`ofmpc_gen.certify.exact_solutions`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Dict, List, Optional
+
+import numpy as np
+
+from ..certify import QpProblem, exact_solutions, problem_from_design, sample_instances
+from ..controller import ReferenceController
+from ..design import ControllerDesign, build_design
+from ..sim import simulate
+
+
+@dataclass
+class InstanceSet:
+    """QP instances of one controller.
+
+    Attributes
+    ----------
+    label : str
+        Row label, e.g. ``amb_cone M=2``.
+    design : ControllerDesign
+    problem : QpProblem
+        Solver spec and sampling data (``problem.spec.G()``, ``h()``, ``H``).
+    gs : (n, nv) array
+        Linear terms, closed-loop ones first.
+    z_ref : (n, nv) array
+        Exact solutions.
+    ys : (m, ny) array
+        Measurements of the closed-loop run (inputs of the ``step`` benchmark).
+    n_closed_loop : int
+        How many rows of ``gs`` come from the closed-loop run.
+    """
+
+    label: str
+    design: ControllerDesign
+    problem: QpProblem
+    gs: np.ndarray
+    z_ref: np.ndarray
+    ys: np.ndarray
+    n_closed_loop: int
+    extra: Dict[str, object] = field(default_factory=dict)
+
+    @property
+    def nu(self) -> int:
+        return self.problem.spec.nu
+
+    @property
+    def active(self) -> np.ndarray:
+        """Per instance: does the exact solution have an active constraint (1e-9 A)?"""
+        G, h = self.problem.spec.G(), self.problem.spec.h()
+        return np.any(self.z_ref @ G.T - h > -1e-9, axis=1)
+
+    @property
+    def active_fraction(self) -> float:
+        return float(np.mean(self.active))
+
+
+def closed_loop(design: ControllerDesign, steps: int, seed: int = 1, pulse_A: float = 2.0):
+    """(g rows, y rows) of a closed-loop run of the reference controller, cut at the
+    first period whose measurement leaves the physical range (the rotor is lost)."""
+    plant = design.plant
+    rng = np.random.default_rng(seed)
+    x0 = plant.x0.copy()
+    scale = plant.output_scale if plant.output_scale is not None else np.ones(plant.ny)
+    x0[:plant.ny] = -0.4 * scale * np.sign(rng.standard_normal(plant.ny))
+    pulse = np.zeros((steps, plant.nd))
+    lin_bd = np.abs(design.linear.Bd).max(axis=0)
+    lin_b = np.abs(design.linear.B).max()
+    for j in range(plant.nd):
+        k0 = int(steps * (0.3 + 0.6 * j / max(1, plant.nd)))
+        pulse[k0:k0 + 8, j] = pulse_A * lin_b / max(lin_bd[j], 1e-30) * rng.choice([-1, 1])
+    res = simulate(plant, ReferenceController(design), design.Ts, steps, x0=x0,
+                   disturbance=lambda t: pulse[min(int(round(t / design.Ts)), steps - 1)],
+                   noise=0.01 * float(np.min(scale)), seed=seed)
+    nr = design.targets.Hsel.shape[0]
+    xt = np.array([design.targets(dh, np.zeros(nr))[0] for dh in res.dhat])
+    gs = np.array([design.qp.gradient(x - t, u) for x, t, u in zip(res.xhat, xt, res.ut)])
+    ys = np.asarray(res.y, float)
+    out = np.any(np.abs(ys) > scale, axis=1)
+    n = int(np.argmax(out)) if out.any() else len(ys)
+    return gs[:n], ys[:n]
+
+
+def make_instances(plant: str, overrides: Optional[dict] = None, *, n_random: int = 2000,
+                   closed_loop_steps: int = 500, seed: int = 2026,
+                   label: Optional[str] = None) -> InstanceSet:
+    """Design ``plant`` with ``overrides`` and draw its instance set."""
+    overrides = dict(overrides or {})
+    design = build_design(plant, overrides)
+    problem = problem_from_design(design)
+    g_cl, ys = closed_loop(design, closed_loop_steps)
+    gs = np.vstack([g_cl, sample_instances(problem, n_random, seed)])
+    refs = exact_solutions(problem, gs)
+    z_ref = np.array([r.z for r in refs])
+    if label is None:
+        label = plant + (f" M={design.M}" if plant == "amb_cone" else "")
+    return InstanceSet(label=label, design=design, problem=problem, gs=gs, z_ref=z_ref,
+                       ys=ys, n_closed_loop=len(g_cl), extra={"refs": refs})
+
+
+def default_cases(plants: Optional[List[str]] = None, Ms: Optional[List[int]] = None):
+    """(plant, overrides) pairs of the issue's table: amb_cone M = 2..5 and amb_1dof."""
+    plants = plants or ["amb_cone", "amb_1dof"]
+    Ms = Ms or [2, 3, 4, 5]
+    out = []
+    for p in plants:
+        if p == "amb_cone":
+            out += [(p, {"M": m, "name": f"amb_cone_m{m}"} if m != 2 else {})
+                    for m in Ms]
+        else:
+            out.append((p, {}))
+    return out

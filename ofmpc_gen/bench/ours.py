@@ -1,0 +1,112 @@
+"""Adapters of the generated controller for the benchmark driver: the QP alone and the
+whole ``step`` (estimator + targets + QP), double and float.
+
+The controller folder is rendered with :func:`ofmpc_gen.generate.render_all`, using
+the certified iteration counts of ``generated/<name>/certificate.json`` when that
+certificate's input digest matches the design (else the counts passed in).
+"""
+from __future__ import annotations
+
+import json
+import os
+from typing import Dict, Optional, Tuple
+
+from ..generate import Certification, certificate_digest, checked_in_root, render_all
+from ..writer import write_tree
+from .harness import CProgram, compile_program
+
+#: Iteration counts used when no matching certificate exists.
+DEFAULT_ITERATIONS = 14
+
+QP_ADAPTER = r"""
+#include <string.h>
+#include "@name@.h"
+#include "@name@_qp.h"
+static @name@_workspace ws;
+static @name@_real g[@NAME@_NV], z[@NAME@_NV];
+int bench_init(void) { @name@_init(&ws); return 0; }
+void bench_prepare(int i, const double *in) {
+    int k; (void)i;
+    for (k = 0; k < @NAME@_NV; k++) g[k] = (@name@_real)in[k];
+}
+int bench_solve(void) {
+    @name@_qp_ipm_solve(&ws.qp, g, z, &ws.qp_info);
+    return ws.qp_info.iterations;
+}
+void bench_result(int i, double *out) {
+    int k; (void)i;
+    for (k = 0; k < @NAME@_NV; k++) out[k] = (double)z[k];
+}
+"""
+
+STEP_ADAPTER = r"""
+#include <string.h>
+#include "@name@.h"
+static @name@_workspace ws, base;
+static @name@_real y[@NAME@_NY], u[@NAME@_NU];
+int bench_init(void) { @name@_init(&base); return 0; }
+void bench_prepare(int i, const double *in) {
+    int k; (void)i;
+    for (k = 0; k < @NAME@_NY; k++) y[k] = (@name@_real)in[k];
+    memcpy(&ws, &base, sizeof ws);
+}
+int bench_solve(void) {
+    @name@_step(&ws, y, 0, u);
+    return ws.qp_info.iterations;
+}
+void bench_result(int i, double *out) {
+    int k; (void)i;
+    for (k = 0; k < @NAME@_NU; k++) out[k] = (double)u[k];
+    memcpy(&base, &ws, sizeof ws);
+}
+"""
+
+
+def certified_iterations(design, fallback: int = DEFAULT_ITERATIONS, stale_ok: bool = False
+                         ) -> Tuple[Certification, str]:
+    """(Certification, where it came from): the checked-in certificate if its digest
+    matches this design (or, with ``stale_ok``, any certificate of that controller
+    name), else ``fallback`` iterations in both precisions."""
+    path = os.path.join(checked_in_root(), design.name, "certificate.json")
+    if os.path.isfile(path):
+        try:
+            with open(path, encoding="utf-8") as fh:
+                data = json.load(fh)
+            if data.get("input_digest") == certificate_digest(design.to_json()):
+                return Certification(data), path
+            stale = Certification(data), f"{path} (stale: design or solver templates changed)"
+            if stale_ok:
+                return stale
+        except (OSError, ValueError):
+            pass
+    data = {"double": {"iterations": fallback}, "float": {"iterations": fallback}}
+    return Certification(data), f"fixed {fallback} (no matching certificate)"
+
+
+def write_controller(design, out_dir: str, cert: Optional[Certification] = None) -> str:
+    """Render the controller folder of ``design`` into ``out_dir``; returns out_dir."""
+    cert = cert if cert is not None else certified_iterations(design)[0]
+    write_tree(out_dir, render_all(design, cert))
+    return out_dir
+
+
+def _adapter(template: str, name: str, path: str) -> str:
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write(template.replace("@name@", name).replace("@NAME@", name.upper()))
+    return path
+
+
+def build_ours(ctrl_dir: str, name: str, work: str, nv: int, nu: int,
+               cc: Optional[str] = None) -> Dict[str, CProgram]:
+    """Programs ``qp_double, qp_float, step_double, step_float`` for one controller."""
+    os.makedirs(work, exist_ok=True)
+    srcs = [os.path.join(ctrl_dir, f"{name}{s}.c") for s in ("", "_data", "_qp")]
+    progs = {}
+    for kind, tpl, nout in (("qp", QP_ADAPTER, nv), ("step", STEP_ADAPTER, nu)):
+        adapter = _adapter(tpl, name, os.path.join(work, f"adapter_{kind}.c"))
+        for prec in ("double", "float"):
+            defs = [f"{name.upper()}_USE_FLOAT"] if prec == "float" else []
+            progs[f"{kind}_{prec}"] = compile_program(
+                f"ours_{kind}_{prec}", work, [adapter, *srcs], nout, includes=[ctrl_dir],
+                defines=defs, cc=cc)
+    return progs

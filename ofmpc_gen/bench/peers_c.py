@@ -1,0 +1,169 @@
+"""C peers of the benchmark, compiled with the same flags and driver as ours.
+
+- DAQP (dual active set): its C sources from the PyPI source distribution of the
+  installed ``daqp`` version (``pip download --no-binary :all: daqp==X``, kept in
+  the bench work folder), set up once (H factorised), then per solve: the new
+  linear term and a cold working set (``daqp_update_ldp(v | sense)``) and
+  ``daqp_solve``.  Constraints as two-sided rows i_min - i0 <= Ku u_k <= i_max - i0.
+- OSQP: the embedded C code its Python package generates (``codegen``, vector
+  updates), settings eps_abs = eps_rel = 1e-6, cold start every solve
+  (warm_starting off), per solve ``osqp_update_data_vec(q)`` + ``osqp_solve``.
+
+Each builder returns ``(CProgram, None)`` or ``(None, reason it was skipped)``.
+"""
+from __future__ import annotations
+
+import glob
+import os
+import subprocess
+import sys
+import tarfile
+from typing import Optional, Tuple
+
+import numpy as np
+
+from .harness import compile_program
+
+OSQP_SETTINGS = dict(eps_abs=1e-6, eps_rel=1e-6, max_iter=10000, warm_starting=False,
+                     polishing=False, verbose=False)
+
+
+def qp_rows(spec):
+    """(A, lower, upper) of the two-sided form lower <= A z <= upper (A = kron(I, Ku))."""
+    A = np.kron(np.eye(spec.M), spec.Ku)
+    up = np.tile(spec.b_up, spec.M)
+    lo = -np.tile(spec.b_lo, spec.M) if spec.has_lower else np.full(up.size, -1e30)
+    return A, lo, up
+
+
+def _c_array(ctype: str, name: str, values) -> str:
+    vals = ", ".join(repr(float(v)) for v in np.asarray(values, float).reshape(-1))
+    return f"static {ctype} {name}[] = {{{vals}}};\n"
+
+
+DAQP_ADAPTER = r"""
+#include <string.h>
+#include "api.h"
+#include "bench_data.h"
+static DAQPWorkspace work;
+static DAQPProblem qp;
+static double f[NV], x[NV], lam[NC];
+static int sense[NC];
+static DAQPResult res;
+int bench_init(void) {
+    double t = 0.0;
+    memset(&work, 0, sizeof work); memset(&qp, 0, sizeof qp);
+    qp.n = NV; qp.m = NC; qp.ms = 0; qp.H = H; qp.f = f; qp.A = A;
+    qp.bupper = BU; qp.blower = BL; qp.sense = sense;
+    return setup_daqp(&qp, &work, &t) < 0 ? 1 : 0;
+}
+void bench_prepare(int i, const double *in) { (void)i; memcpy(f, in, sizeof f); }
+int bench_solve(void) {
+    memset(sense, 0, sizeof sense);
+    daqp_update_ldp(DAQP_UPDATE_v | DAQP_UPDATE_sense, &work, &qp);
+    res.x = x; res.lam = lam;
+    daqp_solve(&res, &work);
+    return res.exitflag > 0 ? res.iter : -res.iter;
+}
+void bench_result(int i, double *out) { (void)i; memcpy(out, x, sizeof x); }
+"""
+
+
+def cache_dir() -> str:
+    """Where the DAQP sources are kept between runs ($OFMPC_BENCH_CACHE or ~/.cache)."""
+    return os.environ.get("OFMPC_BENCH_CACHE") or os.path.join(
+        os.path.expanduser("~"), ".cache", "ofmpc_gen", "bench")
+
+
+def daqp_sources(work: Optional[str] = None) -> Tuple[Optional[str], str]:
+    """(csrc folder, '') of the installed daqp version's sdist, or (None, why not)."""
+    work = cache_dir() if work is None else work
+    try:
+        from importlib.metadata import version
+        ver = version("daqp")
+    except Exception:  # noqa: BLE001 - any failure means: not installed
+        return None, "daqp not installed (pip install daqp)"
+    dest = os.path.join(work, "daqp-src")
+    found = glob.glob(os.path.join(dest, f"daqp-{ver}", "csrc"))
+    if found:
+        return found[0], ""
+    os.makedirs(dest, exist_ok=True)
+    cmd = [sys.executable, "-m", "pip", "download", "--quiet", "--no-deps", "--no-binary",
+           ":all:", f"daqp=={ver}", "-d", dest]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    tars = glob.glob(os.path.join(dest, f"daqp-{ver}.tar.gz"))
+    if proc.returncode != 0 or not tars:
+        return None, f"could not get the daqp {ver} sdist (C sources): {proc.stderr.strip()[:200]}"
+    with tarfile.open(tars[0]) as tf:
+        tf.extractall(dest, filter="data") if sys.version_info >= (3, 12) else tf.extractall(dest)
+    found = glob.glob(os.path.join(dest, f"daqp-{ver}", "csrc"))
+    return (found[0], "") if found else (None, "daqp sdist has no csrc/ folder")
+
+
+def build_daqp(spec, work: str, cc: Optional[str] = None):
+    csrc, why = daqp_sources()
+    if csrc is None:
+        return None, why
+    os.makedirs(work, exist_ok=True)
+    A, lo, up = qp_rows(spec)
+    with open(os.path.join(work, "bench_data.h"), "w", encoding="utf-8") as fh:
+        fh.write(f"#define NV {spec.nv}\n#define NC {A.shape[0]}\n")
+        fh.write(_c_array("double", "H", spec.H) + _c_array("double", "A", A))
+        fh.write(_c_array("double", "BU", up) + _c_array("double", "BL", lo))
+    adapter = os.path.join(work, "adapter_daqp.c")
+    with open(adapter, "w", encoding="utf-8") as fh:
+        fh.write(DAQP_ADAPTER)
+    srcs = sorted(glob.glob(os.path.join(csrc, "src", "*.c")))
+    prog = compile_program("daqp_c", work, [adapter, *srcs], spec.nv,
+                           includes=[work, os.path.join(csrc, "include")], cc=cc)
+    return prog, ""
+
+
+OSQP_ADAPTER = r"""
+#include <string.h>
+#include "osqp.h"
+#include "bench_workspace.h"
+#define NV @NV@
+static OSQPFloat q[NV];
+int bench_init(void) { return 0; }
+void bench_prepare(int i, const double *in) {
+    int k; (void)i;
+    for (k = 0; k < NV; k++) q[k] = (OSQPFloat)in[k];
+}
+int bench_solve(void) {
+    osqp_update_data_vec(&bench_solver, q, OSQP_NULL, OSQP_NULL);
+    osqp_solve(&bench_solver);
+    return bench_solver.info->status_val == OSQP_SOLVED ? (int)bench_solver.info->iter
+                                                        : -(int)bench_solver.info->iter;
+}
+void bench_result(int i, double *out) {
+    int k; (void)i;
+    for (k = 0; k < NV; k++) out[k] = (double)bench_solver.solution->x[k];
+}
+"""
+
+
+def build_osqp_codegen(spec, work: str, cc: Optional[str] = None):
+    try:
+        import osqp
+        import scipy.sparse as sp
+    except ImportError:
+        return None, "osqp not installed (pip install osqp)"
+    A, lo, up = qp_rows(spec)
+    m = osqp.OSQP()
+    m.setup(sp.triu(sp.csc_matrix(spec.H), format="csc"), np.zeros(spec.nv),
+            sp.csc_matrix(A), np.maximum(lo, -1e30), up, **OSQP_SETTINGS)
+    if not hasattr(m, "codegen"):
+        return None, "this osqp has no codegen"
+    cg = os.path.join(work, "osqp_codegen")
+    try:
+        m.codegen(cg, prefix="bench_", force_rewrite=True, parameters="vectors", compile=False)
+    except Exception as exc:  # noqa: BLE001 - report any codegen failure as a skip
+        return None, f"osqp codegen failed: {exc}"
+    adapter = os.path.join(work, "adapter_osqp.c")
+    with open(adapter, "w", encoding="utf-8") as fh:
+        fh.write(OSQP_ADAPTER.replace("@NV@", str(spec.nv)))
+    srcs = sorted(glob.glob(os.path.join(cg, "src", "*.c"))) + \
+        [os.path.join(cg, "bench_workspace.c")]
+    incs = [cg, os.path.join(cg, "inc", "public"), os.path.join(cg, "inc", "private")]
+    return compile_program("osqp_c", work, [adapter, *srcs], spec.nv, includes=incs, cc=cc), ""
