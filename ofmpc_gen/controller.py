@@ -75,6 +75,22 @@ class ReferenceController:
         self.u_prev = np.zeros(self.d.model.nu)
         self.y_prev: Optional[np.ndarray] = None
         self.v_filt = np.zeros(self.d.model.ny)
+        self.r_prev = np.zeros(self.d.targets.Hsel.shape[0])
+        self.reference_fault = False
+
+    def _reference(self, r) -> np.ndarray:
+        """None is the zero reference; a non-finite r, or one beyond the physical range,
+        is rejected and the last valid one kept (the C's BAD_REFERENCE)."""
+        self.reference_fault = False
+        if r is None:
+            self.r_prev = np.zeros(self.d.targets.Hsel.shape[0])
+        else:
+            r = np.asarray(r, float)
+            if self._measurement_fault(r):
+                self.reference_fault = True
+            else:
+                self.r_prev = r.copy()
+        return self.r_prev
 
     def _measurement_fault(self, y: np.ndarray) -> str:
         """'' or why y is rejected: non-finite, or beyond the physical range (the gap),
@@ -98,7 +114,7 @@ class ReferenceController:
         """One control period; returns (u, StepInfo)."""
         d = self.d
         y = np.asarray(y, float)
-        r = np.zeros(d.targets.Hsel.shape[0]) if r is None else np.asarray(r, float)
+        r = self._reference(r)
         nx = d.model.nx
         innov = y - d.aug.Caug @ self.xa
         self.fault = self._measurement_fault(y)

@@ -66,3 +66,15 @@ def test_simulation_is_deterministic():
     runs = [simulate(d.plant, ReferenceController(d), d.Ts, 200, x0=[1e-4, 0], noise=1e-6, seed=3)
             for _ in range(2)]
     np.testing.assert_array_equal(runs[0].u, runs[1].u)
+
+
+def test_reference_faults_keep_the_last_valid_reference():
+    d = build_design("amb_1dof", {})
+    c = ReferenceController(d)
+    c.step([0.0], [1e-5])
+    for bad in ([np.nan], [np.inf], [2 * d.plant.params["q0"]]):
+        _, info = c.step([0.0], bad)
+        assert c.reference_fault
+        np.testing.assert_allclose(d.model.C @ info.xt, [1e-5], rtol=1e-12)
+    _, info = c.step([0.0], None)          # None is the zero reference
+    assert not c.reference_fault and abs(info.xt[0]) < 1e-18

@@ -142,6 +142,8 @@ def test_bad_measurement_is_flagged_and_output_stays_feasible(built):
     assert c.statuses[-1] & 8
     c.step(y, np.full(d.model.ny, np.inf))
     assert c.statuses[-1] & 4
+    c.step(y, 2.0 * d.plant.output_scale)          # a reference the rotor cannot reach
+    assert c.statuses[-1] & 4
 
 
 @pytest.mark.parametrize("sets, field", [({"observer": "reduced"}, "observer"),

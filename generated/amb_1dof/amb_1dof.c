@@ -113,7 +113,7 @@ int amb_1dof_step(amb_1dof_workspace *ws, const real_t y[], const real_t r[], re
     }
     if (r == NULL) {
         for (i = 0; i < NR; ++i) ws->r_prev[i] = (real_t)0;   /* NULL: zero reference */
-    } else if (all_finite(r, NR)) {
+    } else if (all_finite(r, NR) && in_range(r)) {   /* NR == NY: z = y is controlled */
         for (i = 0; i < NR; ++i) ws->r_prev[i] = r[i];
     } else {
         status |= AMB_1DOF_BAD_REFERENCE;

@@ -32,7 +32,8 @@
 #define AMB_1DOF_OK 0               /* QP solved to tolerance, inputs valid */
 #define AMB_1DOF_NOT_CONVERGED 1    /* QP above tolerance after the fixed iterations; u still feasible */
 #define AMB_1DOF_BAD_MEASUREMENT 2  /* y non-finite: measurement update skipped, estimator predicts */
-#define AMB_1DOF_BAD_REFERENCE 4    /* r non-finite: the previous valid reference is used */
+#define AMB_1DOF_BAD_REFERENCE 4    /* r non-finite or beyond the physical range: the
+                                         previous valid reference is used */
 #define AMB_1DOF_OUT_OF_RANGE 8     /* |y_i| beyond the physical range (the nominal air gap):
                                          measurement update skipped, estimator predicts */
 

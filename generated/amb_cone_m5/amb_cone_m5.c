@@ -113,7 +113,7 @@ int amb_cone_m5_step(amb_cone_m5_workspace *ws, const real_t y[], const real_t r
     }
     if (r == NULL) {
         for (i = 0; i < NR; ++i) ws->r_prev[i] = (real_t)0;   /* NULL: zero reference */
-    } else if (all_finite(r, NR)) {
+    } else if (all_finite(r, NR) && in_range(r)) {   /* NR == NY: z = y is controlled */
         for (i = 0; i < NR; ++i) ws->r_prev[i] = r[i];
     } else {
         status |= AMB_CONE_M5_BAD_REFERENCE;
