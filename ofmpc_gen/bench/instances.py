@@ -2,7 +2,7 @@
 
 Per controller: the linear terms g met in a closed-loop run of the reference
 controller on the nonlinear plant (start off centre, noise, a disturbance pulse
-on every channel: the run of :func:`ofmpc_gen.generate.scenario_gradients`),
+on every channel: the run of :func:`ofmpc_gen.generate.envelope_run`),
 plus :func:`ofmpc_gen.certify.sample_instances` (operating envelope, saturating
 states, constructed constraint-active and degenerate cases).  The measurements
 y of the closed-loop run drive the whole-``step`` benchmark.  Every g has its
@@ -17,8 +17,8 @@ import numpy as np
 
 from ..certify import QpProblem, exact_solutions, problem_from_design, sample_instances
 from ..controller import ReferenceController
+from ..generate import envelope_run
 from ..design import ControllerDesign, build_design
-from ..sim import simulate
 
 
 @dataclass
@@ -66,27 +66,17 @@ class InstanceSet:
         return float(np.mean(self.active))
 
 
-def closed_loop(design: ControllerDesign, steps: int, seed: int = 1, pulse_A: float = 2.0):
-    """(g rows, y rows) of a closed-loop run of the reference controller, cut at the
-    first period whose measurement leaves the physical range (the rotor is lost)."""
-    plant = design.plant
-    rng = np.random.default_rng(seed)
-    x0 = plant.x0.copy()
-    scale = plant.output_scale if plant.output_scale is not None else np.ones(plant.ny)
-    x0[:plant.ny] = -0.4 * scale * np.sign(rng.standard_normal(plant.ny))
-    pulse = np.zeros((steps, plant.nd))
-    lin_bd = np.abs(design.linear.Bd).max(axis=0)
-    lin_b = np.abs(design.linear.B).max()
-    for j in range(plant.nd):
-        k0 = int(steps * (0.3 + 0.6 * j / max(1, plant.nd)))
-        pulse[k0:k0 + 8, j] = pulse_A * lin_b / max(lin_bd[j], 1e-30) * rng.choice([-1, 1])
-    res = simulate(plant, ReferenceController(design), design.Ts, steps, x0=x0,
-                   disturbance=lambda t: pulse[min(int(round(t / design.Ts)), steps - 1)],
-                   noise=0.01 * float(np.min(scale)), seed=seed)
+def closed_loop(design: ControllerDesign, steps: int, seed: int = 1):
+    """(g rows, y rows) of the certificate's closed-loop run (:func:`generate.envelope_run`:
+    lift-up from 40 % of the clearance, impacts at full reach, noise) with the reference
+    controller, cut at the first period whose measurement leaves the physical range."""
+    res = envelope_run(design, ReferenceController(design), steps, seed)
     nr = design.targets.Hsel.shape[0]
     xt = np.array([design.targets(dh, np.zeros(nr))[0] for dh in res.dhat])
     gs = np.array([design.qp.gradient(x - t, u) for x, t, u in zip(res.xhat, xt, res.ut)])
     ys = np.asarray(res.y, float)
+    scale = design.plant.output_scale if design.plant.output_scale is not None \
+        else np.full(ys.shape[1], np.inf)
     out = np.any(np.abs(ys) > scale, axis=1)
     n = int(np.argmax(out)) if out.any() else len(ys)
     return gs[:n], ys[:n]
