@@ -56,6 +56,16 @@ def _parser() -> argparse.ArgumentParser:
     m = sub.add_parser("demo", help="the main job on the default plant: design, generate, build, "
                                     "verify, simulate (what make demo runs)")
     m.add_argument("--out", default="demo", metavar="DIR", help="where to generate (default demo/)")
+    c = sub.add_parser("check", help="static analysis of a generated folder (gcc -fanalyzer, "
+                                     "clang -Weverything, cppcheck + MISRA, stack use)")
+    c.add_argument("dir")
+    c.add_argument("--json", action="store_true", help="print the result as JSON")
+    f = sub.add_parser("fuzz", help="libFuzzer + ASan/UBSan campaign over step and qp_solve")
+    f.add_argument("dir")
+    f.add_argument("--runs", type=int, default=20000, help="executions (default 20000)")
+    f.add_argument("--seconds", type=int, default=60, help="time limit (default 60 s)")
+    f.add_argument("--float", dest="precision", action="store_const", const="float",
+                   default="double", help="fuzz the float build")
     v = sub.add_parser("verify", help="rebuild a generated folder, re-run its certificate "
                                       "and the closed-loop check against the Python reference")
     v.add_argument("dir")
@@ -167,13 +177,28 @@ def _cmd_verify(args) -> int:
     return 0 if rep["ok"] else 1
 
 
+def _cmd_check(args) -> int:
+    from .staticcheck import run_static_checks, summary
+    res = run_static_checks(args.dir)
+    print(json.dumps(res, indent=1, sort_keys=True, default=str) if args.json else summary(res))
+    return 0 if res["ok"] else 1
+
+
+def _cmd_fuzz(args) -> int:
+    from .fuzz import run_fuzzer, summary
+    res = run_fuzzer(args.dir, runs=args.runs, seconds=args.seconds, precision=args.precision)
+    print(summary(res))
+    return 0 if res["returncode"] == 0 and not res["crashes"] and not res["violations"] else 1
+
+
 def _cmd_demo(args) -> int:
     from .demo import run_demo
     return 0 if run_demo(args.out) else 1
 
 
 COMMANDS = {"demo": _cmd_demo, "plants": _cmd_plants, "design": _cmd_design, "generate": _cmd_generate,
-            "build": _cmd_build, "verify": _cmd_verify}
+            "build": _cmd_build, "verify": _cmd_verify, "check": _cmd_check,
+            "fuzz": _cmd_fuzz}
 
 
 def _commands() -> dict:

@@ -1,0 +1,191 @@
+"""Static checks (gcc -fanalyzer, clang -Weverything, cppcheck + MISRA, stack use) and a short
+libFuzzer run (ASan + UBSan) of the generated controller library; a few run-time contracts
+the fuzzer found broken (issue 6)."""
+import ctypes
+import os
+import re
+import shutil
+
+import numpy as np
+import pytest
+
+from ofmpc_gen import fuzz, staticcheck
+from ofmpc_gen.cbinding import CController
+from ofmpc_gen.cbuild import build_controller
+from ofmpc_gen.design import build_design
+from ofmpc_gen.generate import Certification, render_all
+from ofmpc_gen.writer import write_tree
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+FIXED = Certification({"double": {"iterations": 14}, "float": {"iterations": 14}})
+CONTROLLERS = {"amb_1dof": ("amb_1dof", {}), "amb_cone": ("amb_cone", {}),
+               "amb_cone_m5": ("amb_cone", {"M": 5, "name": "amb_cone_m5"})}
+FUZZ_RUNS, FUZZ_SECONDS = 10000, 12     # per controller and precision
+
+
+@pytest.fixture(scope="module")
+def folders(tmp_path_factory):
+    """Generated folders, made on first use."""
+    made = {}
+
+    def get(name):
+        if name not in made:
+            plant, sets = CONTROLLERS[name]
+            out = str(tmp_path_factory.mktemp(name) / name)
+            write_tree(out, render_all(build_design(plant, sets), FIXED))
+            made[name] = out
+        return made[name]
+    return get
+
+
+def _need(tool):
+    if shutil.which(tool) is None:
+        pytest.skip(f"{tool} not installed (CI installs it: .ci/run)")
+
+
+@pytest.mark.parametrize("tool", ["gcc", "clang", "cppcheck"])
+@pytest.mark.parametrize("name", list(CONTROLLERS))
+def test_static_checks_clean(folders, name, tool):
+    _need(tool)
+    r = staticcheck.run_static_checks(folders(name), tools=(tool,))
+    assert r["ok"], staticcheck.summary(r)
+    if tool == "gcc":
+        step = r["worst_stack"][f"{name}_step"]
+        assert 0 < step["frame"] <= step["worst_chain"] <= 8192, step
+        assert all(s["qualifier"] == "static" for p in r["stack"].values() for s in p.values())
+    if tool == "cppcheck" and not any("MISRA" in s for s in r["skipped"]):
+        assert set(r["deviations"]) <= set(staticcheck.MISRA_DEVIATIONS)
+
+
+def test_static_checks_find_a_vla_a_null_dereference_and_recursion(folders, tmp_path):
+    _need("gcc")
+    out = str(tmp_path / "amb_1dof")
+    shutil.copytree(folders("amb_1dof"), out, ignore=shutil.ignore_patterns("build"))
+    with open(os.path.join(out, "amb_1dof.c"), "a", encoding="utf-8") as fh:
+        fh.write("\nint amb_1dof_bad(int n);\nint amb_1dof_bad(int n)\n{\n"
+                 "    double v[n];\n    v[0] = 1.0;\n    return (int)v[0];\n}\n"
+                 "int amb_1dof_bad2(const int *p);\nint amb_1dof_bad2(const int *p)\n{\n"
+                 "    if (p == NULL) {\n        return *p;\n    }\n    return 0;\n}\n"
+                 "int amb_1dof_rec(const double *v, int n);\n"
+                 "int amb_1dof_rec(const double *v, int n)\n{\n    if (n <= 0) {\n"
+                 "        return 0;\n    }\n    return amb_1dof_rec(v, n / 2) + "
+                 "amb_1dof_rec(v + 1, n - 1 - n / 2) + (v[0] > 0.0 ? 1 : 0);\n}\n")
+    tools = tuple(t for t in ("gcc", "cppcheck") if shutil.which(t))
+    r = staticcheck.run_static_checks(out, tools=tools)
+    text = "\n".join(r["findings"])
+    assert not r["ok"]
+    assert "-Wvla" in text or "variable length array" in text, text
+    assert "NULL" in text or "null" in text, text
+    assert "call cycle (recursion) amb_1dof_rec -> amb_1dof_rec" in text, text
+    if "cppcheck" in tools and not r["skipped"]:
+        assert "misra-c2012-18.8" in text, text      # the VLA is no documented deviation
+        assert "nullPointer" in text, text
+
+
+def test_every_exception_is_documented():
+    with open(os.path.join(ROOT, "docs", "static-analysis.md"), encoding="utf-8") as fh:
+        doc = fh.read()
+    for flag in staticcheck.CLANG_NO_WARN:
+        assert f"`{flag}`" in doc, flag
+    for rule in staticcheck.MISRA_DEVIATIONS:
+        assert re.search(rf"\|\s*{re.escape(rule)}\s*\|", doc), f"MISRA rule {rule}"
+    for ident in staticcheck.CPPCHECK_SUPPRESS:
+        assert f"`{ident}`" in doc, ident
+
+
+@pytest.fixture(scope="module")
+def fuzz_ok():
+    if not fuzz.fuzzer_available():
+        pytest.skip("clang with libFuzzer/ASan/UBSan not available (libclang-rt-dev)")
+
+
+@pytest.mark.parametrize("precision", ["double", "float"])
+@pytest.mark.parametrize("name", list(CONTROLLERS))
+def test_short_fuzz_run_finds_nothing(folders, fuzz_ok, name, precision):
+    r = fuzz.run_fuzzer(folders(name), FUZZ_RUNS, FUZZ_SECONDS, precision)
+    assert r["returncode"] == 0 and not r["crashes"], fuzz.summary(r) + r["log_tail"]
+    assert r["executions"] >= 100, r
+
+
+def test_fuzzer_catches_a_command_beyond_the_coil_limits(folders, fuzz_ok, tmp_path):
+    out = str(tmp_path / "amb_cone")
+    shutil.copytree(folders("amb_cone"), out, ignore=shutil.ignore_patterns("build"))
+    src = os.path.join(out, "amb_cone.c")
+    with open(src, encoding="utf-8") as fh:
+        text = fh.read()
+    broken = "for (i = 0; i < NU; ++i) u[i] = ws->z[i] * (real_t)3;"
+    text = text.replace("for (i = 0; i < NU; ++i) u[i] = ws->z[i];", broken)
+    assert broken in text
+    with open(src, "w", encoding="utf-8") as fh:
+        fh.write(text)
+    r = fuzz.run_fuzzer(out, 20000, 20, "double")
+    assert r["crashes"] and r["returncode"] != 0
+    assert any("coil current" in v for v in r["violations"]), r["violations"]
+
+
+@pytest.fixture(scope="module")
+def cone_c(folders):
+    out = folders("amb_cone")
+    for p in ("double", "float"):
+        build_controller(out, p, example=False)
+    return out
+
+
+@pytest.mark.parametrize("precision", ["double", "float"])
+def test_huge_finite_reference_gives_a_safe_command(cone_c, precision):
+    """Fuzzer finding: r ~ 1e5 (float) / 1e39 (double) made u NaN and poisoned the estimate;
+    such a reference is now a BAD_REFERENCE (beyond the physical range)."""
+    c = CController(cone_c, precision)
+    big = 1e37 if precision == "float" else 1e300
+    for r in (np.full(c.nr, big), np.full(c.nr, -1.5e5)):
+        c.reset()
+        u, info = c.step(np.zeros(c.ny), r)
+        assert np.all(np.isfinite(u)) and np.all(np.isfinite(info.xhat)), (r, u)
+        assert c.statuses[-1] & 4          # BAD_REFERENCE: the last valid (zero) one is used
+        for _ in range(5):
+            u, info = c.step(np.zeros(c.ny), np.zeros(c.nr))
+        assert np.all(np.isfinite(info.xhat)) and np.all(np.isfinite(info.dhat))
+        assert np.all(np.isfinite(info.xt)) and np.all(np.isfinite(info.ut))
+
+
+def test_null_reference_means_zero(cone_c):
+    """r = NULL is the zero reference (header, docs, Python), also after a non-zero r."""
+    a, b = CController(cone_c), CController(cone_c)
+    y = np.full(a.ny, 1e-5)
+    r = np.full(a.nr, 1e-4)
+    a.step(y, r)
+    b.step(y, r)
+    ua, _ = a.step(y, None)
+    ub, _ = b.step(y, np.zeros(b.nr))
+    np.testing.assert_array_equal(ua, ub)
+
+
+@pytest.mark.parametrize("precision", ["double", "float"])
+def test_long_dropout_then_recovery(cone_c, precision):
+    c = CController(cone_c, precision)
+    for _ in range(50):
+        c.step(np.full(c.ny, 1.2e-4))
+    for _ in range(20000):
+        u, info = c.step(np.full(c.ny, np.nan))
+        assert c.statuses[-1] & 2
+    assert np.all(np.isfinite(info.xhat)) and np.all(np.abs(info.xhat) < 1e3)
+    for _ in range(20):
+        u, info = c.step(np.zeros(c.ny))
+    assert np.all(np.isfinite(u)) and (c.statuses[-1] & 2) == 0
+
+
+@pytest.mark.parametrize("precision", ["double", "float"])
+def test_qp_solve_with_huge_finite_gradient_stays_finite(cone_c, precision):
+    """QP finding 1 (docs/static-analysis.md): z was NaN for finite |g| > ~1/eps."""
+    c = CController(cone_c, precision)
+    solve = getattr(c.lib, f"{c.name}_qp_solve")
+    nv = c.nu * build_design("amb_cone", {}).M
+    g = np.array([((i % 3) - 0.5) for i in range(nv)], dtype=c.dtype)
+    g *= 1e9 if precision == "float" else 1e17
+    z = np.zeros(nv, dtype=c.dtype)
+    solve(c._wsp(), g.ctypes.data_as(ctypes.c_void_p), z.ctypes.data_as(ctypes.c_void_p))
+    assert np.all(np.isfinite(z)), z
+    d = build_design("amb_cone", {})
+    i = np.asarray(d.coil.i0)[:, None] + np.asarray(d.coil.Ku) @ z.reshape(-1, c.nu).T
+    tol = 1e-5 if precision == "float" else 1e-12
+    assert np.all(i <= d.coil.i_max + tol) and np.all(i >= d.coil.i_min - tol), i
