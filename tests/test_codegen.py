@@ -177,3 +177,15 @@ def test_writer_replaces_its_own_output_atomically(tmp_path):
     assert (out / "build" / "keep.o").exists()
     assert (out / "design.json").read_text() == files["design.json"]
     assert not [p for p in os.listdir(tmp_path) if p.startswith(".ofmpc")]
+
+
+def test_current_estimate_form_in_c_matches_python(tmp_path):
+    from ofmpc_gen.generate import envelope_run
+    d = build_design("amb_cone", {"estimator": "current"})
+    out = str(tmp_path / "cur")
+    write_tree(out, render_all(d, FIXED))
+    build_controller(out, "double", example=False)
+    rc = envelope_run(d, CController(out), 400, 3)
+    rp = envelope_run(d, ReferenceController(d), 400, 3)
+    assert np.max(np.abs(rc.u - rp.u)) <= 1e-6
+    assert np.max(np.abs(rc.x - rp.x)) <= 1e-9

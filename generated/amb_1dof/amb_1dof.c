@@ -88,25 +88,19 @@ int amb_1dof_qp_solve(amb_1dof_workspace *ws, const real_t g[], real_t z[])
     return amb_1dof_qp_ipm_solve(&ws->qp, g, z, &ws->qp_info);
 }
 
-int amb_1dof_step(amb_1dof_workspace *ws, const real_t y[], const real_t r[], real_t u[])
+/* Innovation e = y - Caug xa, or 0 (predict only) when y is missing, non-finite or beyond
+ * the physical range; takes a valid reference into r_prev. Returns the input flags. */
+static int check_inputs(amb_1dof_workspace *ws, const real_t y[], const real_t r[], real_t e[])
 {
     int status = AMB_1DOF_OK;
     size_t i;
-    real_t e[NY];          /* innovation y - Caug xa */
-    real_t xa_now[NXA];    /* estimate used by the controller this period */
-    real_t dr[ND + NR];    /* [dhat; r] */
-    real_t tu[NX + NU];    /* [xt; ut] */
-    real_t dx[NX];
-    real_t next[NXA];
-    int qp_status;
-
     mat_vec(amb_1dof_Caug, NY, NXA, ws->xa, e);
     if (y == NULL || !all_finite(y, NY)) {
         status |= AMB_1DOF_BAD_MEASUREMENT;
     } else if (!in_range(y)) {
         status |= AMB_1DOF_OUT_OF_RANGE;
     }
-    if ((status & (AMB_1DOF_BAD_MEASUREMENT | AMB_1DOF_OUT_OF_RANGE)) == 0) {
+    if (status == AMB_1DOF_OK) {
         for (i = 0; i < NY; ++i) e[i] = y[i] - e[i];
     } else {
         for (i = 0; i < NY; ++i) e[i] = (real_t)0;   /* no measurement update: predict only */
@@ -118,27 +112,41 @@ int amb_1dof_step(amb_1dof_workspace *ws, const real_t y[], const real_t r[], re
     } else {
         status |= AMB_1DOF_BAD_REFERENCE;
     }
+    return status;
+}
 
-    for (i = 0; i < NXA; ++i) xa_now[i] = ws->xa[i];
-#if CURRENT_FORM
-    mat_vec_add(amb_1dof_Lc, NXA, NY, e, xa_now);
-#endif
-
-    /* targets [xt; ut] = T [dhat; r] */
+/* Targets [xt; ut] = T [dhat; r] and the QP term g = F'(xhat - xt) - Hu ut. */
+static void targets_and_gradient(amb_1dof_workspace *ws, const real_t xa_now[])
+{
+    size_t i;
+    real_t dr[ND + NR];    /* [dhat; r] */
+    real_t tu[NX + NU];    /* [xt; ut] */
+    real_t dx[NX];
     for (i = 0; i < ND; ++i) dr[i] = xa_now[NX + i];
     for (i = 0; i < NR; ++i) dr[ND + i] = ws->r_prev[i];
     mat_vec(amb_1dof_T, NX + NU, ND + NR, dr, tu);
     for (i = 0; i < NX; ++i) ws->xt[i] = tu[i];
     for (i = 0; i < NU; ++i) ws->ut[i] = tu[NX + i];
-
-    /* g = F'(xhat - xt) - Hu ut, with Hu = H [I; ...; I] */
     for (i = 0; i < NX; ++i) dx[i] = xa_now[i] - ws->xt[i];
     mat_vec(amb_1dof_Ft, NV, NX, dx, ws->g);
     for (i = 0; i < NU; ++i) tu[NX + i] = -ws->ut[i];
     mat_vec_add(amb_1dof_Hu, NV, NU, &tu[NX], ws->g);
+}
 
-    qp_status = amb_1dof_qp_ipm_solve(&ws->qp, ws->g, ws->z, &ws->qp_info);
-    if (qp_status != AMB_1DOF_QP_OK) {
+int amb_1dof_step(amb_1dof_workspace *ws, const real_t y[], const real_t r[], real_t u[])
+{
+    size_t i;
+    real_t e[NY];          /* innovation y - Caug xa */
+    real_t xa_now[NXA];    /* estimate used by the controller this period */
+    real_t next[NXA];
+    int status = check_inputs(ws, y, r, e);
+
+    for (i = 0; i < NXA; ++i) xa_now[i] = ws->xa[i];
+#if CURRENT_FORM
+    mat_vec_add(amb_1dof_Lc, NXA, NY, e, xa_now);
+#endif
+    targets_and_gradient(ws, xa_now);
+    if (amb_1dof_qp_ipm_solve(&ws->qp, ws->g, ws->z, &ws->qp_info) != AMB_1DOF_QP_OK) {
         status |= AMB_1DOF_NOT_CONVERGED;
     }
     if (!all_finite(ws->z, NV)) {   /* never pass a non-finite move on (huge finite g) */
