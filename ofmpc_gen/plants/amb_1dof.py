@@ -24,7 +24,7 @@ from typing import Mapping
 import casadi as ca
 import numpy as np
 
-from .base import CoilMap, Param, PlantModel, PlantSpec, positive_param
+from .base import CoilMap, Param, PlantModel, PlantSpec, check_bias, positive_param
 
 MU0 = 4e-7 * math.pi  # H/m, vacuum permeability (value used by the seed)
 
@@ -58,9 +58,7 @@ def linear_factors(p: Mapping[str, float]) -> tuple:
 
 
 def build(p: Mapping[str, float]) -> PlantModel:
-    if p["i0"] >= p["i_max"]:
-        from ..errors import DesignError
-        raise DesignError("i0", f"bias current must be below i_max = {p['i_max']:g} A, got {p['i0']:g}")
+    check_bias(p)
     x = ca.SX.sym("x", 2)
     u = ca.SX.sym("u", 1)
     d = ca.SX.sym("d", 1)

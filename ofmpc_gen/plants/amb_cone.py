@@ -26,7 +26,7 @@ from typing import Mapping
 import casadi as ca
 import numpy as np
 
-from .base import CoilMap, Param, PlantModel, PlantSpec, positive_param
+from .base import CoilMap, Param, PlantModel, PlantSpec, check_bias, positive_param
 
 MU0 = 4e-7 * math.pi
 
@@ -122,9 +122,7 @@ def _accelerations(p, pos, vel, coil_i, d, omega):
 
 
 def build(p: Mapping[str, float]) -> PlantModel:
-    if p["i0"] >= p["i_max"]:
-        from ..errors import DesignError
-        raise DesignError("i0", f"bias current must be below i_max = {p['i_max']:g} A, got {p['i0']:g}")
+    check_bias(p)
     current_loop = p["f_cl"] > 0.0
     nx = 18 if current_loop else 10
     x = ca.SX.sym("x", nx)

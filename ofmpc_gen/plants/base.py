@@ -160,6 +160,13 @@ class PlantSpec:
         return self.build(checked)
 
 
+def check_bias(p: Mapping[str, float]) -> None:
+    """The bias current must lie below the coil current limit."""
+    if p["i0"] >= p["i_max"]:
+        raise DesignError("i0", f"bias current must be below i_max = {p['i_max']:g} A, "
+                                f"got {p['i0']:g}")
+
+
 def as_vector(values, n: int) -> np.ndarray:
     a = np.asarray(values, dtype=float).reshape(-1)
     if a.size == 1 and n > 1:
