@@ -9,30 +9,19 @@ constructed constraint-active and degenerate cases -- and compared with
 - ``dz``: max |z - z*| over all entries [A];
 - ``violation``: max(G z - h) of the returned z, evaluated in double [A].
 
-The smallest interior-point iteration count k for which k and the next
-``confirm`` counts meet the tolerances on every instance (default 1e-6 A and
-1e-9 A in double, 1e-3 A in float) is the certified count; the polish step
-count is the spec's (``QpSolverSpec.polish_steps``).
+The schedule is a pair (k interior-point iterations, s polish steps).  A count k is
+certified at s when k and the next ``confirm`` counts all meet the tolerances on every
+instance (default 1e-6 A and 1e-9 A in double, 1e-3 A in float); :func:`certify`
+finds the smallest k at a given s, :func:`certify_schedule` the certified pair of
+least work k + POLISH_STEP_COST s (``generate`` uses the latter, k <= 20, s <= 10).
+Both compile the solver once with ``<NAME>_QP_TUNABLE`` and set the counts at run time;
+the s dimension costs nothing extra, because the first s steps of a longer polish are
+the same computation (:class:`ScheduleGrid`).
 
-Measured on 10,000 instances (``sample_instances``, seed 2020; 98 % of them with
-an active constraint for the cone rig), default polish (8 steps double, 6 float):
-
-============  =========  ===========  ==============================  ==============
-controller    precision  certified k  max |du0| / max violation at k  least work
-                         (default     (instances)                     (k, steps),
-                         steps)                                       certify_schedule
-============  =========  ===========  ==============================  ==============
-amb_cone      double     4 (8)        3.0e-9 A / 0  (k = 4..15 pass)  (5, 5)
-amb_cone      float      7 (6)        5.6e-5 A / 0  (k = 4..6 fail)   (7, 3)
-amb_cone M=5  double     5 (8)        6.0e-9 A / 0                    (5, 7)
-amb_cone M=5  float      5 (6)        5.5e-5 A / 0                    (6, 5)
-amb_1dof      double     1 (8)        1.3e-9 A / 0                    (1, 4)
-amb_1dof      float      1 (6)        1.2e-5 A / 0                    (2, 3)
-============  =========  ===========  ==============================  ==============
-
-Without the polish the interior point alone stalls on the degenerate instances:
-3.6e-5 A in double and 0.19 A in float after 50 iterations (cone rig).
-Re-run :func:`certify` for current figures; this table is a record, not an input.
+The certified schedules of the checked-in controllers, with their errors, are in
+``generated/<name>/certificate.json`` (10,000 instances each, see ``generate.py``).
+Without the polish the interior point alone stalls on the degenerate instances
+(3.6e-5 A in double and 0.19 A in float after 50 iterations, cone rig).
 """
 from __future__ import annotations
 
@@ -89,6 +78,17 @@ class CompiledQp:
         self._solve.argtypes = [ctypes.c_void_p, ptr, ptr, ctypes.POINTER(Info)]
         self._solve.restype = ctypes.c_int
 
+    def set_schedule(self, iterations: int, polish_steps: int) -> None:
+        """Interior-point iterations and polish steps of a tunable build."""
+        n = self.spec.name
+        try:
+            it = ctypes.c_int.in_dll(self.lib, f"{n}_qp_tune_iterations")
+            st = ctypes.c_int.in_dll(self.lib, f"{n}_qp_tune_polish_steps")
+        except ValueError:
+            raise DesignError("solver", "not a tunable build (build_solver(tunable=True))") \
+                from None
+        it.value, st.value = int(iterations), int(polish_steps)
+
     def solve(self, g) -> Tuple[np.ndarray, int, Dict[str, float]]:
         """Run the solver on g; returns (z as float64, status, info dict)."""
         gg = np.ascontiguousarray(np.asarray(g, dtype=float).reshape(-1), dtype=self.dtype)
@@ -102,9 +102,10 @@ class CompiledQp:
 def build_solver(spec: QpSolverSpec, out_dir: str, precision: str = "double", *,
                  iterations: Optional[int] = None, polish: Optional[bool] = None,
                  polish_steps: Optional[int] = None, cc: Optional[str] = None,
-                 defines: Sequence[str] = ()) -> CompiledQp:
+                 defines: Sequence[str] = (), tunable: bool = False) -> CompiledQp:
     """Render, compile (strict flags) and load the solver; ``iterations``/``polish``
-    override the generated defaults with -D macros."""
+    override the generated defaults with -D macros; ``tunable`` builds with
+    ``<NAME>_QP_TUNABLE`` (counts set at run time, :meth:`CompiledQp.set_schedule`)."""
     src_dir = os.path.join(out_dir, "src")
     paths = write_solver(spec, src_dir)
     up = spec.name.upper()
@@ -122,8 +123,10 @@ def build_solver(spec: QpSolverSpec, out_dir: str, precision: str = "double", *,
         defines.append(f"{up}_QP_POLISH={1 if polish else 0}")
     if polish_steps is not None:
         defines.append(f"{up}_QP_POLISH_STEPS={int(polish_steps)}")
+    if tunable:
+        defines.append(f"{up}_QP_TUNABLE")
     defines += extra
-    tag = f"{precision}_it{iterations}_p{polish}_s{polish_steps}" + ("_" + "_".join(
+    tag = f"{precision}_it{iterations}_p{polish}_s{polish_steps}" + ("_tune" if tunable else "") + ("_" + "_".join(
         "".join(ch if ch.isalnum() else "-" for ch in d) for d in extra) if extra else "")
     res = compile_library([p for p in paths if p.endswith(".c")], os.path.join(out_dir, tag),
                           f"{spec.name}_qp_{tag}", cc=cc, defines=defines)
@@ -146,39 +149,78 @@ class Comparison:
     n_polished: int
     worst_index: int
     #: max error against the exact solution of the QP with the float-rounded g
-    #: (float build only; equals max_du0 in double)
+    #: (float build with ``refs_rounded`` only; else equals max_du0)
     max_du0_rounded_g: float = float("nan")
+    #: polish steps the comparison was made with (None: the build's own count)
+    polish_steps: Optional[int] = None
 
     def passes(self, tol_du0: float, tol_violation: float) -> bool:
         return self.max_du0 <= tol_du0 and self.max_violation <= tol_violation
 
 
-def compare(solver: CompiledQp, problem: QpProblem, gs: np.ndarray,
-            refs: Sequence[ExactSolution], refs_rounded: Optional[Sequence[ExactSolution]] = None,
-            *, iterations: int = -1, polish: bool = True) -> Comparison:
+@dataclass(frozen=True)
+class InstanceErrors:
+    """Per-instance outcome of one run: errors, violation, status, accepted polish step."""
+
+    du0: np.ndarray
+    dz: np.ndarray
+    viol: np.ndarray
+    not_ok: np.ndarray
+    step: np.ndarray      # 1-based polish step taken, 0: none
+    du0r: np.ndarray      # against refs_rounded (NaN without)
+
+    def merge(self, fallback: "InstanceErrors", s: int) -> "InstanceErrors":
+        """Outcome with only the first ``s`` polish steps: instances accepted by step s keep
+        this run's result, the others get the unpolished ``fallback`` (exact: the first s
+        steps of a longer polish compute the same numbers)."""
+        use = (self.step >= 1) & (self.step <= s)
+        pick = lambda a, b: np.where(use, a, b)  # noqa: E731
+        return InstanceErrors(pick(self.du0, fallback.du0), pick(self.dz, fallback.dz),
+                              pick(self.viol, fallback.viol), pick(self.not_ok, fallback.not_ok),
+                              np.where(use, self.step, 0), pick(self.du0r, fallback.du0r))
+
+    def comparison(self, precision: str, iterations: int, polish: bool,
+                   polish_steps: Optional[int] = None) -> Comparison:
+        has_r = bool(np.any(np.isfinite(self.du0r)))
+        return Comparison(precision=precision, iterations=iterations, polish=polish,
+                          n=len(self.du0), max_du0=float(self.du0.max()),
+                          max_dz=float(self.dz.max()), max_violation=float(self.viol.max()),
+                          n_not_ok=int(self.not_ok.sum()), n_polished=int((self.step > 0).sum()),
+                          worst_index=int(np.argmax(self.du0)),
+                          max_du0_rounded_g=float(np.nanmax(self.du0r)) if has_r
+                          else float(self.du0.max()), polish_steps=polish_steps)
+
+
+def run_instances(solver: CompiledQp, problem: QpProblem, gs: np.ndarray,
+                  refs: Sequence[ExactSolution],
+                  refs_rounded: Optional[Sequence[ExactSolution]] = None) -> InstanceErrors:
     """Run ``solver`` on every g and measure it against ``refs`` (solutions for the same g)."""
     spec = problem.spec
     G, h, nu = spec.G(), spec.h(), spec.nu
-    du0 = np.empty(len(gs))
-    dz = np.empty(len(gs))
-    viol = np.empty(len(gs))
-    du0r = np.full(len(gs), np.nan)
-    not_ok = pol = 0
-    for i, (g, ref) in enumerate(zip(gs, refs)):
-        z, st, info = solver.solve(g)
-        du0[i] = np.max(np.abs(z[:nu] - ref.z[:nu]))
-        dz[i] = np.max(np.abs(z - ref.z))
-        viol[i] = max(0.0, float(np.max(G @ z - h)))
-        if refs_rounded is not None:
-            du0r[i] = np.max(np.abs(z[:nu] - refs_rounded[i].z[:nu]))
-        not_ok += st != 0
-        pol += info["polished"]
-    return Comparison(precision=solver.precision, iterations=iterations, polish=polish,
-                      n=len(gs), max_du0=float(du0.max()), max_dz=float(dz.max()),
-                      max_violation=float(viol.max()), n_not_ok=int(not_ok), n_polished=int(pol),
-                      worst_index=int(np.argmax(du0)),
-                      max_du0_rounded_g=float(np.nanmax(du0r)) if refs_rounded is not None
-                      else float(du0.max()))
+    n = len(gs)
+    zs = np.empty((n, spec.nv))
+    not_ok = np.empty(n, bool)
+    step = np.empty(n, int)
+    for i, g in enumerate(gs):
+        zs[i], st, info = solver.solve(g)
+        not_ok[i] = st != 0
+        step[i] = info["polished"]
+    zr = np.array([r.z for r in refs])
+    du0r = np.full(n, np.nan)
+    if refs_rounded is not None:
+        du0r = np.max(np.abs(zs[:, :nu] - np.array([r.z[:nu] for r in refs_rounded])), axis=1)
+    return InstanceErrors(du0=np.max(np.abs(zs[:, :nu] - zr[:, :nu]), axis=1),
+                          dz=np.max(np.abs(zs - zr), axis=1),
+                          viol=np.maximum(0.0, np.max(zs @ G.T - h, axis=1)),
+                          not_ok=not_ok, step=step, du0r=du0r)
+
+
+def compare(solver: CompiledQp, problem: QpProblem, gs: np.ndarray,
+            refs: Sequence[ExactSolution], refs_rounded: Optional[Sequence[ExactSolution]] = None,
+            *, iterations: int = -1, polish: bool = True) -> Comparison:
+    """Run ``solver`` on every g and summarise it against ``refs``."""
+    return run_instances(solver, problem, gs, refs, refs_rounded).comparison(
+        solver.precision, iterations, polish)
 
 
 @dataclass(frozen=True)
@@ -202,6 +244,51 @@ class Certificate:
         return None
 
 
+class ScheduleGrid:
+    """Errors of every (iterations k, polish steps s <= s_max) of one tunable build.
+
+    Per k two runs: the full polish (s_max steps) and none; any s in between follows
+    exactly from the step at which each instance's candidate was accepted
+    (:meth:`InstanceErrors.merge`), so the whole grid costs 2 runs per k and one compile.
+    """
+
+    def __init__(self, problem: QpProblem, gs: np.ndarray, refs: Sequence[ExactSolution],
+                 precision: str, workdir: str, s_max: int,
+                 refs_rounded: Optional[Sequence[ExactSolution]] = None, polish: bool = True):
+        self.problem, self.gs, self.refs, self.refs_r = problem, gs, refs, refs_rounded
+        self.precision, self.s_max, self.polish = precision, int(s_max), polish
+        self.solver = build_solver(problem.spec, workdir, precision, tunable=True)
+        self._runs: Dict[Tuple[int, int], InstanceErrors] = {}
+
+    def _run(self, k: int, s: int) -> InstanceErrors:
+        if (k, s) not in self._runs:
+            self.solver.set_schedule(k, s)
+            self._runs[(k, s)] = run_instances(self.solver, self.problem, self.gs, self.refs,
+                                               self.refs_r)
+        return self._runs[(k, s)]
+
+    def comparison(self, k: int, s: int) -> Comparison:
+        if not self.polish or s == 0:
+            return self._run(k, 0).comparison(self.precision, k, False, 0)
+        full = self._run(k, self.s_max)
+        return full.merge(self._run(k, 0), s).comparison(self.precision, k, True, s)
+
+
+def _first_certified(scan: Sequence[Comparison], tol_du0: float, tol_violation: float,
+                     confirm: int) -> Optional[int]:
+    passing = [c.passes(tol_du0, tol_violation) for c in scan]
+    for j in range(len(scan) - confirm):
+        if all(passing[j:j + confirm + 1]):
+            return scan[j].iterations
+    return None
+
+
+def _tolerance(precision: str, tol_du0: Optional[float]) -> float:
+    if precision not in ("double", "float"):
+        raise DesignError("precision", f"must be 'double' or 'float', got {precision!r}")
+    return tol_du0 if tol_du0 is not None else (1e-6 if precision == "double" else 1e-3)
+
+
 def certify(problem: QpProblem, *, n: int = 10000, seed: int = 0,
             iterations: Sequence[int] = tuple(range(1, 31)), precision: str = "double",
             polish: bool = True, tol_du0: Optional[float] = None, tol_violation: float = 1e-9,
@@ -215,75 +302,97 @@ def certify(problem: QpProblem, *, n: int = 10000, seed: int = 0,
     (the error is not monotone in k near convergence, so a lone pass is not
     trusted).  ``tol_du0`` defaults to 1e-6 A (double) / 1e-3 A (float).
     ``polish_steps`` overrides the spec's count for this precision;
-    ``refs_rounded`` (float only) are the references for the float-rounded g.
+    ``refs_rounded`` (float only, optional) are the references for the float-rounded g.
     """
-    if tol_du0 is None:
-        tol_du0 = 1e-6 if precision == "double" else 1e-3
+    tol_du0 = _tolerance(precision, tol_du0)
     if gs is None:
         gs = sample_instances(problem, n, seed)
     if refs is None:
         refs = exact_solutions(problem, gs)
-    refs_r = refs_rounded
-    if precision == "float" and refs_r is None:
-        refs_r = exact_solutions(problem, gs.astype(np.float32).astype(float))
     steps = polish_steps if polish_steps is not None else (
         problem.spec.polish_steps if precision == "double" else problem.spec.polish_steps_float)
-    tmp = tempfile.TemporaryDirectory() if workdir is None else None
-    wd = tmp.name if tmp is not None else workdir
-    scan: List[Comparison] = []
-    chosen = None
-    try:
+    with _workdir(workdir) as wd:
+        grid = ScheduleGrid(problem, gs, refs, precision, wd, steps, refs_rounded, polish)
+        scan: List[Comparison] = []
+        chosen = None
         for k in iterations:
-            solver = build_solver(problem.spec, wd, precision, iterations=k, polish=polish,
-                                  polish_steps=steps)
-            c = compare(solver, problem, gs, refs, refs_r, iterations=k, polish=polish)
-            scan.append(c)
-            passing = [s.passes(tol_du0, tol_violation) for s in scan]
-            for j in range(len(scan)):
-                if all(passing[j:j + confirm + 1]) and len(passing[j:]) >= confirm + 1:
-                    chosen = scan[j].iterations
-                    break
+            scan.append(grid.comparison(k, steps if polish else 0))
+            chosen = _first_certified(scan, tol_du0, tol_violation, confirm)
             if chosen is not None and stop:
                 break
-    finally:
-        if tmp is not None:
-            tmp.cleanup()
     return Certificate(precision=precision, iterations=chosen, tol_du0=tol_du0,
                        tol_violation=tol_violation, n=len(gs), scan=tuple(scan),
                        polish_steps=steps if polish else 0)
 
 
-#: Work of one polish step relative to one interior-point iteration (callgrind, cone rig,
-#: x86-64 -O2: 13.3k vs 12.4k instructions).
-POLISH_STEP_COST = 1.07
+class _workdir:
+    """A given folder, or a temporary one removed afterwards."""
+
+    def __init__(self, path: Optional[str]):
+        self.path, self.tmp = path, None
+
+    def __enter__(self) -> str:
+        if self.path is None:
+            self.tmp = tempfile.TemporaryDirectory()
+            return self.tmp.name
+        return self.path
+
+    def __exit__(self, *exc):
+        if self.tmp is not None:
+            self.tmp.cleanup()
+
+
+#: Work of one polish step relative to one interior-point iteration (callgrind, cone rig
+#: M = 2, x86-64-v3 -O3, unrolled kernels: 2.3k vs 3.7k instructions).
+POLISH_STEP_COST = 0.62
 
 
 def certify_schedule(problem: QpProblem, *, steps: Sequence[int] = tuple(range(1, 11)),
                      iterations: Sequence[int] = tuple(range(1, 21)),
                      precision: str = "double", gs: Optional[np.ndarray] = None,
                      refs: Optional[Sequence[ExactSolution]] = None, n: int = 10000,
-                     seed: int = 0, **kwargs) -> Certificate:
-    """Certify (iterations, polish steps) jointly: the certified pair of least work.
+                     seed: int = 0, tol_du0: Optional[float] = None,
+                     tol_violation: float = 1e-9, confirm: int = 2,
+                     workdir: Optional[str] = None, step_cost: float = POLISH_STEP_COST,
+                     refs_rounded: Optional[Sequence[ExactSolution]] = None) -> Certificate:
+    """Certify (iterations k, polish steps s) jointly: the certified pair of least work.
 
-    For each polish step count s the smallest certified k is found (as in
-    :func:`certify`); the pair minimising k + POLISH_STEP_COST s wins (ties: fewer
-    steps).  The pair is certified only if s + 1 steps also certify at that k.
+    A pair is certified when (k, s), (k, s + 1) and the next ``confirm`` counts k'
+    at both s and s + 1 meet the tolerances; among certified pairs the one with the
+    least k + step_cost * s wins (ties: fewer steps).  The scan of the result is the
+    k-scan at the chosen s.  One compile; 2 runs per k (see :class:`ScheduleGrid`).
     """
+    tol_du0 = _tolerance(precision, tol_du0)
     if gs is None:
         gs = sample_instances(problem, n, seed)
     if refs is None:
         refs = exact_solutions(problem, gs)
-    refs_r = None
-    if precision == "float":
-        refs_r = exact_solutions(problem, gs.astype(np.float32).astype(float))
-    certs = {}
-    for s in steps:
-        certs[s] = certify(problem, gs=gs, refs=refs, refs_rounded=refs_r, precision=precision,
-                           iterations=iterations, polish_steps=s, **kwargs)
-    ok = [s for s in steps if certs[s].iterations is not None]
-    ok.sort(key=lambda s: (certs[s].iterations + POLISH_STEP_COST * s, s))
-    for s in ok:
-        nxt = certs.get(s + 1)
-        if nxt is None or (nxt.iterations is not None and nxt.iterations <= certs[s].iterations):
-            return certs[s]
-    return certs[steps[-1]]
+    steps = sorted(int(s) for s in steps)
+    cols = sorted(set(steps) | {s + 1 for s in steps})
+    with _workdir(workdir) as wd:
+        grid = ScheduleGrid(problem, gs, refs, precision, wd, cols[-1], refs_rounded)
+        scans: Dict[int, List[Comparison]] = {t: [] for t in cols}
+        best = None
+        for k in iterations:
+            for t in cols:
+                scans[t].append(grid.comparison(k, t))
+            for s in steps:
+                k_s = _first_certified(scans[s], tol_du0, tol_violation, confirm)
+                k_t = _first_certified(scans[s + 1], tol_du0, tol_violation, confirm)
+                if k_s is None or k_t is None or k_t > k_s:
+                    continue
+                key = (k_s + step_cost * s, s)
+                if best is None or key < best[0]:
+                    best = (key, s, k_s)
+            # a pair certified later has k >= k - confirm: stop once that cannot win
+            if best is not None and k - confirm > best[0][0]:
+                break
+    if best is None:
+        s = steps[-1]
+        return Certificate(precision=precision, iterations=None, tol_du0=tol_du0,
+                           tol_violation=tol_violation, n=len(gs), scan=tuple(scans[s]),
+                           polish_steps=s)
+    _, s, k = best
+    cut = [c for c in scans[s] if c.iterations <= k + confirm]
+    return Certificate(precision=precision, iterations=k, tol_du0=tol_du0,
+                       tol_violation=tol_violation, n=len(gs), scan=tuple(cut), polish_steps=s)

@@ -156,9 +156,12 @@ def render_controller(design: ControllerDesign, qp_spec: QpSolverSpec, design_js
 
 
 def qp_spec(design: ControllerDesign, iterations: int, iterations_float: int,
-            polish: bool = True, default_float: bool = False) -> QpSolverSpec:
+            polish: bool = True, default_float: bool = False, polish_steps: int = 8,
+            polish_steps_float: int = 6) -> QpSolverSpec:
+    """The solver spec of ``design`` with the certified counts of both precisions."""
     return spec_from_design(design, iterations=iterations, iterations_float=iterations_float,
-                            polish=polish, default_float=default_float)
+                            polish=polish, default_float=default_float,
+                            polish_steps=polish_steps, polish_steps_float=polish_steps_float)
 
 
 __all__ = ["controller_manifest", "render_controller", "qp_spec", "check_generatable",

@@ -16,7 +16,7 @@ from typing import Dict, List, Mapping, Optional, Tuple
 
 import numpy as np
 
-from .certify import certify, exact_solutions, problem_from_design, sample_instances
+from .certify import certify_schedule, exact_solutions, problem_from_design, sample_instances
 from .codegen import check_generatable, qp_spec, render_controller
 from .controller import ReferenceController
 from .design import ControllerDesign, build_design
@@ -36,7 +36,13 @@ CHECKED_IN: Dict[str, Tuple[str, Dict[str, object]]] = {
 CERT_INSTANCES = 10000
 CERT_SEED = 2020
 #: Bump when the certification instances or criteria change (it is part of the digest).
-CERT_SCHEME = "envelope_run v2 + certify.sample_instances, tolerances 1e-6 / 1e-9 / 1e-3 A"
+CERT_SCHEME = ("envelope_run v2 + certify.sample_instances v3, tolerances 1e-6 / 1e-9 / 1e-3 A, "
+               "schedule (k, s) of least work, k <= 20, s <= 10")
+#: The (iterations, polish steps) grid the certificate chooses from (certify_schedule).
+CERT_ITERATIONS = tuple(range(1, 21))
+CERT_STEPS = tuple(range(1, 11))
+#: Polish steps of a certificate that does not record them (forced iteration counts).
+DEFAULT_POLISH_STEPS = {"double": 8, "float": 6}
 
 
 def certificate_digest(design_json: str) -> str:
@@ -46,6 +52,8 @@ def certificate_digest(design_json: str) -> str:
     for tpl in ("qp_solver.h.j2", "qp_solver.c.j2"):
         with open(templates_dir() / tpl, "rb") as fh:
             h.update(fh.read())
+    with open(os.path.join(os.path.dirname(__file__), "qpkernels.py"), "rb") as fh:
+        h.update(fh.read())  # the unrolled kernels are part of the solver
     return h.hexdigest()
 
 
@@ -105,6 +113,14 @@ class Certification:
     def iterations_float(self) -> int:
         return int(self.data["float"]["iterations"])
 
+    @property
+    def polish_steps(self) -> int:
+        return int(self.data["double"].get("polish_steps", DEFAULT_POLISH_STEPS["double"]))
+
+    @property
+    def polish_steps_float(self) -> int:
+        return int(self.data["float"].get("polish_steps", DEFAULT_POLISH_STEPS["float"]))
+
     def to_json(self) -> str:
         return json.dumps(self.data, sort_keys=True, indent=1, allow_nan=False) + "\n"
 
@@ -115,7 +131,8 @@ def _summary(cert) -> dict:
         raise DesignError("certificate", f"no iteration count up to {cert.scan[-1].iterations} "
                                          f"meets |du0| <= {cert.tol_du0:g} A ({cert.precision}); "
                                          f"best {min(s.max_du0 for s in cert.scan):.3g} A")
-    return {"iterations": c.iterations, "tol_du0_A": cert.tol_du0,
+    return {"iterations": c.iterations, "polish_steps": cert.polish_steps,
+            "tol_du0_A": cert.tol_du0,
             "tol_violation_A": cert.tol_violation, "max_du0_A": c.max_du0, "max_dz_A": c.max_dz,
             "max_violation_A": c.max_violation, "n_not_ok_status": c.n_not_ok,
             "n_polished": c.n_polished,
@@ -135,7 +152,8 @@ def run_certification(design: ControllerDesign, digest: str, n: int = CERT_INSTA
            "closed_loop_instances": len(g_cl), "active_fraction": active, "seed": seed,
            "reference": "Clarabel + active-set KKT polish (ofmpc_gen.qp_exact)"}
     for prec in ("double", "float"):
-        out[prec] = _summary(certify(problem, gs=gs, refs=refs, precision=prec))
+        out[prec] = _summary(certify_schedule(problem, gs=gs, refs=refs, precision=prec,
+                                              steps=CERT_STEPS, iterations=CERT_ITERATIONS))
     return Certification(out)
 
 
@@ -143,7 +161,8 @@ def render_all(design: ControllerDesign, cert: Certification,
                default_float: bool = False) -> Dict[str, str]:
     """Every generated file; ``default_float`` makes float the real type of the headers."""
     design_json = design.to_json()
-    spec = qp_spec(design, cert.iterations, cert.iterations_float, default_float=default_float)
+    spec = qp_spec(design, cert.iterations, cert.iterations_float, default_float=default_float,
+                   polish_steps=cert.polish_steps, polish_steps_float=cert.polish_steps_float)
     plant_files, pctx = plant_sources(design)
     ctx = dict(pctx)
     x_init = [0.0] * design.plant.nx

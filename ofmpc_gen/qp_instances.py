@@ -9,6 +9,7 @@ from typing import List, Optional
 import numpy as np
 from scipy.optimize import linprog
 
+from .parallel import parallel_map
 from .qp_exact import ExactSolution, solve_exact
 from .qpgen import QpSolverSpec, spec_from_design
 
@@ -89,9 +90,10 @@ def sample_instances(problem: QpProblem, n: int, seed: int = 0) -> np.ndarray:
     spec = problem.spec
     rng = np.random.default_rng(seed)
     G, h, H = spec.G(), spec.h(), spec.H
-    nv = spec.nv
+    nv, nc = spec.nv, G.shape[0]
     out = np.empty((n, nv))
     kinds = rng.choice(5, size=n, p=[0.5, 0.15, 0.15, 0.1, 0.1])
+    lp_jobs = []  # (row, kind, c, lam candidates, zero mask, noise): random draws first
     for i, kind in enumerate(kinds):
         if kind == 0:
             box = problem.x_box * (3.0 if rng.random() < 0.25 else 1.0)
@@ -107,22 +109,27 @@ def sample_instances(problem: QpProblem, n: int, seed: int = 0) -> np.ndarray:
                     zb[k * spec.nu:(k + 1) * spec.nu] *= rng.uniform(0.0, 0.99)
             out[i] = -H @ zb
             continue
-        c = rng.standard_normal(nv)
-        lp = linprog(-c, A_ub=G, b_ub=h, bounds=[(None, None)] * nv, method="highs")
-        zb = lp.x if lp.status == 0 else np.zeros(nv)
+        lp_jobs.append((i, kind, rng.standard_normal(nv), rng.exponential(1.0, nc),
+                        rng.random(nc) < 0.4,
+                        10.0 ** rng.uniform(-9, -5) * rng.standard_normal(nv)))
+    vertices = parallel_map(lambda c: _vertex(G, h, c), [job[2] for job in lp_jobs])
+    for (i, kind, _, lam_all, zero, noise), zb in zip(lp_jobs, vertices):
         act = np.abs(G @ zb - h) <= 1e-9
-        lam = np.zeros(G.shape[0])
-        lam[act] = rng.exponential(1.0, int(act.sum()))
+        lam = np.where(act, lam_all, 0.0)
         if kind in (2, 4):
-            lam[act & (rng.random(G.shape[0]) < 0.4)] = 0.0
+            lam[zero] = 0.0
         gi = -H @ zb - G.T @ lam
-        if kind == 4:
-            gi = gi * (1.0 + 10.0 ** rng.uniform(-9, -5) * rng.standard_normal(nv))
-        out[i] = gi
+        out[i] = gi * (1.0 + noise) if kind == 4 else gi
     return out
+
+
+def _vertex(G: np.ndarray, h: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """A vertex of {G z <= h} maximising c'z (zero if the LP fails)."""
+    lp = linprog(-c, A_ub=G, b_ub=h, bounds=[(None, None)] * c.size, method="highs")
+    return lp.x if lp.status == 0 else np.zeros(c.size)
 
 
 def exact_solutions(problem: QpProblem, gs: np.ndarray) -> List[ExactSolution]:
     """Exact reference for every row of ``gs``."""
     G, h, H = problem.spec.G(), problem.spec.h(), problem.spec.H
-    return [solve_exact(H, g, G, h) for g in gs]
+    return parallel_map(lambda g: solve_exact(H, g, G, h), list(gs))

@@ -23,6 +23,7 @@ import jinja2
 import numpy as np
 
 from .errors import DesignError
+from .qpkernels import factor_work, kernel_context
 from .paths import templates_dir
 from .validate import int_in, matrix, psd
 
@@ -33,7 +34,7 @@ EPS = {"double": float(np.finfo(np.float64).eps), "float": float(np.finfo(np.flo
 #: Polish regularisation delta relative to the largest diagonal entry of H, and the number
 #: of iterative-refinement passes, per precision (measured in certify.py runs).
 POLISH_DELTA = {"double": 1e-9, "float": 1e-4}
-POLISH_REFINE = {"double": 2, "float": 3}
+POLISH_REFINE = {"double": 1, "float": 3}
 #: Cap of lam/s in the Newton matrix (relative to max diag(H) / |Ku_j|^2): keeps the
 #: Cholesky factorisation well defined once the iterate has converged.
 W_MAX = {"double": 1e12, "float": 1e5}
@@ -45,6 +46,13 @@ TOL_LAM = {"double": 1e-9, "float": 1e-5}
 TOL_FEAS = {"double": 1e-11, "float": 1e-5}
 #: Polish acceptance: stationarity relative to |g|.
 TOL_STAT = {"double": 1e-11, "float": 1e-5}
+#: Polish steps that always use the full primal-dual active-set update; later steps with
+#: a primal feasible candidate drop one row only (breaks cycles at degenerate vertices).
+PDAS_FULL_STEPS = 3
+#: Largest Cholesky work (multiply-adds) for which the unrolled kernels are the default:
+#: beyond it (amb_cone M >= 4: 1,330 and more) the straight-line code outgrows a small
+#: MCU's flash (M = 5 double on Cortex-M7: 76 KB against 23 KB with loops).
+UNROLL_LIMIT = 1000
 #: Status tolerances: stationarity relative to |g|, gap relative to |g| |h|.
 TOL_DUAL = {"double": 1e-9, "float": 1e-4}
 TOL_GAP = {"double": 1e-10, "float": 5e-4}
@@ -230,13 +238,13 @@ def solver_context(spec: QpSolverSpec) -> Dict[str, object]:
     """Render context: sizes, names and printed constant arrays (no arithmetic left)."""
     nu, nv, M, Ku = spec.nu, spec.nv, spec.M, spec.Ku
     G, h, H = spec.G(), spec.h(), spec.H
-    # Initial point (CVXOPT's): z0 = (H + G'G)^-1 (G'h - g); factor the constant matrix here.
+    # Initial point (CVXOPT's): z0 = (H + G'G)^-1 (G'h - g) = Z0C - AINV g.
     L0 = np.linalg.cholesky(H + G.T @ G)
-    c0 = G.T @ h
+    ainv = np.linalg.solve(L0.T, np.linalg.solve(L0, np.eye(nv)))
+    ainv = 0.5 * (ainv + ainv.T)
+    z0c = ainv @ (G.T @ h)
     # Sparse Ku (row-major triplets) and the products Ku_jp Ku_jq (p >= q) of Ku' W Ku.
     ku = [(j, p, Ku[j, p]) for j in range(spec.n_coil) for p in range(nu) if Ku[j, p] != 0.0]
-    kp = [(j, p, q, Ku[j, p] * Ku[j, q]) for j in range(spec.n_coil)
-          for p in range(nu) for q in range(p + 1) if Ku[j, p] * Ku[j, q] != 0.0]
     nnz_row = int(np.max(np.sum(Ku != 0.0, axis=1)))
     m_h = float(np.linalg.eigvalsh(H)[0])
     hmax = float(np.max(np.diag(H)))
@@ -250,8 +258,10 @@ def solver_context(spec: QpSolverSpec) -> Dict[str, object]:
         blo = spec.b_lo if (p == "double" or spec.b_lo is None) else _float_safe_below(spec.b_lo)
         delta = POLISH_DELTA[p] * hmax
         tiny = 1e-40 if p == "double" else 1e-20
+        hb = np.tile(np.concatenate([bup, blo]) if blo is not None else bup, M)
         prec[p] = {
             "b_up": _lits(bup),
+            "hb": _lits(hb),
             "b_lo": _lits(blo) if blo is not None else [],
             "inv_delta": c_literal(1.0 / delta),
             "refine": POLISH_REFINE[p],
@@ -285,18 +295,17 @@ def solver_context(spec: QpSolverSpec) -> Dict[str, object]:
         "default_float": 1 if spec.default_float else 0,
         "polish_steps": spec.polish_steps, "polish_steps_float": spec.polish_steps_float,
         "pdas_c": c_literal(hmax / float(np.max(h))),
+        "pdas_full_steps": PDAS_FULL_STEPS,
         "merit_rp": c_literal(hmax * float(np.max(h)) / float(np.max(np.sum(Ku ** 2, axis=1))) ** 0.5),
         "merit_rd": c_literal(float(np.max(h))),
         "H": [_lits(row) for row in H],
-        "L0": [_lits(L0[i, :i + 1]) for i in range(nv)],
-        "L0_inv_diag": _lits(1.0 / np.diag(L0)),
-        "c0": _lits(c0),
+        "ainv": [_lits(row) for row in ainv],
+        "z0c": _lits(z0c),
         "ku_nnz": len(ku),
         "ku_row": [str(j) for j, _, _ in ku], "ku_col": [str(p) for _, p, _ in ku],
         "ku_val": [c_literal(v) for _, _, v in ku],
-        "kp_nnz": len(kp),
-        "kp_row": [str(t[0]) for t in kp], "kp_p": [str(t[1]) for t in kp],
-        "kp_q": [str(t[2]) for t in kp], "kp_val": [c_literal(t[3]) for t in kp],
+        **kernel_context(H, Ku, M, spec.has_lower),
+        "unroll": 1 if factor_work(nv) <= UNROLL_LIMIT else 0, "unroll_limit": UNROLL_LIMIT,
         "m_h": c_literal(m_h),
         "d": prec["double"], "f": prec["float"],
     }

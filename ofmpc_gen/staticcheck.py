@@ -57,6 +57,10 @@ MISRA_DEVIATIONS: Dict[str, Tuple[str, Optional[str]]] = {
     "5.6": ("each .c has its own file-local 'typedef <name>_real real_t' alias", None),
     "8.9": ("constant tables used by one function stay at file scope beside their "
             "generator comment", None),
+    "8.14": ("QP solver: 'restrict' on the kernels' pointer parameters; every call passes "
+             "distinct arrays or non-overlapping blocks of L, and it lets the compiler keep "
+             "entries in registers and vectorise (amb_cone M = 5: 238k -> 204k instructions "
+             "per solve)", None),
     "10.3": ("QP solver: a comparison result (essentially Boolean) stored in an int flag "
              "(C99 code without stdbool.h)", None),
     "10.4": ("size_t loop counters compared with the signed dimension macros (small "

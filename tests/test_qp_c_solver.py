@@ -242,3 +242,61 @@ def test_extreme_g_gives_feasible_finite_output(cone, cone_double, cone_float, s
         z, st, info = s.solve(g)
         assert st in (OK, NOT_CONVERGED)
         assert np.all(np.isfinite(z)) and np.max(G @ z - h) <= 1e-9
+
+
+# ----------------------------------------------------------------------------- polish and kernels
+DATA = os.path.join(os.path.dirname(__file__), "data")
+
+
+def test_polish_does_not_cycle_at_a_degenerate_vertex(workdir):
+    """A certification instance of amb_cone M = 5 whose solution is a degenerate vertex
+    (24 active rows of rank 21, zero multipliers): the full primal-dual active-set update
+    cycled through 4 sets there (no candidate accepted in 30 steps, 5.8e-3 A off at k = 9).
+    The single-drop steps after PDAS_FULL_STEPS break the cycle; with them switched off
+    (-D<NAME>_QP_PDAS_FULL_STEPS=100) the cycle is back, which shows the instance still tests it."""
+    import json
+    m5 = reference_problem("amb_cone", M=5)
+    with open(os.path.join(DATA, "degenerate_vertex_amb_cone_m5.json"), encoding="utf-8") as fh:
+        g = np.array(json.load(fh))
+    ref = exact_solutions(m5, g[None, :])[0]
+    G, h = m5.spec.G(), m5.spec.h()
+    act = np.abs(G @ ref.z - h) < 1e-9
+    assert act.sum() > np.linalg.matrix_rank(G[act])  # degenerate: dependent active rows
+    fixed = build_solver(m5.spec, os.path.join(workdir, "m5"), "double", tunable=True)
+    old = build_solver(m5.spec, os.path.join(workdir, "m5"), "double", tunable=True,
+                       defines=[f"{m5.spec.name.upper()}_QP_PDAS_FULL_STEPS=100"])
+    for k in (5, 9):
+        fixed.set_schedule(k, 10)
+        z, st, info = fixed.solve(g)
+        assert info["polished"] > 0 and st == OK
+        assert np.max(np.abs(z - ref.z)) <= 1e-9
+    old.set_schedule(9, 30)
+    z, _, info = old.solve(g)
+    assert info["polished"] == 0 and np.max(np.abs(z - ref.z)) > 1e-4
+
+
+@pytest.mark.parametrize("M", [2, 5])
+def test_unrolled_and_block_kernels_agree(M, workdir, tmp_path):
+    """Both Newton-matrix kernels (<NAME>_QP_UNROLL 1 / 0) give the same solutions."""
+    p = reference_problem("amb_cone", M=M)
+    gs = sample_instances(p, 200, seed=4)
+    up = p.spec.name.upper()
+    a = build_solver(p.spec, str(tmp_path), "double", defines=[f"{up}_QP_UNROLL=1"])
+    b = build_solver(p.spec, str(tmp_path), "double", defines=[f"{up}_QP_UNROLL=0"])
+    for g in gs:
+        za, sa, _ = a.solve(g)
+        zb, sb, _ = b.solve(g)
+        assert np.max(np.abs(za - zb)) <= 1e-9 and sa == sb
+
+
+def test_schedule_grid_prefix_property(onedof, workdir):
+    """ScheduleGrid's merge equals a real run with fewer polish steps (its premise)."""
+    from ofmpc_gen.certify import ScheduleGrid, run_instances
+    gs = sample_instances(onedof, 120, seed=21)
+    refs = exact_solutions(onedof, gs)
+    grid = ScheduleGrid(onedof, gs, refs, "double", os.path.join(workdir, "grid"), 6)
+    for k, s in ((1, 1), (1, 3), (2, 2)):
+        merged = grid.comparison(k, s)
+        grid.solver.set_schedule(k, s)
+        direct = run_instances(grid.solver, onedof, gs, refs).comparison("double", k, True, s)
+        assert merged.max_du0 == direct.max_du0 and merged.n_polished == direct.n_polished

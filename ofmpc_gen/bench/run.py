@@ -14,8 +14,8 @@ from typing import Dict, List, Optional
 
 import numpy as np
 
-from ..certify import certify
-from ..generate import Certification
+from ..certify import certify_schedule
+from ..generate import CERT_ITERATIONS, CERT_STEPS, Certification
 from .harness import HOST_FLAGS, run_callgrind, run_timing
 from .instances import InstanceSet
 from .ours import build_ours, certified_iterations, write_controller
@@ -64,7 +64,7 @@ def _subset(n: int, k: int) -> np.ndarray:
 def choose_iterations(inst: InstanceSet, do_certify: bool, work: str,
                       forced: Optional[int] = None):
     """(Certification, source text): ``forced``, else the checked-in certificate, else
-    certified on the bench instances (tolerances of ofmpc_gen.certify, k <= 20), else 14;
+    certified on the bench instances (certify_schedule, k <= 20, s <= 10), else 14;
     without ``do_certify`` a stale certificate of the same name is used before 14."""
     if forced is not None:
         k = int(forced)
@@ -75,11 +75,13 @@ def choose_iterations(inst: InstanceSet, do_certify: bool, work: str,
         return cert, src
     data, notes = {}, []
     for prec in ("double", "float"):
-        c = certify(inst.problem, gs=inst.gs, refs=inst.extra["refs"], precision=prec,
-                    workdir=os.path.join(work, f"certify_{prec}"), iterations=range(1, 21))
+        c = certify_schedule(inst.problem, gs=inst.gs, refs=inst.extra["refs"], precision=prec,
+                             workdir=os.path.join(work, f"certify_{prec}"),
+                             iterations=CERT_ITERATIONS, steps=CERT_STEPS)
         k = c.iterations if c.iterations is not None else 14
-        data[prec] = {"iterations": int(k)}
-        notes.append(f"{prec} {k}" + ("" if c.iterations is not None else " (none certified)"))
+        data[prec] = {"iterations": int(k), "polish_steps": int(c.polish_steps)}
+        notes.append(f"{prec} ({k}, {c.polish_steps})" + ("" if c.iterations is not None
+                                                          else " (none certified)"))
     return Certification(data), "certified on the bench instances: " + ", ".join(notes)
 
 
@@ -134,6 +136,8 @@ def bench_case(inst: InstanceSet, work: str, opts: BenchOptions) -> dict:
             "instances": len(inst.gs), "closed_loop_instances": inst.n_closed_loop,
             "step_instances": len(inst.ys), "active_fraction": inst.active_fraction,
             "iterations": {"double": cert.iterations, "float": cert.iterations_float,
+                           "polish_steps": {"double": cert.polish_steps,
+                                            "float": cert.polish_steps_float},
                            "source": src},
             "rows": rows, "skipped": skipped}
 
