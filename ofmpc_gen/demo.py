@@ -27,7 +27,8 @@ def run_demo(out_root: str = "demo", plant: str = "amb_cone", say: Callable = pr
         f"({100 * c['active_fraction']:.0f} % with active constraints)")
     for prec in ("double", "float"):
         p = c[prec]
-        say(f"  {prec}: {p['iterations']} iterations, max |du0| = {p['max_du0_A']:.3g} A "
+        say(f"  {prec}: {p['iterations']} iterations + {p.get('polish_steps', '?')} polish steps, "
+            f"max |du0| = {p['max_du0_A']:.3g} A "
             f"(tolerance {p['tol_du0_A']:g}), max violation = {p['max_violation_A']:.3g} A")
     for prec in ("double", "float"):
         b = build_controller(out_dir, prec)

@@ -1,9 +1,10 @@
 """verify: rebuild a generated folder and re-check it.
 
 1. build the library in double and float with the strict flags (host cc);
-2. re-run the certification on the certificate's seeded instances with the
-   certified iteration counts: max |du0| and constraint violation against the
-   exact reference (double: 1e-6 A / 1e-9 A, float: 1e-3 A);
+2. re-run the certification on the certificate's seeded instances with the folder's
+   own ``<name>_qp.c`` as it ships (the certified schedule is its header default):
+   max |du0| and constraint violation against the exact reference (double: 1e-6 A /
+   1e-9 A, float: 1e-3 A);
 3. closed loop on the nonlinear plant, the compiled controller against the
    Python reference controller (lift-up from 40 % of the clearance, noise and
    impacts): max input difference and max state difference.
@@ -19,7 +20,8 @@ import numpy as np
 
 from .cbinding import CController
 from .cbuild import build_controller
-from .certify import compare, exact_solutions, problem_from_design, sample_instances, build_solver
+from .build import compile_library
+from .certify import CompiledQp, compare, exact_solutions, problem_from_design, sample_instances
 from .controller import ReferenceController
 from .design import build_design
 from .errors import DesignError
@@ -49,6 +51,16 @@ def closed_loop_agreement(design, out_dir: str, steps: int = 1200, seed: int = 4
             "coil_min_A": float(coil.min()), "coil_max_A": float(coil.max())}
 
 
+def shipped_solver(out_dir: str, spec, precision: str, work: str) -> CompiledQp:
+    """The folder's own ``<name>_qp.c`` compiled as it ships (header defaults: the
+    certified schedule and kernels), not a fresh rendering."""
+    up = spec.name.upper()
+    res = compile_library([os.path.join(out_dir, f"{spec.name}_qp.c")],
+                          os.path.join(work, precision), f"{spec.name}_qp_{precision}",
+                          defines=[f"{up}_USE_FLOAT" if precision == "float" else f"{up}_USE_DOUBLE"])
+    return CompiledQp(res.shared_lib, spec, precision)
+
+
 def verify(out_dir: str, *, n: Optional[int] = None) -> dict:
     """Rebuild and re-check ``out_dir``; returns the report (``report["ok"]``)."""
     d_json, cert = load_design(out_dir)
@@ -70,10 +82,11 @@ def verify(out_dir: str, *, n: Optional[int] = None) -> dict:
     with tempfile.TemporaryDirectory() as wd:
         for prec in ("double", "float"):
             k = int(cert[prec]["iterations"])
-            c = compare(build_solver(problem.spec, wd, prec, iterations=k), problem, gs, refs,
+            c = compare(shipped_solver(out_dir, problem.spec, prec, wd), problem, gs, refs,
                         iterations=k)
             tol = float(cert[prec]["tol_du0_A"])
-            report[prec] = {"iterations": k, "instances": len(gs), "max_du0_A": c.max_du0,
+            report[prec] = {"iterations": k, "polish_steps": cert[prec].get("polish_steps"),
+                            "instances": len(gs), "max_du0_A": c.max_du0,
                             "max_violation_A": c.max_violation, "tol_du0_A": tol,
                             "ok": bool(c.max_du0 <= tol and c.max_violation <= 1e-9)}
     report["closed_loop"] = closed_loop_agreement(design, out_dir)
