@@ -126,8 +126,8 @@ def build_solver(spec: QpSolverSpec, out_dir: str, precision: str = "double", *,
     if tunable:
         defines.append(f"{up}_QP_TUNABLE")
     defines += extra
-    tag = f"{precision}_it{iterations}_p{polish}_s{polish_steps}" + ("_tune" if tunable else "") + ("_" + "_".join(
-        "".join(ch if ch.isalnum() else "-" for ch in d) for d in extra) if extra else "")
+    tag = f"{precision}_it{iterations}_p{polish}_s{polish_steps}" + ("_tune" if tunable else "")
+    tag += "".join("_" + "".join(ch if ch.isalnum() else "-" for ch in d) for d in extra)
     res = compile_library([p for p in paths if p.endswith(".c")], os.path.join(out_dir, tag),
                           f"{spec.name}_qp_{tag}", cc=cc, defines=defines)
     return CompiledQp(res.shared_lib, spec, precision)

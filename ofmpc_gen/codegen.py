@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass
-from typing import Dict, List, Tuple
+from typing import Dict, List, Optional, Tuple
 
 import jinja2
 import numpy as np
@@ -156,12 +156,15 @@ def render_controller(design: ControllerDesign, qp_spec: QpSolverSpec, design_js
 
 
 def qp_spec(design: ControllerDesign, iterations: int, iterations_float: int,
-            polish: bool = True, default_float: bool = False, polish_steps: int = 8,
-            polish_steps_float: int = 6) -> QpSolverSpec:
-    """The solver spec of ``design`` with the certified counts of both precisions."""
+            polish: bool = True, default_float: bool = False,
+            polish_steps: Optional[int] = None,
+            polish_steps_float: Optional[int] = None) -> QpSolverSpec:
+    """The solver spec of ``design`` with the certified counts of both precisions
+    (polish steps not given: the spec's defaults)."""
+    steps = {k: v for k, v in (("polish_steps", polish_steps),
+                               ("polish_steps_float", polish_steps_float)) if v is not None}
     return spec_from_design(design, iterations=iterations, iterations_float=iterations_float,
-                            polish=polish, default_float=default_float,
-                            polish_steps=polish_steps, polish_steps_float=polish_steps_float)
+                            polish=polish, default_float=default_float, **steps)
 
 
 __all__ = ["controller_manifest", "render_controller", "qp_spec", "check_generatable",

@@ -23,6 +23,7 @@ from .design import ControllerDesign, build_design
 from .errors import DesignError
 from .paths import templates_dir
 from .plantgen import plant_sources
+from .qpgen import DEFAULT_POLISH_STEPS
 from .sim import simulate
 from .writer import differences, write_tree
 
@@ -41,8 +42,6 @@ CERT_SCHEME = ("envelope_run v2 + certify.sample_instances v3, tolerances 1e-6 /
 #: The (iterations, polish steps) grid the certificate chooses from (certify_schedule).
 CERT_ITERATIONS = tuple(range(1, 21))
 CERT_STEPS = tuple(range(1, 11))
-#: Polish steps of a certificate that does not record them (forced iteration counts).
-DEFAULT_POLISH_STEPS = {"double": 8, "float": 6}
 
 
 def certificate_digest(design_json: str) -> str:

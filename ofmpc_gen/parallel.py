@@ -14,7 +14,7 @@ from typing import Callable, List, Sequence, TypeVar
 T = TypeVar("T")
 R = TypeVar("R")
 
-_JOB: List[Callable] = []  # the function of the running map (inherited by fork)
+_JOB: list = []  # [fn, items] of the running map (inherited by fork)
 
 
 def workers() -> int:

@@ -23,7 +23,7 @@ import jinja2
 import numpy as np
 
 from .errors import DesignError
-from .qpkernels import factor_work, kernel_context
+from .qpkernels import c_literal, factor_work, kernel_context
 from .paths import templates_dir
 from .validate import int_in, matrix, psd
 
@@ -41,6 +41,9 @@ W_MAX = {"double": 1e12, "float": 1e5}
 #: Smallest centring target sigma*mu, relative to lam_scale^2 / W_MAX (below it a
 #: typical active row would need lam/s above the cap).
 MU_MIN = {"double": 1e-18, "float": 1e-3}
+#: Polish steps of a spec that is not given them (and of a certificate that does not record
+#: them, e.g. forced iteration counts).
+DEFAULT_POLISH_STEPS = {"double": 8, "float": 6}
 #: Polish acceptance: multipliers >= -TOL_LAM lam_scale, G z - h <= TOL_FEAS max(h).
 TOL_LAM = {"double": 1e-9, "float": 1e-5}
 TOL_FEAS = {"double": 1e-11, "float": 1e-5}
@@ -100,8 +103,8 @@ class QpSolverSpec:
     iterations: int = 12
     iterations_float: int = 12
     polish: bool = True
-    polish_steps: int = 8
-    polish_steps_float: int = 6
+    polish_steps: int = DEFAULT_POLISH_STEPS["double"]
+    polish_steps_float: int = DEFAULT_POLISH_STEPS["float"]
     default_float: bool = False
 
     def __post_init__(self):
@@ -205,17 +208,6 @@ def spec_from_design(design, *, name: Optional[str] = None, **options) -> QpSolv
 
 
 # ----------------------------------------------------------------------------- printing
-def c_literal(x: float) -> str:
-    """Round-trip exact C literal of a finite double (Python repr is shortest round-trip)."""
-    x = float(x)
-    if not np.isfinite(x):
-        raise DesignError("constant", f"cannot print non-finite value {x!r} into C")
-    s = repr(x)
-    if "e" not in s and "." not in s:
-        s += ".0"
-    return s
-
-
 def _lits(values) -> List[str]:
     return [c_literal(v) for v in np.asarray(values, float).reshape(-1)]
 

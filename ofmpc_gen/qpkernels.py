@@ -14,9 +14,11 @@ here, in double precision, and printed round-trip exact (``qpgen.c_literal``).
 """
 from __future__ import annotations
 
-from typing import Dict, List, Tuple
+from typing import Callable, Dict, List, Tuple
 
 import numpy as np
+
+from .errors import DesignError
 
 
 def packed(i: int, j: int) -> int:
@@ -29,8 +31,18 @@ def factor_work(nv: int) -> int:
     return sum(j * (nv - j) for j in range(nv))
 
 
+def c_literal(x: float) -> str:
+    """Round-trip exact C literal of a finite double (Python repr is shortest round-trip)."""
+    x = float(x)
+    if not np.isfinite(x):
+        raise DesignError("constant", f"cannot print non-finite value {x!r} into C")
+    s = repr(x)
+    if "e" not in s and "." not in s:
+        s += ".0"
+    return s
+
+
 def _lit(x: float) -> str:
-    from .qpgen import c_literal
     return f"LIT({c_literal(x)})"
 
 
@@ -47,6 +59,38 @@ def _signed(terms: List[Tuple[float, str]]) -> str:
         else:
             out.append(f" + {_lit(c)} * {a}")
     return "".join(out)
+
+
+def _sum(terms: List[Tuple[float, str]]) -> str:
+    """'a + b - LIT(c) * d': the signed sum of (coefficient, operand) pairs, terms non-empty."""
+    (c, a), rest = terms[0], terms[1:]
+    head = a if c == 1.0 else (f"-{a}" if c == -1.0 else f"{_lit(c)} * {a}")
+    return head + _signed(rest)
+
+
+def _cholesky(n: int, at: Callable[[int, int], str], start: Callable[[int, int], str]) -> List[str]:
+    """Unrolled in-place Cholesky: entry (i, j) is ``at(i, j)``, its value before the
+    factorisation ``start(i, j)``; kinv = 1/diag. Needs ``real_t d`` in scope. A pivot not
+    above ``PIVMIN`` (also NaN) becomes ``PIVMIN``, so the factor is always finite."""
+    lines: List[str] = []
+    for i in range(n):
+        for j in range(i + 1):
+            expr = start(i, j) + "".join(f" - {at(i, m)} * {at(j, m)}" for m in range(j))
+            if j < i:
+                lines.append(f"{at(i, j)} = ({expr}) * kinv[{j}];")
+            else:
+                lines += [f"d = {expr};", "if (!(d > PIVMIN)) {", "    d = PIVMIN;", "}",
+                          "d = QP_SQRT(d);", f"{at(i, i)} = d;", f"kinv[{i}] = LIT(1) / d;"]
+    return lines
+
+
+def _trsv(n: int, at: Callable[[int, int], str], transposed: bool) -> List[str]:
+    """x = L^-1 x (forward) or L^-T x (backward) in place, L lower with 1/diag = kinv."""
+    if not transposed:
+        return [f"x[{i}] = (x[{i}]" + "".join(f" - {at(i, m)} * x[{m}]" for m in range(i))
+                + f") * kinv[{i}];" for i in range(n)]
+    return [f"x[{i}] = (x[{i}]" + "".join(f" - {at(m, i)} * x[{m}]" for m in range(i + 1, n))
+            + f") * kinv[{i}];" for i in reversed(range(n))]
 
 
 def block_terms(Ku: np.ndarray) -> Dict[Tuple[int, int], List[Tuple[float, int]]]:
@@ -70,38 +114,24 @@ def factor_body(H: np.ndarray, Ku: np.ndarray, M: int, indent: str = "    ") -> 
     ``PIVMIN`` (also NaN) is replaced by ``PIVMIN``, so the factor is always finite.
     """
     n_coil, nu = Ku.shape
-    nv = nu * M
     blocks = block_terms(Ku)
-    lines: List[str] = []
-    for i in range(nv):
-        for j in range(i + 1):
-            expr = _lit(H[i, j])
-            if i // nu == j // nu:
-                k, p, q = i // nu, i % nu, j % nu
-                expr += _signed([(c, f"wc[{k * n_coil + cj}]") for c, cj in blocks.get((p, q), [])])
-            expr += "".join(f" - L[{packed(i, m)}] * L[{packed(j, m)}]" for m in range(j))
-            if j < i:
-                lines.append(f"L[{packed(i, j)}] = ({expr}) * kinv[{j}];")
-            else:
-                lines.append(f"d = {expr};")
-                lines.append("if (!(d > PIVMIN)) {")
-                lines.append("    d = PIVMIN;")
-                lines.append("}")
-                lines.append("d = QP_SQRT(d);")
-                lines.append(f"L[{packed(i, i)}] = d;")
-                lines.append(f"kinv[{i}] = LIT(1) / d;")
+
+    def start(i: int, j: int) -> str:
+        expr = _lit(H[i, j])
+        if i // nu == j // nu:  # inside a diagonal block: + Ku' diag(wc) Ku of move i // nu
+            k = i // nu
+            expr += _signed([(c, f"wc[{k * n_coil + cj}]")
+                             for c, cj in blocks.get((i % nu, j % nu), [])])
+        return expr
+
+    lines = _cholesky(nu * M, lambda i, j: f"L[{packed(i, j)}]", start)
     return "\n".join(indent + s for s in lines)
 
 
 def solve_body(nv: int, indent: str = "    ") -> str:
     """Statements of ``newton_solve``: x = (L L')^-1 x in place (forward, then backward)."""
-    lines = []
-    for i in range(nv):
-        terms = "".join(f" - L[{packed(i, m)}] * x[{m}]" for m in range(i))
-        lines.append(f"x[{i}] = (x[{i}]{terms}) * kinv[{i}];")
-    for i in reversed(range(nv)):
-        terms = "".join(f" - L[{packed(m, i)}] * x[{m}]" for m in range(i + 1, nv))
-        lines.append(f"x[{i}] = (x[{i}]{terms}) * kinv[{i}];")
+    at = lambda i, j: f"L[{packed(i, j)}]"  # noqa: E731
+    lines = _trsv(nv, at, False) + _trsv(nv, at, True)
     return "\n".join(indent + s for s in lines)
 
 
@@ -111,10 +141,7 @@ def gmul_body(Ku: np.ndarray, has_lower: bool, indent: str = "        ") -> str:
     lines = []
     for j in range(n_coil):
         terms = [(float(Ku[j, p]), f"zk[{p}]") for p in range(nu) if Ku[j, p] != 0.0]
-        first_c, first_a = terms[0]
-        head = first_a if first_c == 1.0 else (f"-{first_a}" if first_c == -1.0
-                                                else f"{_lit(first_c)} * {first_a}")
-        lines.append(f"o[{j}] = {head}{_signed(terms[1:])};")
+        lines.append(f"o[{j}] = {_sum(terms)};")
     if has_lower:
         lines += [f"o[{n_coil + j}] = -o[{j}];" for j in range(n_coil)]
     return "\n".join(indent + s for s in lines)
@@ -130,13 +157,7 @@ def gtmul_body(Ku: np.ndarray, has_lower: bool, indent: str = "        ") -> str
         lines.append(f"dc[{j}] = vk[{j}] - vk[{n_coil + j}];" if has_lower else f"dc[{j}] = vk[{j}];")
     for p in range(nu):
         terms = [(float(Ku[j, p]), f"dc[{j}]") for j in range(n_coil) if Ku[j, p] != 0.0]
-        if not terms:
-            lines.append(f"o[{p}] = LIT(0);")
-            continue
-        first_c, first_a = terms[0]
-        head = first_a if first_c == 1.0 else (f"-{first_a}" if first_c == -1.0
-                                                else f"{_lit(first_c)} * {first_a}")
-        lines.append(f"o[{p}] = {head}{_signed(terms[1:])};")
+        lines.append(f"o[{p}] = {_sum(terms) if terms else 'LIT(0)'};")
     return "\n".join(indent + s for s in lines)
 
 
@@ -179,16 +200,7 @@ def block_kernels(Ku: np.ndarray, nv: int) -> str:
     out.append(_fn("static void blk_gemm(real_t *restrict C, const real_t *restrict A, "
                    "const real_t *restrict B)", lines))
     # in-place Cholesky of the lower of C, kinv = 1/diag
-    lines = ["real_t d;"]
-    for i in range(b):
-        for j in range(i + 1):
-            expr = at("C", i, j) + "".join(f" - {at('C', i, m)} * {at('C', j, m)}"
-                                            for m in range(j))
-            if j < i:
-                lines.append(f"{at('C', i, j)} = ({expr}) * kinv[{j}];")
-            else:
-                lines += [f"d = {expr};", "if (!(d > PIVMIN)) {", "    d = PIVMIN;", "}",
-                          "d = QP_SQRT(d);", f"{at('C', i, i)} = d;", f"kinv[{i}] = LIT(1) / d;"]
+    lines = ["real_t d;"] + _cholesky(b, lambda i, j: at("C", i, j), lambda i, j: at("C", i, j))
     out.append(_fn("static void blk_potrf(real_t *restrict C, real_t *restrict kinv)", lines))
     # C = C D^-T (D lower, 1/diag(D) = kinv)
     lines = [f"{at('C', p, q)} = ({at('C', p, q)}" + "".join(
@@ -206,13 +218,8 @@ def block_kernels(Ku: np.ndarray, nv: int) -> str:
     out.append(_fn("static void blk_gemv_t(real_t *restrict x, const real_t *restrict A, "
                    "const real_t *restrict y)", lines))
     # x = D^-1 x ; x = D^-T x
-    lines = [f"x[{i}] = (x[{i}]" + "".join(f" - {at('D', i, m)} * x[{m}]" for m in range(i))
-             + f") * kinv[{i}];" for i in range(b)]
     out.append(_fn("static void blk_trsv(const real_t *restrict D, const real_t *restrict kinv, "
-                   "real_t *restrict x)", lines))
-    lines = [f"x[{i}] = (x[{i}]" + "".join(f" - {at('D', m, i)} * x[{m}]"
-                                           for m in range(i + 1, b)) + f") * kinv[{i}];"
-             for i in reversed(range(b))]
+                   "real_t *restrict x)", _trsv(b, lambda i, j: at("D", i, j), False)))
     out.append(_fn("static void blk_trsv_t(const real_t *restrict D, const real_t *restrict kinv, "
-                   "real_t *restrict x)", lines))
+                   "real_t *restrict x)", _trsv(b, lambda i, j: at("D", i, j), True)))
     return "\n".join(out)

@@ -32,7 +32,6 @@ int amb_1dof_qp_tune_polish_steps = AMB_1DOF_QP_POLISH_STEPS;
 #define POLISH_STEPS AMB_1DOF_QP_POLISH_STEPS
 #endif
 #define KU_NNZ 2
-#define NL (NV * (NV + 1) / 2)  /* packed lower triangle */
 #define UNROLL AMB_1DOF_QP_UNROLL
 
 #ifdef AMB_1DOF_USE_FLOAT

@@ -32,7 +32,6 @@ int amb_cone_qp_tune_polish_steps = AMB_CONE_QP_POLISH_STEPS;
 #define POLISH_STEPS AMB_CONE_QP_POLISH_STEPS
 #endif
 #define KU_NNZ 16
-#define NL (NV * (NV + 1) / 2)  /* packed lower triangle */
 #define UNROLL AMB_CONE_QP_UNROLL
 
 #ifdef AMB_CONE_USE_FLOAT
