@@ -96,6 +96,14 @@ def _cmd_build(args) -> int:
 
 
 def _cmd_verify(args) -> int:
+    if args.held_out is not None:
+        from ..certify.heldout import format_held_out, held_out
+        if args.held_out < 1:
+            raise DesignError("--held-out", f"must be a positive number of draws, got "
+                                            f"{args.held_out}")
+        rep = held_out(args.dir, args.held_out)
+        print(json.dumps(rep, sort_keys=True, indent=1) if args.json else format_held_out(rep))
+        return 0 if rep["ok"] else 1
     from ..certify.verify import verify
     rep = verify(args.dir, n=args.instances)
     if args.json:

@@ -63,6 +63,10 @@ def _folder_parsers(sub) -> None:
     v.add_argument("--json", action="store_true", help="print the report as JSON")
     v.add_argument("--instances", type=int, default=None,
                    help="QP instances to re-check (default: as many as the certificate)")
+    v.add_argument("--held-out", dest="held_out", type=int, default=None, metavar="N",
+                   help="instead: N fresh draws over the certificate's declared region against "
+                        "two exact references (project's and DAQP's); exit 1 if any first move "
+                        "is beyond tolerance, wrong with status OK, or false alarms > 0.1 %%")
     c = sub.add_parser("check", help="static analysis of a generated folder (gcc -fanalyzer, "
                                      "clang -Weverything, cppcheck + MISRA, stack use)")
     c.add_argument("dir")

@@ -166,6 +166,28 @@ def _equality_qp(H, g, GA, hA):
     return z, lam, float(rnorm)
 
 
+def solution_on(H, g, G, h, act, *, scale_g: Optional[float] = None,
+                scale_h: Optional[float] = None, m: Optional[float] = None,
+                status: str = "") -> Optional[ExactSolution]:
+    """The exact solution if ``act`` (bool per row) is an optimal active set, else None.
+
+    The equality QP on ``act`` is solved and accepted when it is primal feasible and a
+    multiplier vector >= 0 makes it stationary (the tolerances of :func:`solve_exact`)."""
+    if scale_g is None:
+        scale_g = max(1.0, float(np.max(np.abs(g), initial=0.0)))
+    if scale_h is None:
+        scale_h = max(1.0, float(np.max(np.abs(h), initial=0.0)))
+    z, lamA, rnorm = _equality_qp(H, g, G[act], h[act])
+    lam = np.zeros(G.shape[0])
+    lam[act] = lamA
+    feas = float(np.max(G @ z - h, initial=-np.inf))
+    if feas <= POLISH_FEAS_TOL * scale_h and rnorm <= POLISH_DUAL_TOL * scale_g:
+        return ExactSolution(z=z, lam=lam, active=np.array(act, bool), polished=True,
+                             residuals=kkt_residuals(H, g, G, h, z, lam, m),
+                             clarabel_status=status)
+    return None
+
+
 def solve_exact(H, g, G, h) -> ExactSolution:
     """Exact minimiser of 1/2 z'Hz + g'z s.t. G z <= h (Clarabel + active-set polish).
 
@@ -213,15 +235,8 @@ def solve_exact(H, g, G, h) -> ExactSolution:
             act[amb[[bool(mask >> k & 1) for k in range(amb.size)]]] = True
             candidates.append(act)
     def attempt(act):
-        z, lamA, rnorm = _equality_qp(H, g, G[act], h[act])
-        lam = np.zeros(G.shape[0])
-        lam[act] = lamA
-        feas = float(np.max(G @ z - h, initial=-np.inf))
-        if feas <= POLISH_FEAS_TOL * scale_h and rnorm <= POLISH_DUAL_TOL * scale_g:
-            return ExactSolution(z=z, lam=lam, active=act.copy(), polished=True,
-                                 residuals=kkt_residuals(H, g, G, h, z, lam, m),
-                                 clarabel_status=status)
-        return None
+        return solution_on(H, g, G, h, act, scale_g=scale_g, scale_h=scale_h, m=m,
+                           status=status)
 
     for act in candidates[:4]:
         sol = attempt(act)

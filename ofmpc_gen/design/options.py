@@ -103,6 +103,15 @@ class DesignOptions:
         group="constraints")
     cert_offset: float = _opt(0.4, "certification run: initial offset of every output, as a "
                                    "fraction of y_range (or y_scale)", group="certification")
+    region_x: Optional[PerChannel] = _opt(None, "certified region: half-widths of the state "
+                                                "estimate (design coordinates; default from "
+                                                "the plant)", group="certification")
+    region_d: Optional[PerChannel] = _opt(None, "certified region: half-widths of the "
+                                                "disturbance estimate (default: the "
+                                                "actuators' reach)", group="certification")
+    region_r: Optional[PerChannel] = _opt(None, "certified region: half-widths of the "
+                                                "references (default a quarter of the range)",
+                                          group="certification")
     cert_pulse: float = _opt(1.0, "certification run: disturbance pulses, as a fraction of "
                                   "the actuators' static reach", group="certification")
     Bd: Optional[Matrix] = _opt(None, "disturbance input matrix of the augmented model "

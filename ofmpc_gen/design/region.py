@@ -1,12 +1,25 @@
-"""What a design can meet: the actuators' static reach and the outputs' physical size.
+"""What a design can meet: the actuators' static reach, the outputs' physical size and the
+declared region of the certificate.
 
-Both follow from the record alone; the certification run, the certificate's region and the
-generic scenario are drawn with them.
+The region is the set of controller states a certificate speaks for: boxes of the state
+estimate xhat (design coordinates, deviations from the operating point), of the disturbance
+estimate dhat and of the reference r (controlled outputs, deviations).  Every QP the
+controller meets is then min 1/2 z'Hz + g(theta)'z, G z <= h, with g affine in
+theta = [xhat; dhat; r] (:func:`gradient_map`).  By default the region follows from the plant
+(:func:`default_region`): measured positions over their physical range, their rates over the
+range times the fastest open-loop rate, the disturbances up to what the actuators can hold,
+references over a quarter of the range; the ``region_x``, ``region_d``, ``region_r``
+options override each part.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import Tuple
+
 import numpy as np
 
+from ..errors import DesignError
+from ..validate import per_channel
 from .record import DesignRecord
 
 
@@ -25,4 +38,92 @@ def run_scale(design: DesignRecord) -> np.ndarray:
     return design.y_range if design.y_range is not None else design.y_scale
 
 
-__all__ = ["disturbance_reach", "run_scale"]
+@dataclass(frozen=True, eq=False)
+class Region:
+    """Half-widths of the boxes |xhat| <= x, |dhat| <= d, |r| <= r (deviations).
+
+    Attributes
+    ----------
+    x : (nx,) array
+        State estimate, design coordinates [their units].
+    d : (nd,) array
+        Disturbance estimate [disturbance units].
+    r : (nr,) array
+        Reference of the controlled outputs [output units].
+    source : dict
+        How each part was set ("derived: ..." or "given").
+    """
+
+    x: np.ndarray
+    d: np.ndarray
+    r: np.ndarray
+    source: dict
+
+    @property
+    def half_widths(self) -> np.ndarray:
+        """[x; d; r]: the box of theta."""
+        return np.concatenate([self.x, self.d, self.r])
+
+    def to_dict(self) -> dict:
+        """The region for certificate.json."""
+        return {"xhat": self.x.tolist(), "dhat": self.d.tolist(), "r": self.r.tolist(),
+                "source": dict(self.source)}
+
+
+def _state_box(d: DesignRecord, scale: np.ndarray) -> Tuple[np.ndarray, str]:
+    """Measured states over the range; the others over the range times the fastest rate."""
+    m = d.model
+    C = m.C
+    rate = float(np.max(np.abs(np.log(np.abs(np.linalg.eigvals(m.A)) + 1e-300)))) / m.Ts
+    rate = max(rate, 1.0 / (m.Ts * 1000.0))
+    box = np.full(m.nx, np.nan)
+    for i in range(C.shape[0]):
+        nz = np.nonzero(np.abs(C[i]) > 1e-9 * np.max(np.abs(C[i])))[0]
+        if nz.size == 1:
+            box[nz[0]] = scale[i] / abs(C[i, nz[0]])
+    pos = box[~np.isnan(box)]
+    fill = (float(np.max(pos)) if pos.size else float(np.max(scale))) * rate
+    box[np.isnan(box)] = fill
+    return box, (f"derived: measured states over y_range, the others over y_range x the "
+                 f"fastest open-loop rate {rate:.4g} 1/s")
+
+
+def default_region(d: DesignRecord) -> Region:
+    """The region a design's certificate covers (module docstring), options applied."""
+    o, scale = d.options, run_scale(d)
+    Hsel = d.targets.Hsel
+    src = {}
+    if o.region_x is not None:
+        x, src["xhat"] = per_channel("region_x", o.region_x, d.model.nx, lower=0.0), "given"
+    else:
+        x, src["xhat"] = _state_box(d, scale)
+    if o.region_d is not None:
+        dd, src["dhat"] = per_channel("region_d", o.region_d, d.model.nd, lower=0.0), "given"
+    else:
+        dd, src["dhat"] = disturbance_reach(d), "derived: the actuators' static reach"
+    if o.region_r is not None:
+        r, src["r"] = per_channel("region_r", o.region_r, Hsel.shape[0], lower=0.0), "given"
+    else:
+        r, src["r"] = 0.25 * (Hsel @ scale), "derived: a quarter of the controlled outputs' range"
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(dd))):
+        raise DesignError("region_x", "the derived region is not finite: give region_x and "
+                                      "region_d")
+    return Region(x=x, d=dd, r=r, source=src)
+
+
+def gradient_map(d: DesignRecord) -> Tuple[np.ndarray, np.ndarray]:
+    """(Gt, Ut) with g = Gt theta and u_t = Ut theta for theta = [xhat; dhat; r].
+
+    g = F'(xhat - xt) - H [ut; ...; ut], [xt; ut] = T [dhat; r].
+    """
+    nx, nu, nd = d.model.nx, d.model.nu, d.model.nd
+    nr = d.targets.Hsel.shape[0]
+    T = d.targets.T
+    Xt = np.hstack([np.zeros((nx, nx)), T[:nx]])              # xt = Xt theta
+    Ut = np.hstack([np.zeros((nu, nx)), T[nx:]])              # ut = Ut theta
+    Hu = d.qp.H @ np.kron(np.ones((d.M, 1)), np.eye(nu))
+    Gt = d.qp.F.T @ (np.hstack([np.eye(nx), np.zeros((nx, nd + nr))]) - Xt) - Hu @ Ut
+    return Gt, Ut
+
+
+__all__ = ["Region", "default_region", "disturbance_reach", "gradient_map", "run_scale"]

@@ -1,0 +1,146 @@
+"""QP instances over a design's declared region, and the search for its worst one.
+
+Every QP the controller meets inside the region is g = Gt theta with theta = [xhat; dhat; r]
+in the box of :func:`ofmpc_gen.design.region.default_region`.  :func:`region_instances`
+draws theta (its seed fixes them):
+
+- uniformly in the box;
+- at vertices (every coordinate at a bound) and on faces (some at a bound);
+- on the boundaries between critical regions: between two draws whose exact solutions have
+  different active sets the segment is bisected to where the active set changes, so that a
+  constraint is active with a zero multiplier there (a degenerate instance: the hard ones).
+
+:func:`worst_search` then climbs from the worst instances found: it perturbs theta inside
+the box (steps shrinking from a quarter of the box) and keeps a perturbation when the
+score (the solver's error against the exact reference, or the work it needs) grows, within
+an evaluation budget.  What it finds is recorded, not hidden: certificate.json lists the
+worst instance and its score.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, List, Optional, Tuple
+
+import numpy as np
+
+from ..design.exact_qp import solve_exact
+from ..design.record import DesignRecord
+from ..design.region import Region, default_region, gradient_map
+from ..workers import parallel_map
+
+#: Shares of the draws: uniform, vertices, faces, critical-region boundaries.
+MIX = (0.5, 0.15, 0.15, 0.2)
+#: Bisection steps to a critical-region boundary (segment length / 2^steps).
+BISECT_STEPS = 18
+
+
+@dataclass(frozen=True)
+class RegionInstances:
+    """Region draws: theta (rows), g = Gt theta (rows) and the kind of each draw."""
+
+    theta: np.ndarray
+    g: np.ndarray
+    kind: np.ndarray        # 0 uniform, 1 vertex, 2 face, 3 boundary
+    region: Region
+
+
+def _active(theta: np.ndarray, Gt, H, G, h) -> np.ndarray:
+    sol = solve_exact(H, Gt @ theta, G, h)
+    return sol.active
+
+
+def _boundary(pair, Gt, H, G, h) -> np.ndarray:
+    """The point of segment [a, b] where the exact active set changes (a if it does not)."""
+    a, b = pair
+    act_a = _active(a, Gt, H, G, h)
+    if np.array_equal(act_a, _active(b, Gt, H, G, h)):
+        return a
+    lo, hi = 0.0, 1.0
+    for _ in range(BISECT_STEPS):
+        mid = 0.5 * (lo + hi)
+        if np.array_equal(_active(a + mid * (b - a), Gt, H, G, h), act_a):
+            lo = mid
+        else:
+            hi = mid
+    return a + hi * (b - a)
+
+
+def region_instances(record: DesignRecord, n: int, seed: int,
+                     region: Optional[Region] = None) -> RegionInstances:
+    """``n`` draws over the region (module docstring), reproducible from ``seed``."""
+    region = region or default_region(record)
+    w = region.half_widths
+    Gt, _ = gradient_map(record)
+    rng = np.random.default_rng(seed)
+    counts = np.floor(np.array(MIX) * n).astype(int)
+    counts[0] += n - counts.sum()
+    uni = rng.uniform(-1.0, 1.0, (counts[0], w.size)) * w
+    vert = rng.choice([-1.0, 1.0], (counts[1], w.size)) * w
+    face = rng.uniform(-1.0, 1.0, (counts[2], w.size))
+    on = rng.random(face.shape) < 0.3
+    face = np.where(on, np.sign(face), face) * w
+    ends = rng.uniform(-1.0, 1.0, (counts[3], 2, w.size)) * w
+    H, G, h = record.qp.H, record.qp.G, record.qp.h
+    bnd = np.array(parallel_map(_boundary, list(ends), Gt, H, G, h, min_chunk=50)) \
+        if counts[3] else np.zeros((0, w.size))
+    theta = np.vstack([uni, vert, face, bnd.reshape(-1, w.size)])
+    kind = np.repeat(np.arange(4), counts)
+    return RegionInstances(theta=theta, g=theta @ Gt.T, kind=kind, region=region)
+
+
+@dataclass(frozen=True)
+class Worst:
+    """The worst instance a search found: its theta, g and score."""
+
+    theta: np.ndarray
+    g: np.ndarray
+    score: float
+    evaluations: int
+
+
+def worst_search(record: DesignRecord, score: Callable[[np.ndarray], np.ndarray],
+                 starts: np.ndarray, budget: int, seed: int,
+                 region: Optional[Region] = None) -> Worst:
+    """Climb from ``starts`` (theta rows) on ``score`` (g rows -> scores) inside the region.
+
+    Each round perturbs every current point by a random step (a fraction of the box that
+    halves when a round improves nothing), clips it to the box, and keeps it where the score
+    grew.  Stops after ``budget`` evaluations of ``score``.
+    """
+    region = region or default_region(record)
+    w = region.half_widths
+    Gt, _ = gradient_map(record)
+    rng = np.random.default_rng(seed)
+    pts = np.array(starts, float).reshape(-1, w.size)
+    vals = np.asarray(score(pts @ Gt.T), float)
+    used, step = len(pts), 0.25
+    while used + len(pts) <= budget and step > 1e-6:
+        trial = np.clip(pts + step * w * rng.uniform(-1.0, 1.0, pts.shape), -w, w)
+        tv = np.asarray(score(trial @ Gt.T), float)
+        used += len(trial)
+        better = tv > vals
+        pts[better], vals[better] = trial[better], tv[better]
+        if not np.any(better):
+            step *= 0.5
+    i = int(np.argmax(vals))
+    return Worst(theta=pts[i], g=Gt @ pts[i], score=float(vals[i]), evaluations=used)
+
+
+def failure_bound(n: int, beta: float = 1e-3) -> float:
+    """With ``n`` independent draws and no failure, the failure probability under the same
+    distribution is below this, at confidence 1 - ``beta``: ln(1/beta) / n."""
+    return float(np.log(1.0 / beta) / max(n, 1))
+
+
+def statement(n: int, failures: int, beta: float = 1e-3) -> str:
+    """The statistical statement a sample of ``n`` draws supports (certificate.json)."""
+    if failures:
+        return (f"{failures} of {n} region draws failed: no probability bound; the schedule "
+                "is not certified on this region")
+    return (f"0 failures in {n} independent region draws: the failure probability of a draw "
+            f"from the same distribution is below {failure_bound(n, beta):.3g} with "
+            f"confidence {1 - beta:g} (ln(1/beta)/N); this is not a bound on the worst case")
+
+
+__all__ = ["BISECT_STEPS", "MIX", "RegionInstances", "Worst", "failure_bound",
+           "region_instances", "statement", "worst_search"]
