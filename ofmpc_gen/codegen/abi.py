@@ -69,6 +69,20 @@ QP_INFO_FIELDS: Tuple[Tuple[str, str, str], ...] = (
     ("err_bound", "real", "bound on |z - z*|_2 from gap and res_dual [input units]"),
 )
 
+#: Where a QP method's meaning of an info field differs from :data:`QP_INFO_FIELDS`:
+#: method name -> {field: meaning} (the method's header prints its own meaning).
+QP_INFO_METHOD_DOCS: Dict[str, Dict[str, str]] = {
+    "das": {"polished": "dual active set: iterations that changed the working set (the "
+                        "others found it optimal); equal to iterations: the schedule may "
+                        "have ended before the working set settled"},
+}
+
+
+def info_fields(method: str) -> Tuple[Tuple[str, str, str], ...]:
+    """:data:`QP_INFO_FIELDS` with the meanings of QP method ``method``."""
+    docs = QP_INFO_METHOD_DOCS.get(method, {})
+    return tuple((n, t, docs.get(n, d)) for n, t, d in QP_INFO_FIELDS)
+
 
 #: Suffix of the exported symbols per precision (<name>_step_f32 / _f64): a caller compiled
 #: for the other precision fails to link instead of corrupting the workspace.
@@ -85,4 +99,5 @@ def codes(table: Tuple[Code, ...]) -> Dict[str, int]:
     return {c.name: c.value for c in table}
 
 
-__all__ = ["Code", "QP_INFO_FIELDS", "QP_STATUS", "STEP_FLAGS", "SUFFIX", "codes", "symbol"]
+__all__ = ["Code", "QP_INFO_FIELDS", "QP_INFO_METHOD_DOCS", "QP_STATUS", "STEP_FLAGS", "SUFFIX",
+           "codes", "info_fields", "symbol"]

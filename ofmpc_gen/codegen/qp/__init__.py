@@ -6,8 +6,8 @@ generated ``<name>_qp.c`` / ``<name>_qp.h`` with the problem's data and kernels,
 static algorithm copied verbatim.  Its certification hook lives in
 :mod:`ofmpc_gen.certify.schedules` (it needs the compiler), keyed by :attr:`QpMethod.name`;
 its cost model (:meth:`QpMethod.cost`) lets the toolchain pick the cheapest method that
-certifies.  Every method exports the same C entry point ``<name>_qp_ipm_solve``-style
-function named by :meth:`QpMethod.entry`, the same status codes and info struct
+certifies.  Every method exports a C entry point ``<name>_qp_<method>_solve`` named by
+:meth:`QpMethod.entry` with the same signature, the same status codes and info struct
 (:mod:`ofmpc_gen.codegen.abi`).
 """
 from __future__ import annotations
@@ -103,8 +103,9 @@ class QpMethod(ABC):
 
 def methods() -> Dict[str, QpMethod]:
     """Every method by name."""
+    from .das import DasMethod
     from .ipm import IpmMethod
-    return {m.name: m for m in (IpmMethod(),)}
+    return {m.name: m for m in (IpmMethod(), DasMethod())}
 
 
 def get_method(name: str) -> QpMethod:

@@ -1,0 +1,236 @@
+"""The constant data of the dual active-set method, computed once from a :class:`QpSolverSpec`.
+
+The QP ``min 1/2 z'Hz + g'z  s.t.  G z <= h`` of the spec is solved in two-sided form
+``lo <= A z <= up``: the rows of a move are ``[Ku; -Ku]``, so row j of ``Ku`` and its
+negation pair by construction (``A = kron(I_M, Ku)``, ``up = b_up``, ``lo = -b_lo``); a
+spec without lower rows gives one-sided rows (``lo = -BIG``).  Rows of unequal norm are
+scaled to unit norm.  Everything the C and the Python reference (:mod:`ofmpc_gen.certify.das_reference`)
+use is here, in double precision, with the float build's values rounded to float32 here
+too, so that both read the same numbers.
+"""
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+from typing import Dict, List, Tuple
+
+import numpy as np
+
+from ....errors import DesignError
+from ..spec import QpSolverSpec
+
+#: Stands for an absent lower bound (finite, so that float arithmetic stays finite).
+BIG = 1.0e20
+#: Marks a row in the working set (its threshold) and the ratio test's "no candidate".
+HUGE = 1.0e30
+#: Tolerance factors per precision: tolp = kp eps (max|bound| + max|a|_1 zs), told likewise
+#: divided by min S_jj, singularity test gamma <= ks S_jj (relative), ratio-test
+#: eligibility den > kv eps (zs = max|zu| of the instance).  Measured in the prototype:
+#: exact on 3 x 4000 instances in both precisions; float kp = 10 needs one more iteration.
+TOL = {
+    "double": {"eps": float(np.finfo(np.float64).eps), "kp": 1.0e4, "kd": 1.0e4, "ks": 1.0e-9,
+               "kv": 1.0e3},
+    "float": {"eps": float(np.finfo(np.float32).eps), "kp": 2.0e1, "kd": 2.0e1, "ks": 1.0e-4,
+              "kv": 1.0e1},
+}
+#: Largest number of variables the method is generated for: every kernel is unrolled per
+#: phase (amb_cone M = 5, NV = 25: 107 KB of Cortex-M4 flash), so beyond this the code
+#: outgrows a small MCU and the interior point (block kernels) is the method.
+NV_MAX = 40
+#: Most phases of the iteration schedule (the static C instantiates at most four).
+MAX_PHASES = 4
+#: Cortex-M4F instructions of one iteration on ns slots (prototype, amb_cone M = 2):
+#: a + b ns + c ns^2; only used to place the phase boundaries.
+PHASE_COST = (800.0, 73.0, 6.3)
+
+
+def _f32_down(v: np.ndarray) -> np.ndarray:
+    """Largest float32 not above each value (as float64)."""
+    f = np.asarray(v, float).astype(np.float32)
+    f = np.where(f.astype(float) > v, np.nextafter(f, np.float32(-np.inf)), f)
+    return f.astype(float)
+
+
+def _f32_up(v: np.ndarray) -> np.ndarray:
+    """Smallest float32 not below each value (as float64)."""
+    f = np.asarray(v, float).astype(np.float32)
+    f = np.where(f.astype(float) < v, np.nextafter(f, np.float32(np.inf)), f)
+    return f.astype(float)
+
+
+def _f32(v) -> np.ndarray:
+    return np.asarray(v, float).astype(np.float32).astype(float)
+
+
+def phase_schedule(nv: int, max_phases: int = MAX_PHASES) -> Tuple[Tuple[int, int], ...]:
+    """Phases ((ns, end), ...): iterations [end_{p-1}, end_p) run on ns_p slots, the last
+    phase on all nv slots up to any iteration count.  Iteration ``it`` can use only slots
+    0..it (an addition takes the top of the LIFO free-slot stack, initially 0, 1, 2, ...),
+    so iteration ``it < end`` needs at most ``end`` slots.  The boundaries minimise
+    :data:`PHASE_COST` for a schedule of at least nv iterations (independent of the count,
+    so that the rendered solver, and its certificate digest, do not depend on it)."""
+    a, b, c = PHASE_COST
+    cost = lambda ns: a + b * ns + c * ns * ns  # noqa: E731
+    best = None
+    for n in range(1, max_phases + 1):
+        for ends in itertools.combinations(range(1, nv), n - 1):
+            tot, prev = 0.0, 0
+            for e in ends:
+                tot += (e - prev) * cost(e)
+                prev = e
+            tot += (nv - prev) * cost(nv)
+            if best is None or tot < best[0] - 1e-9:
+                best = (tot, ends)
+    ends = best[1]
+    return tuple((e, e) for e in ends) + ((nv, 0),)
+
+
+@dataclass(frozen=True, eq=False)
+class Precision:
+    """The constants of one build, as float64 values exactly representable in it."""
+
+    name: str
+    up: np.ndarray     # (m,) upper bounds (float: rounded down)
+    lo: np.ndarray     # (m,) lower bounds (float: rounded up); -BIG for one-sided rows
+    mid: np.ndarray    # (m,) (up + lo) / 2 of two-sided rows, -HUGE for one-sided rows
+    thr: np.ndarray    # (m,) (up - lo) / 2 of two-sided rows, up for one-sided rows
+    S: np.ndarray      # (m, m) A H^-1 A'
+    Sd: np.ndarray     # (m,) diag(S)
+    aval: np.ndarray   # (m, nnz) nonzeros of A's rows
+    tolp0: float
+    tolp1: float
+    told0: float
+    told1: float
+    tols: float
+    tolv: float
+    eps: float
+
+
+@dataclass(frozen=True, eq=False)
+class DasModel:
+    """Everything the dual active-set solver of one QP is generated from.
+
+    Attributes
+    ----------
+    spec : QpSolverSpec
+        The QP.
+    A : (m, nv) array
+        The two-sided rows (``kron(I_M, Ku)``, scaled to unit norm if their norms differ).
+    scale : (m,) array
+        The factor each row was multiplied by (1 without scaling).
+    m, m2, nv, nnz : int
+        Rows, two-sided rows (the first m2; the rest one-sided ``a'z <= up``), variables,
+        most nonzeros in a row.
+    Hi : (nv, nv) array
+        H^-1 with the zeros H's block structure forces made exact.
+    acol : (m, nnz) int array
+        Column of every row nonzero (padding: column 0, value 0).
+    phases : tuple of (ns, end)
+        The iteration schedule (:func:`phase_schedule`).
+    m_h : float
+        Smallest eigenvalue of H (the a-posteriori error bound).
+    prec : dict
+        :class:`Precision` of "double" and "float".
+    """
+
+    spec: QpSolverSpec
+    A: np.ndarray
+    scale: np.ndarray
+    m: int
+    m2: int
+    nv: int
+    nnz: int
+    Hi: np.ndarray
+    acol: np.ndarray
+    phases: Tuple[Tuple[int, int], ...]
+    m_h: float
+    prec: Dict[str, Precision]
+
+    @property
+    def npk(self) -> int:
+        """Entries of the packed (nv + 1) x (nv + 1) lower triangle (slot nv: a dummy)."""
+        return (self.nv + 1) * (self.nv + 2) // 2
+
+    def hiw_terms(self) -> List[List[Tuple[float, int]]]:
+        """Row i of z = zu - H^-1 w: [(-Hi[i, k], k)] over the nonzeros."""
+        return [[(float(-self.Hi[i, k]), k) for k in range(self.nv) if self.Hi[i, k] != 0.0]
+                for i in range(self.nv)]
+
+    def az_terms(self) -> List[List[Tuple[float, int]]]:
+        """Row r of y = A z: [(A[r, k], k)] over the nonzeros."""
+        return [[(float(self.A[r, k]), k) for k in range(self.nv) if self.A[r, k] != 0.0]
+                for r in range(self.m)]
+
+    def atl_terms(self) -> List[List[Tuple[float, int]]]:
+        """Entry k of w = A' l: [(A[r, k], r)] over the nonzeros."""
+        return [[(float(self.A[r, k]), r) for r in range(self.m) if self.A[r, k] != 0.0]
+                for k in range(self.nv)]
+
+    def hz_terms(self) -> List[List[Tuple[float, int]]]:
+        """Row i of H z: [(H[i, k], k)] over the nonzeros."""
+        H = self.spec.H
+        return [[(float(H[i, k]), k) for k in range(self.nv) if H[i, k] != 0.0]
+                for i in range(self.nv)]
+
+
+def check_spec(spec: QpSolverSpec) -> None:
+    """Raise DesignError when the method does not apply to ``spec``."""
+    if spec.nv > NV_MAX:
+        raise DesignError("M", f"the dual active-set solver is generated for at most {NV_MAX} "
+                               f"variables (fully unrolled kernels); this QP has {spec.nv}")
+
+
+def build_model(spec: QpSolverSpec) -> DasModel:
+    """The :class:`DasModel` of ``spec`` (pairing, scaling, H^-1, S, bounds, tolerances)."""
+    check_spec(spec)
+    A = np.kron(np.eye(spec.M), spec.Ku)
+    up = np.tile(spec.b_up, spec.M)
+    lo = -np.tile(spec.b_lo, spec.M) if spec.has_lower else np.full(A.shape[0], -BIG)
+    m, nv = A.shape
+    m2 = m if spec.has_lower else 0
+    nrm = np.linalg.norm(A, axis=1)
+    scale = np.ones(m)
+    if np.ptp(nrm) > 1e-12 * nrm.max():
+        scale = 1.0 / nrm
+        A = A * scale[:, None]
+        up = up * scale
+        lo = np.where(lo <= -BIG, -BIG, lo * scale)
+    Hi = np.linalg.inv(spec.H)
+    Hi = 0.5 * (Hi + Hi.T)
+    Hi[np.abs(Hi) < 1e-14 * np.abs(Hi).max()] = 0.0
+    S = A @ Hi @ A.T
+    S = 0.5 * (S + S.T)
+    nnz = int(max(1, (A != 0).sum(1).max()))
+    acol = np.zeros((m, nnz), int)
+    aval = np.zeros((m, nnz))
+    for r in range(m):
+        nz = np.nonzero(A[r])[0]
+        acol[r, :len(nz)] = nz
+        aval[r, :len(nz)] = A[r, nz]
+    if not (np.all(up > 0) and np.all(lo < 0)):
+        raise DesignError("i0", "the dual active-set solver needs u = 0 strictly inside the "
+                                "limits (its final shrink)")
+    bs = float(max(np.abs(up).max(), np.abs(lo[:m2]).max() if m2 else 0.0))
+    as1 = float(np.abs(A).sum(1).max())
+    sdmin = float(S.diagonal().min())
+    prec = {}
+    for p in ("double", "float"):
+        t = TOL[p]
+        e = t["eps"]
+        rd = (lambda v: np.asarray(v, float)) if p == "double" else _f32
+        upp = up if p == "double" else _f32_down(up)
+        lop = lo if p == "double" else np.where(lo <= -BIG, _f32(lo), _f32_up(lo))
+        mid = np.concatenate([rd(0.5 * (upp[:m2] + lop[:m2])), np.full(m - m2, -HUGE)])
+        thr = np.concatenate([rd(0.5 * (upp[:m2] - lop[:m2])), upp[m2:]])
+        prec[p] = Precision(
+            name=p, up=upp, lo=lop, mid=rd(mid), thr=rd(thr), S=rd(S), Sd=rd(S.diagonal()),
+            aval=rd(aval), tolp0=float(rd(t["kp"] * e * bs)), tolp1=float(rd(t["kp"] * e * as1)),
+            told0=float(rd(t["kd"] * e * bs / sdmin)), told1=float(rd(t["kd"] * e * as1 / sdmin)),
+            tols=float(rd(t["ks"])), tolv=float(rd(t["kv"] * e)), eps=float(rd(e)))
+    return DasModel(spec=spec, A=A, scale=scale, m=m, m2=m2, nv=nv, nnz=nnz, Hi=Hi, acol=acol,
+                    phases=phase_schedule(nv), m_h=float(np.linalg.eigvalsh(spec.H)[0]),
+                    prec=prec)
+
+
+__all__ = ["BIG", "DasModel", "HUGE", "MAX_PHASES", "NV_MAX", "PHASE_COST", "Precision",
+           "TOL", "build_model", "check_spec", "phase_schedule"]
