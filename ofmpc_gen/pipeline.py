@@ -4,13 +4,16 @@ The whole toolchain on one screen::
 
     record   = build_design(plant, settings)          # stage 1, design/
     text     = record.to_json()                       # design.json: the boundary
-    cert     = run_certification(record, digest)      # stage 5, certify/ (or reuse)
-    files    = render_folder(text, method, cert...)   # stage 2, codegen/ (from the text)
+    cert     = run_certification(record, text)        # stage 5, certify/ (or reuse): every
+                                                      # QP method, the cheapest certified one
+    files    = render_folder(text, cert.method, ...)  # stage 2, codegen/ (from the text)
     write_tree(out, files)                            # one atomic writer
 
 The checked-in controllers (``generated/``) are listed in :data:`CHECKED_IN`.  ``check``
-re-renders them and compares byte for byte; it reuses each folder's certificate when the
-certificate's input digest still matches and reports the folder out of date otherwise.
+re-renders them and compares byte for byte; it reuses each folder's certificate while it
+is current (:func:`~ofmpc_gen.certify.certificate.certificate_current`: the input digest of
+its method, the alternatives' solvers and the costs unchanged) and reports the folder out
+of date otherwise.
 """
 from __future__ import annotations
 
@@ -18,9 +21,8 @@ import json
 import os
 from typing import Dict, List, Mapping, Optional, Tuple
 
-from .certify.certificate import Certification, certificate_digest, run_certification
+from .certify.certificate import Certification, certificate_current, run_certification
 from .codegen.controller import check_generatable
-from .codegen.qp import get_method
 from .codegen.render import render_folder
 from .codegen.writer import check_out_dir, differences, write_tree
 from .design.build import build_design
@@ -40,7 +42,8 @@ def checked_in_root() -> str:
     return os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "generated")
 
 
-def _existing_certificate(out_dir: str, digest: str) -> Optional[Certification]:
+def _existing_certificate(out_dir: str, record: DesignRecord,
+                          design_json: str) -> Optional[Certification]:
     path = os.path.join(out_dir, "certificate.json")
     if not os.path.isfile(path):
         return None
@@ -49,13 +52,14 @@ def _existing_certificate(out_dir: str, digest: str) -> Optional[Certification]:
             data = json.load(fh)
     except (OSError, ValueError):
         return None
-    return Certification(data) if data.get("input_digest") == digest else None
+    return Certification(data) if certificate_current(record, design_json, data) else None
 
 
-def _known_certificate(out_dir: str, name: str, digest: str) -> Optional[Certification]:
-    """A certificate with the same input digest, in ``out_dir`` or in generated/<name>."""
-    for folder in (out_dir, os.path.join(checked_in_root(), name)):
-        cert = _existing_certificate(folder, digest)
+def _known_certificate(out_dir: str, record: DesignRecord,
+                       design_json: str) -> Optional[Certification]:
+    """A current certificate of ``record``, in ``out_dir`` or in generated/<name>."""
+    for folder in (out_dir, os.path.join(checked_in_root(), record.name)):
+        cert = _existing_certificate(folder, record, design_json)
         if cert is not None:
             return cert
     return None
@@ -71,7 +75,8 @@ def render_all(record: DesignRecord, cert: Certification,
 def generate(plant: str, overrides: Mapping[str, object], out_dir: str, *,
              recertify: bool = False, default_float: bool = False
              ) -> Tuple[List[str], Certification]:
-    """Design, certify (or reuse a certificate with the same input digest), render, write.
+    """Design, certify every QP method and choose (or reuse a current certificate), render,
+    write.
 
     Every argument (the folder, the settings, that the design can be generated) is checked
     before the certification starts.
@@ -80,10 +85,9 @@ def generate(plant: str, overrides: Mapping[str, object], out_dir: str, *,
     record = build_design(plant, overrides)
     check_generatable(record)
     design_json = record.to_json()
-    digest = certificate_digest(record, design_json, get_method("ipm"))
-    cert = None if recertify else _known_certificate(out_dir, record.name, digest)
+    cert = None if recertify else _known_certificate(out_dir, record, design_json)
     if cert is None:
-        cert = run_certification(DesignRecord.from_json(design_json), digest)
+        cert = run_certification(DesignRecord.from_json(design_json), design_json)
     return write_tree(out_dir, render_all(record, cert, default_float)), cert
 
 
@@ -93,8 +97,7 @@ def check(root: str) -> List[str]:
     for name, (plant, sets) in CHECKED_IN.items():
         out_dir = os.path.join(root, name)
         record = build_design(plant, sets)
-        digest = certificate_digest(record, record.to_json(), get_method("ipm"))
-        cert = _existing_certificate(out_dir, digest)
+        cert = _existing_certificate(out_dir, record, record.to_json())
         if cert is None:
             problems.append(f"{name}: certificate.json missing or out of date")
             continue

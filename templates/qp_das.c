@@ -94,10 +94,8 @@
  * if-converted reliably (no data-dependent branch). */
 #ifdef QP_USE_FLOAT
 typedef int32_t das_key;
-#define DAS_KEY_MIN INT32_MIN
 #else
 typedef int64_t das_key;
-#define DAS_KEY_MIN INT64_MIN
 #endif
 typedef union {
     real_t f;
@@ -209,7 +207,9 @@ DAS_NOINLINE static void RANK2(real_t *restrict B, const real_t *restrict b, rea
 DAS_NOINLINE static int RATIO(const real_t *restrict num, const real_t *restrict den,
                               real_t *restrict q, real_t *out)
 {
-    das_key khuge = das_fkey(HUGEV), kb = khuge, ktol = das_fkey(TOLV);
+    das_key khuge = das_fkey(HUGEV);
+    das_key kb = khuge;
+    das_key ktol = das_fkey(TOLV);
     int s, k = NV;
     DAS_UNROLL
     for (s = 0; s < NS; ++s) {
@@ -217,7 +217,8 @@ DAS_NOINLINE static int RATIO(const real_t *restrict num, const real_t *restrict
     }
     DAS_UNROLL
     for (s = 0; s < NS; ++s) {
-        das_key kr = das_fkey(q[s]), kd = das_fkey(den[s]);
+        das_key kr = das_fkey(q[s]);
+        das_key kd = das_fkey(den[s]);
         int bt;
         kr = (kr < 0) ? 0 : kr;
         DAS_OPAQUE_I(kr);
@@ -266,8 +267,8 @@ DAS_NOINLINE static real_t VECUPD(QP_WORK *restrict st, const unsigned short *re
 DAS_NOINLINE static void ITER(QP_WORK *restrict st, real_t *restrict z)
 {
     int s, j, k, kk, rs, rz, oldc, addm, remm, sing, isadd, isrem, isexc, ischg, isin, top;
-    real_t best, side, sj, xs, gam, xv, xl, alpha, bkk, vk, lk, om, gam2, xl2;
-    real_t c1, c2, tau1, tau2, a1, a2, rj, lrs, qq, out[3];
+    real_t best, side, sj, xs, gam, xv, xl, alpha, bkk, vk, lk, om;
+    real_t c1, c2, tau1, tau2, a1, a2, lrs, qq, out[3];
     const real_t *Sj;
     const unsigned short *ix;
     const real_t *nums[2];
@@ -312,8 +313,9 @@ DAS_NOINLINE static void ITER(QP_WORK *restrict st, real_t *restrict z)
     /* (5) scalars: B += c1 col col' + c2 nu nu', lams += tau1 col + tau2 nu
      * (0/1 masks instead of selects: no data-dependent branch) */
     {
+        int isup = sj > LIT(0);
         real_t fch = (real_t)ischg, fex = (real_t)isexc, fin = (real_t)isin;
-        real_t frem = (real_t)isrem, fsp = (real_t)(sj > LIT(0)), bsafe, gsafe;
+        real_t frem = (real_t)isrem, fsp = (real_t)isup, bsafe, gsafe, gam2, xl2, rj;
         bsafe = fch * bkk + (LIT(1) - fch);
         c1 = -fch / bsafe;
         om = fex * vk / bsafe;
@@ -375,7 +377,7 @@ DAS_NOINLINE static void ITER(QP_WORK *restrict st, real_t *restrict z)
 static int das_finish(QP_WORK *restrict st, const real_t *restrict g, real_t *restrict z,
                       int finite, real_t lmin, QP_INFO *restrict info)
 {
-    real_t viol = -HUGEV, t = LIT(1), gamr = LIT(4) * (real_t)(NNZ + 2) * EPSR;
+    real_t viol = -HUGEV, t = LIT(1), gamr = LIT(4) * ((real_t)NNZ + LIT(2)) * EPSR;
     real_t rp = LIT(0), rdmax = LIT(0), rd2 = LIT(0), gap = LIT(0);
     int i, c, s, status, zfin = 1;
     k_az_abs(z, st->y, st->ya);
@@ -423,10 +425,11 @@ static int das_finish(QP_WORK *restrict st, const real_t *restrict g, real_t *re
     }
     DAS_UNROLL
     for (s = 0; s < NV; ++s) {
-        int cs = st->cid[s];
-        real_t sgs = st->sg[s], fp = (real_t)(sgs > LIT(0));
-        real_t mu = (finite & (st->lams[s] > LIT(0))) ? st->lams[s] : LIT(0);
+        int cs = st->cid[s], isup = st->sg[s] > LIT(0);
+        real_t sgs = st->sg[s], fp = (real_t)isup;
+        real_t mu = (st->lams[s] > LIT(0)) ? st->lams[s] : LIT(0);
         real_t sl = fp * (UP[cs] - st->y[cs]) + (LIT(1) - fp) * (st->y[cs] - LO[cs]);
+        mu = finite ? mu : LIT(0);
         gap += (sgs * sgs) * mu * sl;
         st->lc[cs] = sgs * mu;
     }
@@ -547,10 +550,10 @@ int QP_SOLVE(QP_WORK *ws, const real_t g[], real_t z[], QP_INFO *info)
     st->y[NROW] = LIT(0);
     DAS_UNROLL
     for (s = 0; s < NV; ++s) {
-        int cs = st->cid[s];
+        int cs = st->cid[s], isup = st->sg[s] > LIT(0);
         real_t ru = st->y[cs] - UP[cs];
         real_t rl = LO[cs] - st->y[cs];
-        real_t sgs = st->sg[s], fp = (real_t)(sgs > LIT(0));
+        real_t sgs = st->sg[s], fp = (real_t)isup;
         st->x[s] = (sgs * sgs) * (fp * ru + (LIT(1) - fp) * rl);
     }
     das_symv_full(st->B, st->x, st->v);

@@ -11,8 +11,7 @@ import json
 import os
 from typing import Dict, Optional, Tuple
 
-from ..certify.certificate import Certification, certificate_digest, fixed_schedule
-from ..codegen.qp import get_method
+from ..certify.certificate import Certification, certificate_current, fixed_schedule
 from ..pipeline import checked_in_root, render_all
 from ..codegen.writer import write_tree
 from .harness import CProgram, compile_program
@@ -33,7 +32,7 @@ void bench_prepare(int i, const double *in) {
     for (k = 0; k < @NAME@_NV; k++) g[k] = (@name@_real)in[k];
 }
 int bench_solve(void) {
-    @name@_qp_ipm_solve(&ws.qp, g, z, &ws.qp_info);
+    @name@_qp_solve(&ws, g, z);
     return ws.qp_info.iterations;
 }
 void bench_result(int i, double *out) {
@@ -75,8 +74,7 @@ def certified_iterations(design, fallback: int = DEFAULT_ITERATIONS, stale_ok: b
         try:
             with open(path, encoding="utf-8") as fh:
                 data = json.load(fh)
-            if data.get("input_digest") == certificate_digest(design, design.to_json(),
-                                                              get_method("ipm")):
+            if certificate_current(design, design.to_json(), data):
                 return Certification(data), path
             stale = Certification(data), f"{path} (stale: design or solver templates changed)"
             if stale_ok:

@@ -1,38 +1,58 @@
 """certificate.json: which schedule of which QP method is certified, on what, with what errors.
 
+Every QP method that applies to the design (:meth:`ofmpc_gen.codegen.qp.QpMethod.check`) is
+certified on the same instances against the same exact reference, in both precisions
+(the interior point by :func:`.schedules.certify_schedule`, the dual active set by
+:func:`.das_schedule.certify_das`); the certified method of least cost
+(:meth:`~ofmpc_gen.codegen.qp.QpMethod.cost` of its float counts: estimated Cortex-M4F
+instructions per solve) is chosen.  certificate.json records the chosen ``method``, its
+counts and errors per precision, and under ``alternatives`` every other method's result
+(its certified counts and cost, or why it was not certified) with the digest of its
+rendered solver.
+
 The certificate's input digest (:func:`certificate_digest`) is computed from what it
-certifies: the design.json text, the certification scheme, and the QP solver *as rendered*
-without its counts (every constant, kernel, template and static source of the method,
-:meth:`ofmpc_gen.codegen.qp.QpMethod.digest`).  A change to any of them makes
-``generate`` re-certify and ``generate --all --check`` report the folder out of date.
+certifies: the design.json text, the certification scheme, and the chosen QP solver *as
+rendered* without its counts (every constant, kernel, template and static source of the
+method, :meth:`ofmpc_gen.codegen.qp.QpMethod.digest`).  :func:`certificate_current` also
+checks that the alternatives' solvers and the costs are unchanged (else the choice may
+be), so a change to any of them makes ``generate`` re-certify and ``generate --all
+--check`` report the folder out of date.
 """
 from __future__ import annotations
 
 import hashlib
 import json
 from dataclasses import dataclass
-from typing import Mapping, Optional
+from typing import Dict, List, Mapping, Optional, Tuple
 
 import numpy as np
 
-from ..codegen.qp import PRECISIONS, QpMethod, Schedule, get_method, spec_from_record
+from ..codegen.qp import (PRECISIONS, QpMethod, QpSolverSpec, Schedule, get_method, methods,
+                          spec_from_record)
 from ..codegen.qp.ipm.context import DEFAULT_POLISH_STEPS
 from ..design.record import DesignRecord
 from ..errors import DesignError
+from ..workers import parallel_map
 from .closed_loop import scenario_gradients
+from .das_schedule import certify_das
 from .instances import exact_solutions, problem_from_design, sample_instances
-from .schedules import certify_schedule
+from .schedules import Certificate, certify_schedule
 
 CERT_INSTANCES = 10000
 CERT_SEED = 2020
 #: Bump when the certification instances or criteria change (it is part of the digest).
-CERT_SCHEME = ("envelope_run v2 + certify.sample_instances v3, tolerances 1e-6 / 1e-9 / 1e-3 A, "
-               "schedule (k, s) of least work, k <= 20, s <= 10")
+CERT_SCHEME = ("envelope_run v2 + certify.sample_instances v3, tolerances 1e-6 / 1e-9 / 1e-3 A; "
+               "ipm: schedule (k, s) of least work, k <= 20, s <= 10; das: smallest K with "
+               "every larger count passing; the certified method of least cost (float counts)")
 #: The (iterations, polish steps) grid the interior point's certificate chooses from.
 CERT_ITERATIONS = tuple(range(1, 21))
 CERT_STEPS = tuple(range(1, 11))
 #: What the exact reference is (recorded in certificate.json).
 REFERENCE = "Clarabel + active-set KKT polish (ofmpc_gen.design.exact_qp)"
+#: The counts whose cost decides between methods: the Cortex-M4F (float) build.
+COST_PRECISION = "float"
+#: What the recorded costs are.
+COST_UNIT = "estimated Cortex-M4F instructions per float solve (QpMethod.cost)"
 
 
 @dataclass(frozen=True)
@@ -72,12 +92,18 @@ class Certification:
 
 
 def fixed_schedule(record: DesignRecord, iterations: int,
-                   polish_steps: Optional[Mapping[str, int]] = None) -> Certification:
-    """An uncertified interior-point certificate with ``iterations`` in both precisions and
-    the default polish steps (benchmarks with forced counts, tests)."""
-    steps = polish_steps or DEFAULT_POLISH_STEPS
-    sched = Schedule("ipm", *({"iterations": int(iterations), "polish_steps": int(steps[p])}
-                              for p in PRECISIONS))
+                   polish_steps: Optional[Mapping[str, int]] = None,
+                   method: str = "ipm") -> Certification:
+    """An uncertified certificate with ``iterations`` in both precisions (benchmarks with
+    forced counts, tests): of the interior point with the default polish steps, or of the
+    dual active set (``method="das"``)."""
+    if method == "ipm":
+        steps = polish_steps or DEFAULT_POLISH_STEPS
+        sched = Schedule("ipm", *({"iterations": int(iterations), "polish_steps": int(steps[p])}
+                                  for p in PRECISIONS))
+    else:
+        m = get_method(method)
+        sched = Schedule(m.name, *({"iterations": int(iterations)} for _ in PRECISIONS))
     return Certification.uncertified(record, sched, "fixed schedule, not certified")
 
 
@@ -89,42 +115,175 @@ def certificate_digest(record: DesignRecord, design_json: str, method: QpMethod)
     return h.hexdigest()
 
 
-def _summary(cert, unit: str = "A") -> dict:
+def _summary(cert: Certificate) -> dict:
+    """A certified method's entry of one precision (its counts first)."""
     c = cert.certified
-    if c is None:
-        raise DesignError("certificate", f"no schedule of the QP (iterations up to "
-                                         f"{cert.scan[-1].iterations}) meets |du0| <= "
-                                         f"{cert.tol_du0:g} {unit} ({cert.precision}) on the "
-                                         f"certification instances; best "
-                                         f"{min(s.max_du0 for s in cert.scan):.3g} {unit}")
-    return {"iterations": c.iterations, "polish_steps": cert.polish_steps,
-            "tol_du0_A": cert.tol_du0,
-            "tol_violation_A": cert.tol_violation, "max_du0_A": c.max_du0, "max_dz_A": c.max_dz,
-            "max_violation_A": c.max_violation, "n_not_ok_status": c.n_not_ok,
-            "n_polished": c.n_polished,
-            "scan": [{"iterations": s.iterations, "max_du0_A": s.max_du0,
-                      "max_violation_A": s.max_violation} for s in cert.scan]}
+    out = {"iterations": c.iterations, "tol_du0_A": cert.tol_du0,
+           "tol_violation_A": cert.tol_violation, "max_du0_A": c.max_du0, "max_dz_A": c.max_dz,
+           "max_violation_A": c.max_violation, "n_not_ok_status": c.n_not_ok,
+           "scan": [{"iterations": s.iterations, "max_du0_A": s.max_du0,
+                     "max_violation_A": s.max_violation} for s in cert.scan]}
+    if cert.max_work is not None:
+        out["max_work_iterations"] = cert.max_work
+    else:
+        out.update(polish_steps=cert.polish_steps, n_polished=c.n_polished)
+    return out
 
 
-def run_certification(record: DesignRecord, digest: str, n: int = CERT_INSTANCES,
-                      seed: int = CERT_SEED) -> Certification:
-    """Certify the interior point's schedule of ``record`` on ``n`` instances (the closed-loop
-    run's, then sampled ones) against the exact reference, in both precisions."""
+def _failure(cert: Certificate, unit: str) -> str:
+    last = cert.scan[-1].iterations if cert.scan else 0
+    best = min((s.max_du0 for s in cert.scan), default=float("nan"))
+    return (f"no count (iterations up to {last}) meets |du0| <= {cert.tol_du0:g} {unit} "
+            f"({cert.precision}) on the certification instances; best {best:.3g} {unit}")
+
+
+def certify_method(job: Tuple[str, str], problem, gs: np.ndarray, refs) -> Certificate:
+    """Certify QP method ``job[0]`` in precision ``job[1]`` on (gs, refs) (the hook per
+    method; a module-level function so that the jobs run in worker processes)."""
+    name, precision = job
+    if name == "ipm":
+        return certify_schedule(problem, gs=gs, refs=refs, precision=precision,
+                                steps=CERT_STEPS, iterations=CERT_ITERATIONS)
+    if name == "das":
+        return certify_das(problem, gs, refs, precision=precision)
+    raise DesignError("qp_method", f"no certification for QP method {name!r}")
+
+
+def applicable_methods(spec: QpSolverSpec) -> Dict[str, Optional[str]]:
+    """Every method by name: None if it applies to ``spec``, else why not."""
+    out: Dict[str, Optional[str]] = {}
+    for name, m in methods().items():
+        try:
+            m.check(spec)
+            out[name] = None
+        except DesignError as exc:
+            out[name] = str(exc)
+    return out
+
+
+def method_costs(spec: QpSolverSpec, data: dict) -> Dict[str, float]:
+    """Cost of every certified method recorded in certificate ``data`` (recomputed from
+    its counts with the present cost models)."""
+    out = {}
+    entries = {data["method"]: data, **data.get("alternatives", {})}
+    for name, entry in entries.items():
+        if entry.get("certified", True) and COST_PRECISION in entry:
+            m = get_method(name)
+            out[name] = m.cost(spec, {c: int(entry[COST_PRECISION][c]) for c in m.counts})
+    return out
+
+
+def certificate_current(record: DesignRecord, design_json: str, data: dict) -> bool:
+    """Whether certificate ``data`` still holds for ``record``: the input digest of its
+    method, the solvers of the alternatives (and which methods apply) and the recorded
+    costs are unchanged, and its method is still the cheapest certified one."""
+    try:
+        method = get_method(data.get("method", "ipm"))
+        if data.get("input_digest") != certificate_digest(record, design_json, method):
+            return False
+        spec = spec_from_record(record)
+        alternatives = data.get("alternatives", {})
+        if set(methods()) != {method.name, *alternatives}:
+            return False
+        why = applicable_methods(spec)
+        for name, entry in alternatives.items():
+            if "solver_digest" not in entry:
+                if why[name] is None:
+                    return False
+            elif why[name] is not None or entry["solver_digest"] != get_method(name).digest(spec):
+                return False
+        costs = method_costs(spec, data)
+        recorded = {method.name: data.get("cost"),
+                    **{n: e.get("cost") for n, e in alternatives.items()}}
+        if any(recorded.get(n) != c for n, c in costs.items()):
+            return False
+        return min(costs, key=lambda n: (costs[n], n)) == method.name
+    except (DesignError, KeyError, TypeError, ValueError):
+        return False
+
+
+def schedule_text(entry: dict) -> str:
+    """'17 iterations' or '4 iterations + 7 polish steps' of one precision's entry."""
+    if entry.get("polish_steps") is None:
+        return f"{entry['iterations']} iterations"
+    return f"{entry['iterations']} iterations + {entry['polish_steps']} polish steps"
+
+
+def choice_text(data: dict) -> str:
+    """One line: the chosen method, its cost, and every alternative's result."""
+    parts = [f"method {data.get('method', 'ipm')}"
+             + (f" (cost {data['cost']:.0f})" if "cost" in data else "")]
+    for name, e in sorted(data.get("alternatives", {}).items()):
+        if e.get("certified"):
+            parts.append(f"{name}: {schedule_text(e['double'])} / {schedule_text(e['float'])} "
+                         f"(double / float), cost {e['cost']:.0f}")
+        else:
+            parts.append(f"{name}: not certified ({e.get('why', '?')})")
+    return "; ".join(parts)
+
+
+def run_certification(record: DesignRecord, design_json: Optional[str] = None,
+                      n: int = CERT_INSTANCES, seed: int = CERT_SEED,
+                      only: Optional[List[str]] = None) -> Certification:
+    """Certify every applicable QP method of ``record`` (or those in ``only``) on ``n``
+    instances (the closed-loop run's, then sampled ones) against the exact reference, in
+    both precisions, and choose the certified one of least cost.
+
+    The (method, precision) jobs run in worker processes (:mod:`ofmpc_gen.workers`).
+
+    Raises
+    ------
+    DesignError
+        When no method certifies (the message has each method's reason).
+    """
+    design_json = record.to_json() if design_json is None else design_json
     problem = problem_from_design(record)
+    spec = problem.spec
+    unit = record.info.input_unit()
     g_cl = scenario_gradients(record)
     gs = np.vstack([g_cl, sample_instances(problem, max(0, n - len(g_cl)), seed)])
     refs = exact_solutions(problem, gs)
-    G, h = problem.spec.G(), problem.spec.h()
+    G, h = spec.G(), spec.h()
     active = float(np.mean([np.any(G @ r.z - h > -1e-9) for r in refs]))
-    out = {"controller": record.name, "method": "ipm", "input_digest": digest,
+    why = {k: v for k, v in applicable_methods(spec).items() if only is None or k in only}
+    names = [k for k, v in why.items() if v is None]
+    jobs = [(m, p) for p in PRECISIONS for m in names]
+    certs = dict(zip(jobs, parallel_map(certify_method, jobs, problem, gs, refs, min_chunk=1)))
+    entries: Dict[str, dict] = {}
+    costs: Dict[str, float] = {}
+    for name in why:
+        m = get_method(name)
+        entry: dict = {}
+        if why[name] is not None:
+            entry.update(certified=False, why=why[name])
+        else:
+            entry["solver_digest"] = m.digest(spec)
+            bad = [_failure(certs[(name, p)], unit) for p in PRECISIONS
+                   if certs[(name, p)].certified is None]
+            if bad:
+                entry.update(certified=False, why="; ".join(bad))
+            else:
+                entry.update({p: _summary(certs[(name, p)]) for p in PRECISIONS})
+                costs[name] = m.cost(spec, {c: int(entry[COST_PRECISION][c]) for c in m.counts})
+                entry.update(certified=True, cost=costs[name])
+        entries[name] = entry
+    if not costs:
+        raise DesignError("certificate", "no QP method certifies: " + "; ".join(
+            f"{k}: {e['why']}" for k, e in entries.items()))
+    chosen = min(costs, key=lambda k: (costs[k], k))
+    best = entries.pop(chosen)
+    best.pop("solver_digest")
+    out = {"controller": record.name, "method": chosen,
+           "input_digest": certificate_digest(record, design_json, get_method(chosen)),
            "instances": len(gs), "closed_loop_instances": len(g_cl),
-           "active_fraction": active, "seed": seed, "reference": REFERENCE}
-    for prec in PRECISIONS:
-        out[prec] = _summary(certify_schedule(problem, gs=gs, refs=refs, precision=prec,
-                                              steps=CERT_STEPS, iterations=CERT_ITERATIONS),
-                             record.info.input_unit())
+           "active_fraction": active, "seed": seed, "reference": REFERENCE,
+           "cost": best["cost"], "cost_unit": COST_UNIT,
+           "double": best["double"], "float": best["float"],
+           "alternatives": entries}
     return Certification(out)
 
 
 __all__ = ["CERT_INSTANCES", "CERT_ITERATIONS", "CERT_SCHEME", "CERT_SEED", "CERT_STEPS",
-           "Certification", "certificate_digest", "fixed_schedule", "run_certification"]
+           "COST_PRECISION", "COST_UNIT", "Certification", "applicable_methods",
+           "certificate_current", "certificate_digest", "certify_method", "fixed_schedule",
+           "method_costs", "run_certification"]

@@ -127,7 +127,7 @@ class DasReference:
     def _primal(self, lc, zu, thr):
         dt, ni = self.dt, lc.shape[0]
         z = self._hiw(zu, self._atl(lc))
-        kb = np.full(ni, np.iinfo(self.it).min, self.it)
+        kb = None
         j = np.zeros(ni, int)
         for r in range(self.M):
             y = self._lin(self.az[r], z)
@@ -137,6 +137,9 @@ class DasReference:
                 kc = self._key(np.abs(d) - thr[:, r])
             else:
                 kc = self._key(y - thr[:, r])
+            if r == 0:
+                kb = kc
+                continue
             bt = kc > kb
             kb = np.where(bt, kc, kb)
             j = np.where(bt, r, j)

@@ -51,6 +51,8 @@ class Certificate:
     scan: Tuple[Comparison, ...]
     #: equality-QP solves of the polish the scan was run with
     polish_steps: Optional[int] = None
+    #: dual active set: most iterations that changed the working set of an instance
+    max_work: Optional[int] = None
 
     @property
     def certified(self) -> Optional[Comparison]:

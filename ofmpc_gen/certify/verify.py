@@ -68,7 +68,7 @@ def verify(out_dir: str, *, n: Optional[int] = None) -> dict:
     """Rebuild and re-check ``out_dir``; returns the report (``report["ok"]``)."""
     design = load_record(out_dir)
     cert = load_certificate(out_dir)
-    report = {"controller": design.name, "builds": {}}
+    report = {"controller": design.name, "method": cert.method.name, "builds": {}}
     for prec in ("double", "float"):
         b = build_controller(out_dir, prec)
         report["builds"][prec] = {"imports": b.imports, "library": b.library.static_lib}

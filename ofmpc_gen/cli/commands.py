@@ -74,13 +74,14 @@ def _cmd_generate(args) -> int:
 
 
 def _print_certificate(label: str, c: dict) -> None:
+    from ..certify.certificate import choice_text, schedule_text
     parts = [f"{label}: {c['instances']} QP instances ({100 * c['active_fraction']:.0f} % active)"]
     for prec in ("double", "float"):
         p = c[prec]
-        parts.append(f"{prec}: {p['iterations']} iterations + {p.get('polish_steps', '?')} polish "
-                     f"steps, max |du0| {p['max_du0_A']:.3g} A, "
+        parts.append(f"{prec}: {schedule_text(p)}, max |du0| {p['max_du0_A']:.3g} A, "
                      f"max violation {p['max_violation_A']:.3g} A")
     print("; ".join(parts))
+    print(f"  {choice_text(c)}")
 
 
 def _cmd_build(args) -> int:
@@ -103,8 +104,9 @@ def _cmd_verify(args) -> int:
     else:
         for prec in ("double", "float"):
             r = rep[prec]
-            print(f"{prec}: {r['iterations']} iterations + {r.get('polish_steps', '?')} polish steps "
-                  f"(the folder's own {rep['controller']}_qp.c) on {r['instances']} instances, max |du0| "
+            counts = f"{r['iterations']} iterations" + (
+                f" + {r['polish_steps']} polish steps" if r.get("polish_steps") is not None else "")
+            print(f"{prec}: {rep['method']} {counts} (the folder's own {rep['controller']}_qp.c) on {r['instances']} instances, max |du0| "
                   f"{r['max_du0_A']:.3g} A (tol {r['tol_du0_A']:g}), max violation "
                   f"{r['max_violation_A']:.3g} A: {'ok' if r['ok'] else 'FAILED'}")
         cl = rep["closed_loop"]

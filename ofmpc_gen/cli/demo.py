@@ -11,6 +11,7 @@ from ..design.build import build_design
 from ..pipeline import generate
 from ..design.summary import design_summary
 from ..certify.verify import verify
+from ..certify.certificate import schedule_text
 
 
 def run_demo(out_root: str = "demo", plant: str = "amb_cone", say: Callable = print) -> bool:
@@ -27,7 +28,7 @@ def run_demo(out_root: str = "demo", plant: str = "amb_cone", say: Callable = pr
         f"({100 * c['active_fraction']:.0f} % with active constraints)")
     for prec in ("double", "float"):
         p = c[prec]
-        say(f"  {prec}: {p['iterations']} iterations + {p.get('polish_steps', '?')} polish steps, "
+        say(f"  {prec}: {c.get('method', 'ipm')}, {schedule_text(p)}, "
             f"max |du0| = {p['max_du0_A']:.3g} A "
             f"(tolerance {p['tol_du0_A']:g}), max violation = {p['max_violation_A']:.3g} A")
     for prec in ("double", "float"):

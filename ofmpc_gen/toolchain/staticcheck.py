@@ -49,14 +49,32 @@ CPPCHECK_SUPPRESS: Dict[str, str] = {
     "checkersReport": "informational summary",
 }
 
+#: cppcheck style ids accepted in the files matching a pattern only: id -> (reason, pattern
+#: on the file name). Counted under ``accepted``; anywhere else they are findings.
+CPPCHECK_SCOPED: Dict[str, Tuple[str, str]] = {
+    "bitwiseOnBoolean": ("QP solver (das): comparison results are combined with & and | on "
+                         "purpose, without the short-circuit branch of && and ||: every call "
+                         "must execute the same instructions", r"_qp_das\.inc$"),
+    "clarifyCondition": ("QP solver (das): the same & of comparison results, e.g. "
+                         "'addm & !sing'", r"_qp_das\.inc$"),
+}
+
 #: MISRA C:2012 rules the generated code deviates from: rule -> (reason, pattern). With a
 #: pattern, only reports on a source line matching it are the deviation; others are findings.
 MISRA_DEVIATIONS: Dict[str, Tuple[str, Optional[str]]] = {
-    "2.2": ("index arithmetic 'k * NU' is an operation without effect when the plant has "
-            "one input (NU = 1); it stays for the general case", r"\* NU\b"),
+    "2.2": ("index arithmetic 'k * NU' (or the QP solver's 'j * NNZ') is an operation "
+            "without effect when the plant has one input (NU = 1) or the rows one nonzero "
+            "(NNZ = 1); it stays for the general case", r"\* (NU|NNZ)\b"),
     "20.1": ("QP solver: <name>_qp.c includes the static algorithm <name>_qp_ipm.inc after its "
              "data and kernels (the algorithm is one lintable C file shared by every "
              "controller, its problem data generated)", r'#include "\w+_qp_\w+\.inc"'),
+    "19.2": ("QP solver (das): a union reads the IEEE bit pattern of a real as an integer "
+             "key (the branch-free argmax / argmin of the iteration); C99 6.5.2.3 defines "
+             "the reinterpretation, and no memcpy call is made", r"\bunion\b|\bdas_bits\b"),
+    "20.5": ("QP solver (das): <name>_qp.c includes the static algorithm once per phase of "
+             "the iteration schedule with NS (slots) defined, and #undef's NS and the part "
+             "selector in between; the iteration part #undef's its per-size names",
+             r"#undef (NS|QP_DAS_PART|SYMV|RANK2|RATIO|VECUPD|ITER)\b"),
     "20.10": ("the ## operator in <NAME>_SYM, which gives every exported symbol its precision "
               "suffix (_f32 / _f64) so that a caller built for the other precision fails to "
               "link", r"##"),
@@ -241,13 +259,17 @@ def cppcheck_check(out_dir: str, precision: str, work: str, cppcheck: str = "cpp
         cmd.append("--addon=misra")
     cmd += srcs
     rc, out = _run(cmd)
-    findings, deviations = [], {}
+    findings, deviations, accepted = [], {}, {}
     for line in out.splitlines():
         parts = line.split("|", 3)
         if len(parts) != 4:
             continue
         loc, severity, ident, msg = parts
         if ident in CPPCHECK_SUPPRESS or severity == "information":
+            continue
+        if ident in CPPCHECK_SCOPED and re.search(CPPCHECK_SCOPED[ident][1],
+                                                  os.path.basename(loc.rsplit(":", 2)[0])):
+            accepted[ident] = accepted.get(ident, 0) + 1
             continue
         rule = ident[len("misra-c2012-"):] if ident.startswith("misra-c2012-") else None
         if rule is not None and _deviates(rule, loc):
@@ -257,7 +279,8 @@ def cppcheck_check(out_dir: str, precision: str, work: str, cppcheck: str = "cpp
                         f"{msg} [{ident}]")
     if rc != 0 and not findings:
         findings.append(f"cppcheck[{precision}]: exit {rc}: {out.strip()[:500]}")
-    return {"findings": findings, "deviations": deviations, "commands": [cmd]}
+    return {"findings": findings, "deviations": deviations, "accepted": accepted,
+            "commands": [cmd]}
 
 
 def _worst(stacks: Dict[str, Dict[str, dict]]) -> Dict[str, dict]:
@@ -278,7 +301,8 @@ def run_static_checks(out_dir: str, *, work_dir: Optional[str] = None,
                       tools: Sequence[str] = ("gcc", "clang", "cppcheck")) -> dict:
     """All static checks of the controller library in ``out_dir``, both precisions.
 
-    Returns {controller, ok, findings, skipped, deviations (MISRA rule -> count),
+    Returns {controller, ok, findings, skipped, deviations (MISRA rule -> count), accepted
+    (cppcheck id -> count, :data:`CPPCHECK_SCOPED`),
     stack (precision -> function -> {frame, qualifier, worst_chain} bytes),
     worst_stack (function -> worst over precisions), tools (versions), commands}.
     ``ok`` is True iff no tool reported a finding.  Scratch files go to
@@ -288,7 +312,7 @@ def run_static_checks(out_dir: str, *, work_dir: Optional[str] = None,
     name, srcs, hdrs = library_files(out_dir)
     missing = [f for f in srcs + hdrs if not os.path.isfile(f)]
     result = {"controller": name, "findings": [], "skipped": [], "deviations": {},
-              "stack": {}, "tools": {}, "commands": []}
+              "accepted": {}, "stack": {}, "tools": {}, "commands": []}
     if missing:
         result["findings"].append(f"missing library files: {', '.join(missing)}")
     root = work_dir or os.path.join(out_dir, "build", "static")
@@ -315,6 +339,8 @@ def run_static_checks(out_dir: str, *, work_dir: Optional[str] = None,
                 r = cppcheck_check(out_dir, prec, work, exe[tool], misra=misra)
                 for rule, n in r["deviations"].items():
                     result["deviations"][rule] = result["deviations"].get(rule, 0) + n
+                for ident, n in r["accepted"].items():
+                    result["accepted"][ident] = result["accepted"].get(ident, 0) + n
             result["findings"] += r["findings"]
             result["commands"] += [" ".join(c) for c in r["commands"]]
     result["worst_stack"] = _worst(result["stack"])
@@ -332,6 +358,9 @@ def summary(result: dict) -> str:
         dev = sorted(result["deviations"].items(), key=lambda kv: [int(x) for x in kv[0].split(".")])
         lines.append("  MISRA deviations (docs/static-analysis.md): " +
                      ", ".join(f"{r} x{n}" for r, n in dev))
+    if result.get("accepted"):
+        lines.append("  cppcheck style accepted in the das solver (docs/static-analysis.md): " +
+                     ", ".join(f"{i} x{n}" for i, n in sorted(result["accepted"].items())))
     api = {f: s for f, s in result.get("worst_stack", {}).items() if ":" not in f}
     if api:
         lines.append("  stack, bytes (own frame / worst call chain):")

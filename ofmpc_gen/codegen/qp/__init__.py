@@ -77,7 +77,9 @@ class QpMethod(ABC):
 
     @abstractmethod
     def cost(self, spec: QpSolverSpec, counts: Mapping[str, int]) -> float:
-        """Estimated work of one solve with ``counts`` (relative units, for choosing)."""
+        """Estimated work of one solve with ``counts``, in a unit every method shares
+        (Cortex-M4F instructions of a float solve, :mod:`.cost`): the generator picks
+        the certified method of least cost."""
 
     def entry(self, name: str) -> str:
         """The exported solve function: ``<name>_qp_<method>_solve``."""

@@ -89,8 +89,8 @@ def k_primal(model: DasModel, precision: str) -> str:
             for k, t in enumerate(model.atl_terms())]
     body += [f"const real_t z{i} = {expression(t, lambda k: f'w{k}', f'zu[{i}]')};"
              for i, t in enumerate(model.hiw_terms())]
-    uses_d = any(float(mid[r]) != 0.0 for r in range(model.m2))
-    body += ["das_key kb = DAS_KEY_MIN, kc;", "int j = 0, bt, q;",
+    uses_d = model.m2 > 0
+    body += ["das_key kb;", "das_key kc;", "int j = 0, bt, q;",
              "real_t y, d, yj = LIT(0);" if uses_d else "real_t y, yj = LIT(0);",
              "const unsigned char *col;", "const real_t *val;"]
     for r, t in enumerate(model.az_terms()):
@@ -101,7 +101,10 @@ def k_primal(model: DasModel, precision: str) -> str:
             body.append(f"kc = das_fkey(DAS_ABS(d) - thr[{r}]);")
         else:
             body.append(f"kc = das_fkey(y - thr[{r}]);")
-        body += ["DAS_OPAQUE_I(kc);", "bt = kc > kb;", "kb = bt ? kc : kb;", f"j = bt ? {r} : j;"]
+        body.append("DAS_OPAQUE_I(kc);")
+        # row 0: kb = max(min key, kc) = kc, j = 0 either way
+        body += ["kb = kc;"] if r == 0 else ["bt = kc > kb;", "kb = bt ? kc : kb;",
+                                             f"j = bt ? {r} : j;"]
     body += [f"z[{i}] = z{i};" for i in range(model.nv)]
     body += ["col = ACOL + j * NNZ;", "val = AVAL + j * NNZ;", "for (q = 0; q < NNZ; ++q) {",
              "    yj += val[q] * z[col[q]];", "}",

@@ -2,9 +2,11 @@
 
 The QP ``min 1/2 z'Hz + g'z  s.t.  G z <= h`` of the spec is solved in two-sided form
 ``lo <= A z <= up``: the rows of a move are ``[Ku; -Ku]``, so row j of ``Ku`` and its
-negation pair by construction (``A = kron(I_M, Ku)``, ``up = b_up``, ``lo = -b_lo``); a
-spec without lower rows gives one-sided rows (``lo = -BIG``).  Rows of unequal norm are
-scaled to unit norm.  Everything the C and the Python reference (:mod:`ofmpc_gen.certify.das_reference`)
+negation pair by construction (``up = b_up``, ``lo = -b_lo``).  Without lower rows, a row
+of ``Ku`` pairs with a later row that is its exact negation (amb_1dof: ``Ku = [1; -1]``,
+one two-sided row per move), and a row without a partner is one-sided (``lo = -BIG``).
+Two-sided rows come first (move by move), then the one-sided ones.  Rows of unequal norm
+are scaled to unit norm.  Everything the C and the Python reference (:mod:`ofmpc_gen.certify.das_reference`)
 use is here, in double precision, with the float build's values rounded to float32 here
 too, so that both read the same numbers.
 """
@@ -115,7 +117,8 @@ class DasModel:
     spec : QpSolverSpec
         The QP.
     A : (m, nv) array
-        The two-sided rows (``kron(I_M, Ku)``, scaled to unit norm if their norms differ).
+        The rows (:func:`move_rows` of every move, the two-sided ones first; scaled to unit
+        norm if their norms differ).
     scale : (m,) array
         The factor each row was multiplied by (1 without scaling).
     m, m2, nv, nnz : int
@@ -180,14 +183,39 @@ def check_spec(spec: QpSolverSpec) -> None:
                                f"variables (fully unrolled kernels); this QP has {spec.nv}")
 
 
+def move_rows(spec: QpSolverSpec) -> Tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """(rows, up, lo, n2) of one move: the first n2 rows two-sided, the rest one-sided."""
+    Ku = spec.Ku
+    if spec.has_lower:
+        return Ku.copy(), spec.b_up.copy(), -spec.b_lo, Ku.shape[0]
+    used = np.zeros(Ku.shape[0], bool)
+    two, one = [], []
+    for j in range(Ku.shape[0]):
+        if used[j]:
+            continue
+        used[j] = True
+        partner = next((k for k in range(j + 1, Ku.shape[0])
+                        if not used[k] and np.array_equal(Ku[k], -Ku[j])), None)
+        if partner is None:
+            one.append((Ku[j], spec.b_up[j], -BIG))
+        else:
+            used[partner] = True
+            two.append((Ku[j], spec.b_up[j], -spec.b_up[partner]))
+    rows = two + one
+    return (np.array([r[0] for r in rows]), np.array([r[1] for r in rows]),
+            np.array([r[2] for r in rows]), len(two))
+
+
 def build_model(spec: QpSolverSpec) -> DasModel:
     """The :class:`DasModel` of ``spec`` (pairing, scaling, H^-1, S, bounds, tolerances)."""
     check_spec(spec)
-    A = np.kron(np.eye(spec.M), spec.Ku)
-    up = np.tile(spec.b_up, spec.M)
-    lo = -np.tile(spec.b_lo, spec.M) if spec.has_lower else np.full(A.shape[0], -BIG)
+    rows, rup, rlo, n2 = move_rows(spec)
+    eye = np.eye(spec.M)
+    A = np.vstack([np.kron(eye, rows[:n2]), np.kron(eye, rows[n2:])])
+    up = np.concatenate([np.tile(rup[:n2], spec.M), np.tile(rup[n2:], spec.M)])
+    lo = np.concatenate([np.tile(rlo[:n2], spec.M), np.tile(rlo[n2:], spec.M)])
     m, nv = A.shape
-    m2 = m if spec.has_lower else 0
+    m2 = n2 * spec.M
     nrm = np.linalg.norm(A, axis=1)
     scale = np.ones(m)
     if np.ptp(nrm) > 1e-12 * nrm.max():
@@ -233,4 +261,4 @@ def build_model(spec: QpSolverSpec) -> DasModel:
 
 
 __all__ = ["BIG", "DasModel", "HUGE", "MAX_PHASES", "NV_MAX", "PHASE_COST", "Precision",
-           "TOL", "build_model", "check_spec", "phase_schedule"]
+           "TOL", "build_model", "check_spec", "move_rows", "phase_schedule"]

@@ -11,10 +11,13 @@ from typing import Dict, Mapping, Optional
 
 from ...env import render, static_source
 from .. import QpMethod, QpSolverSpec, Schedule
-from .context import DEFAULT_POLISH_STEPS, solver_context
+from ..cost import ipm_instructions
+from .context import DEFAULT_POLISH_STEPS, UNROLL_LIMIT, solver_context
+from .kernels import factor_work
 
 #: Work of one polish step relative to one interior-point iteration (callgrind, cone rig
-#: M = 2, x86-64-v3 -O3, unrolled kernels: 2.3k vs 3.7k instructions).
+#: M = 2, x86-64-v3 -O3, unrolled kernels: 2.3k vs 3.7k instructions): how the
+#: certification ranks the method's own (iterations, polish steps) pairs.
 POLISH_STEP_COST = 0.62
 #: Placeholder printed for a count when rendering without a schedule (certificate digest).
 UNSET = "UNSET"
@@ -37,8 +40,12 @@ class IpmMethod(QpMethod):
         return (f"{name}_qp.c", f"{name}_qp.h", f"{name}_qp_ipm.inc")
 
     def cost(self, spec: QpSolverSpec, counts: Mapping[str, int]) -> float:
-        """Iterations + POLISH_STEP_COST x polish steps (interior-point iteration units)."""
-        return counts["iterations"] + POLISH_STEP_COST * counts["polish_steps"]
+        """Estimated Cortex-M4F instructions of one float solve with these counts
+        (:func:`ofmpc_gen.codegen.qp.cost.ipm_instructions`, fitted to QEMU measurements of
+        both methods: comparable with the dual active set's), with the default kernels."""
+        fw = factor_work(spec.nv)
+        return ipm_instructions(spec.nv, spec.nc, fw, fw <= UNROLL_LIMIT,
+                                int(counts["iterations"]), int(counts["polish_steps"]))
 
     def render(self, spec: QpSolverSpec, schedule: Optional[Schedule], *,
                digest: str = "") -> Dict[str, str]:

@@ -1,0 +1,100 @@
+"""Certify the iteration count K of the dual active-set method against an exact reference.
+
+The compiled solver (one tunable build per precision, K set at run time) is measured as
+in :mod:`.schedules` (``du0``, ``dz``, violation; default tolerances 1e-6 A / 1e-9 A in
+double, 1e-3 A in float).  The method has a property the scan uses: once an iteration
+finds the working set optimal it changes nothing, and neither does any later one, so an
+instance whose solve at ``k_max`` changed the working set in ``w < k_max`` iterations
+(``info.polished``) returns the same z for every K >= w.  Hence:
+
+1. one run of every instance at ``k_max`` gives its result for all K >= w_i (and w_i);
+2. the scan goes down from K = max w: at each K only the instances with w_i > K are
+   run again; the first K that fails ends it;
+3. the certified K is the smallest with every count K' >= K passing (stronger than the
+   interior point's "K and the next ``confirm`` counts"); K .. K + ``confirm`` are then
+   run in full on every instance (not from the shortcut) and must pass.
+"""
+from __future__ import annotations
+
+from typing import List, Optional, Sequence
+
+import numpy as np
+
+from ..codegen.qp import get_method
+from ..design.exact_qp import ExactSolution
+from ..errors import DesignError
+from ..toolchain.binding import build_solver
+from .compare import Comparison, InstanceErrors, run_instances
+from .instances import QpProblem
+from .schedules import Certificate, _tolerance, _workdir
+
+
+def _subset(errors: InstanceErrors, idx: np.ndarray, part: InstanceErrors) -> InstanceErrors:
+    """``errors`` with the instances ``idx`` replaced by ``part``."""
+    def put(a, b):
+        a = a.copy()
+        a[idx] = b
+        return a
+    return InstanceErrors(*(put(getattr(errors, f), getattr(part, f))
+                            for f in ("du0", "dz", "viol", "not_ok", "step", "du0r")))
+
+
+def certify_das(problem: QpProblem, gs: np.ndarray, refs: Sequence[ExactSolution], *,
+                precision: str = "double", tol_du0: Optional[float] = None,
+                tol_violation: float = 1e-9, confirm: int = 2, k_max: Optional[int] = None,
+                workdir: Optional[str] = None,
+                refs_rounded: Optional[Sequence[ExactSolution]] = None) -> Certificate:
+    """The smallest certified iteration count K of the das solver of ``problem``.
+
+    ``k_max`` (default 4 NV + 10) bounds the scan; an instance still changing its working
+    set at ``k_max`` leaves the method uncertified (``iterations`` None).  The scan of the
+    result holds the failing count below K (if any) and K .. K + confirm; ``max_work`` is
+    the most working-set changes of an instance (beyond it every count passes).
+    """
+    tol_du0 = _tolerance(precision, tol_du0)
+    spec = problem.spec
+    k_max = int(k_max) if k_max is not None else 4 * spec.nv + 10
+    refs = list(refs)
+    rr = list(refs_rounded) if refs_rounded is not None else None
+    with _workdir(workdir) as wd:
+        solver = build_solver(spec, wd, precision, method=get_method("das"), tunable=True)
+
+        def run(k: int, idx: Optional[np.ndarray] = None) -> InstanceErrors:
+            solver.set_counts({"iterations": k})
+            if idx is None:
+                return run_instances(solver, problem, gs, refs, rr)
+            return run_instances(solver, problem, gs[idx], [refs[i] for i in idx],
+                                 None if rr is None else [rr[i] for i in idx])
+
+        def summary(k: int, e: InstanceErrors) -> Comparison:
+            return e.comparison(precision, k, False)
+
+        top = run(k_max)
+        work = top.step
+        scan: List[Comparison] = []
+        if np.any(work >= k_max) or not summary(k_max, top).passes(tol_du0, tol_violation):
+            scan.append(summary(k_max, top))
+            return Certificate(precision=precision, iterations=None, tol_du0=tol_du0,
+                               tol_violation=tol_violation, n=len(gs), scan=tuple(scan),
+                               max_work=int(work.max()))
+        chosen = int(work.max())
+        for k in range(int(work.max()) - 1, 0, -1):
+            idx = np.nonzero(work > k)[0]
+            c = summary(k, _subset(top, idx, run(k, idx)))
+            if not c.passes(tol_du0, tol_violation):
+                scan.append(c)
+                break
+            chosen = k
+        for k in range(chosen, chosen + confirm + 1):
+            c = summary(k, run(k))
+            if not c.passes(tol_du0, tol_violation):
+                raise DesignError("certificate", f"das, {precision}: K = {k} fails in a full "
+                                                 "run although its scan passed (the solver "
+                                                 "does not keep an optimal working set)")
+            scan.append(c)
+    return Certificate(precision=precision, iterations=chosen, tol_du0=tol_du0,
+                       tol_violation=tol_violation, n=len(gs), scan=tuple(scan),
+                       polish_steps=None, max_work=int(work.max()))
+
+
+__all__ = ["certify_das"]
