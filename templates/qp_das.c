@@ -19,7 +19,8 @@
  *   constants         S_TAB (S = A H^-1 A', NROW x (NROW+1), last column 0), S_DIAG, UP,
  *                     LO (NROW+1: row NROW is the dummy row of free slots, bounds 0), THR,
  *                     UNSCALE (1 / row scaling), IDX (packed index of slot pairs) and the
- *                     scalars TOLP0, TOLP1, TOLD0, TOLD1, TOLS, TOLV, EPSR, M_H, QP_SQRT
+ *                     scalars TOLP0, TOLP1, TOLD0, TOLD1, TOLS, TOLV, EPSR, HUGEV (a row in
+ *                     the working set; no ratio), M_H, QP_SQRT
  *   kernels           k_hiw (z = zu - H^-1 w), k_atl (w = A'l), k_az (y = A z), k_az_abs
  *                     (and |A||z|), k_hz (H z), k_primal (z(l) and the most violated row)
  * (see ofmpc_gen/codegen/qp/das/). Only QP_SOLVE and QP_WORK_SIZE are exported.
@@ -87,7 +88,9 @@
 #define DAS_CAT2(a, b) a##b
 #define DAS_CAT(a, b) DAS_CAT2(a, b)
 #define PK(i, j) ((i) * ((i) + 1) / 2 + (j)) /* packed index, j <= i */
-#define HUGEV LIT(1.0e30)
+#if NPH > 4
+#error "the iteration schedule has at most 4 phases"
+#endif
 
 /* IEEE bit patterns as signed integers: ordered like the values for x >= 0, and every
  * negative value (or -0) orders below every positive one. Integer selects are

@@ -20,6 +20,7 @@ from ofmpc_gen.codegen.writer import write_tree
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CONTROLLERS = {"amb_1dof": ("amb_1dof", {}), "amb_cone": ("amb_cone", {}),
                "amb_cone_m5": ("amb_cone", {"M": 5, "name": "amb_cone_m5"})}
+METHODS = ("ipm", "das")
 FUZZ_RUNS, FUZZ_SECONDS = 10000, 12     # per controller and precision
 
 
@@ -28,14 +29,14 @@ def folders(tmp_path_factory):
     """Generated folders, made on first use."""
     made = {}
 
-    def get(name):
-        if name not in made:
+    def get(name, method="ipm"):
+        if (name, method) not in made:
             plant, sets = CONTROLLERS[name]
-            out = str(tmp_path_factory.mktemp(name) / name)
+            out = str(tmp_path_factory.mktemp(f"{name}_{method}") / name)
             rec = build_design(plant, sets)
-            write_tree(out, render_all(rec, fixed_schedule(rec, 14)))
-            made[name] = out
-        return made[name]
+            write_tree(out, render_all(rec, fixed_schedule(rec, 14, method=method)))
+            made[(name, method)] = out
+        return made[(name, method)]
     return get
 
 
@@ -44,11 +45,12 @@ def _need(tool):
         pytest.skip(f"{tool} not installed (CI installs it: .ci/run)")
 
 
+@pytest.mark.parametrize("method", METHODS)
 @pytest.mark.parametrize("tool", ["gcc", "clang", "cppcheck"])
 @pytest.mark.parametrize("name", list(CONTROLLERS))
-def test_static_checks_clean(folders, name, tool):
+def test_static_checks_clean(folders, name, tool, method):
     _need(tool)
-    r = staticcheck.run_static_checks(folders(name), tools=(tool,))
+    r = staticcheck.run_static_checks(folders(name, method), tools=(tool,))
     assert r["ok"], staticcheck.summary(r)
     if tool == "gcc":
         step = r["worst_stack"][f"{name}_step"]
@@ -56,6 +58,9 @@ def test_static_checks_clean(folders, name, tool):
         assert all(s["qualifier"] == "static" for p in r["stack"].values() for s in p.values())
     if tool == "cppcheck" and not any("MISRA" in s for s in r["skipped"]):
         assert set(r["deviations"]) <= set(staticcheck.MISRA_DEVIATIONS)
+    assert set(r["accepted"]) <= set(staticcheck.CPPCHECK_SCOPED)
+    if method == "ipm":
+        assert not r["accepted"]
 
 
 def test_static_checks_find_a_vla_a_null_dereference_and_recursion(folders, tmp_path):
@@ -90,7 +95,7 @@ def test_every_exception_is_documented():
         assert f"`{flag}`" in doc, flag
     for rule in staticcheck.MISRA_DEVIATIONS:
         assert re.search(rf"\|\s*{re.escape(rule)}\s*\|", doc), f"MISRA rule {rule}"
-    for ident in staticcheck.CPPCHECK_SUPPRESS:
+    for ident in list(staticcheck.CPPCHECK_SUPPRESS) + list(staticcheck.CPPCHECK_SCOPED):
         assert f"`{ident}`" in doc, ident
 
 
@@ -100,10 +105,11 @@ def fuzz_ok():
         pytest.skip("clang with libFuzzer/ASan/UBSan not available (libclang-rt-dev)")
 
 
+@pytest.mark.parametrize("method", METHODS)
 @pytest.mark.parametrize("precision", ["double", "float"])
 @pytest.mark.parametrize("name", list(CONTROLLERS))
-def test_short_fuzz_run_finds_nothing(folders, fuzz_ok, name, precision):
-    r = fuzz.run_fuzzer(folders(name), FUZZ_RUNS, FUZZ_SECONDS, precision)
+def test_short_fuzz_run_finds_nothing(folders, fuzz_ok, name, precision, method):
+    r = fuzz.run_fuzzer(folders(name, method), FUZZ_RUNS, FUZZ_SECONDS, precision)
     assert r["returncode"] == 0 and not r["crashes"], fuzz.summary(r) + r["log_tail"]
     assert r["executions"] >= 100, r
 
@@ -124,9 +130,9 @@ def test_fuzzer_catches_a_command_beyond_the_coil_limits(folders, fuzz_ok, tmp_p
     assert any("coil current" in v for v in r["violations"]), r["violations"]
 
 
-@pytest.fixture(scope="module")
-def cone_c(folders):
-    out = folders("amb_cone")
+@pytest.fixture(scope="module", params=METHODS)
+def cone_c(folders, request):
+    out = folders("amb_cone", request.param)
     for p in ("double", "float"):
         build_controller(out, p, example=False)
     return out

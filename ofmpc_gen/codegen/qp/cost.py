@@ -9,9 +9,9 @@ instructions per tick; arm-none-eabi-gcc 12, ``-mcpu=cortex-m4 -mfpu=fpv4-sp-d16
 -mfloat-abi=hard -O2 -fno-math-errno``), median over 12 sampled instances, for nine
 designs: amb_cone M = 1..6 (NV 5..30) and amb_1dof M = 3, 6, 12 (NV 3..12); interior point
 at k in {1, 2, 4, 8} x s in {0, 1, 2, 4, 8}, dual active set at K = 0..NV+2, 2 NV, 3 NV.
-Fit: non-negative least squares on the relative error (``bench.qp_cost`` reproduces it).
-Errors over the 180 + 198 points: interior point max 1.7 % (rms 0.6 %), dual active set
-max 6.2 % (rms 1.7 %, the largest at K <= 2).  Outside NV 3..30 they are extrapolations.
+Fit: non-negative least squares on the relative error.  Errors over the 180 interior-point
+and 171 dual active-set points: max 1.7 % (rms 0.6 %) and max 3.8 % (rms 1.2 %, the
+largest at K <= 2).  Outside NV 3..30 they are extrapolations.
 """
 from __future__ import annotations
 
@@ -28,8 +28,8 @@ IPM_POLISH_STEP = (0.0, 2.184, 45.816, 170.049, 174.351)
 #: Dual active set: setup + final = S . (1, 2 nnz(A) + nnz(H^-1) + nnz(H), NROW, NV^2); one
 #: iteration on ns slots = I . (1, 2 nnz(A) + nnz(H^-1), NROW, ns, ns^2) (the primal check
 #: over the sparse products, the packed B x and rank-2 update, the vector updates).
-DAS_SETUP = (18.869, 0.0, 166.289, 12.074)
-DAS_ITERATION = (398.174, 4.03, 0.0, 25.026, 9.756)
+DAS_SETUP = (367.941, 7.585, 106.576, 7.762)
+DAS_ITERATION = (394.258, 3.375, 7.874, 18.215, 9.957)
 
 
 def _dot(c: Sequence[float], f: Sequence[float]) -> float:

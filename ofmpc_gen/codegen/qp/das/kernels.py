@@ -90,7 +90,7 @@ def k_primal(model: DasModel, precision: str) -> str:
     body += [f"const real_t z{i} = {expression(t, lambda k: f'w{k}', f'zu[{i}]')};"
              for i, t in enumerate(model.hiw_terms())]
     uses_d = model.m2 > 0
-    body += ["das_key kb;", "das_key kc;", "int j = 0, bt, q;",
+    body += ["das_key kb;", "das_key kc;", "int j = 0, bt, q;" if model.m > 1 else "int j = 0, q;",
              "real_t y, d, yj = LIT(0);" if uses_d else "real_t y, yj = LIT(0);",
              "const unsigned char *col;", "const real_t *val;"]
     for r, t in enumerate(model.az_terms()):
