@@ -143,7 +143,8 @@ def format_notes(report: dict) -> str:
         out.append(f"{c['label']}: {c['instances']} QP instances ({c['closed_loop_instances']} "
                    f"closed-loop), {100 * c['active_fraction']:.0f} % with an active "
                    f"constraint; step on {c['step_instances']} closed-loop periods; "
-                   f"iterations double {it['double']}, float {it['float']} ({it['source']}).")
+                   f"QP {it.get('method', 'ipm')}, iterations double {it['double']}, float "
+                   f"{it['float']} ({it['source']}).")
         for name, why in c["skipped"].items():
             out.append(f"  skipped {name}: {why}")
     return "\n".join(out)

@@ -141,9 +141,9 @@ def bench_case(inst: InstanceSet, work: str, opts: BenchOptions) -> dict:
             "step_instances": len(inst.ys), "active_fraction": inst.active_fraction,
             "iterations": {"double": sched.double["iterations"],
                            "float": sched.float["iterations"],
-                           "polish_steps": {"double": sched.double["polish_steps"],
-                                            "float": sched.float["polish_steps"]},
-                           "source": src},
+                           "polish_steps": {"double": sched.double.get("polish_steps"),
+                                            "float": sched.float.get("polish_steps")},
+                           "method": sched.method, "source": src},
             "rows": rows, "skipped": skipped}
 
 
