@@ -277,3 +277,17 @@ def test_instruction_count_does_not_depend_on_the_data(cone, cone_instances, wor
                                includes=[os.path.dirname(src[0])], defines=defs, flags=("-O2",))
         ir = run_callgrind(prog, gs, os.path.join(workdir, "cg"))
         assert (ir.max() - ir.min()) / np.median(ir) < 0.01, (defs, ir.min(), ir.max())
+
+
+def test_cost_models_match_the_cortex_m4f(cone, tmp_path):
+    """Both cost models (what generate compares) against QEMU counts of the M4F build."""
+    from ofmpc_gen.bench.qp_cost import measure
+    if shutil.which("arm-none-eabi-gcc") is None or shutil.which("qemu-system-arm") is None:
+        pytest.skip("arm-none-eabi-gcc / qemu-system-arm not installed")
+    gs = sample_instances(cone, 4, seed=3)
+    das = measure(cone.spec, "das", [(17, 0)], gs, str(tmp_path / "das"))[(17, 0)]
+    ipm = measure(cone.spec, "ipm", [(4, 4)], gs, str(tmp_path / "ipm"))[(4, 4)]
+    assert (das[2] - das[1]) / das[0] < 0.01                    # fixed work on the target too
+    assert abs(DAS.cost(cone.spec, {"iterations": 17}) / das[0] - 1) < 0.05, das
+    assert abs(get_method("ipm").cost(cone.spec, {"iterations": 4, "polish_steps": 4})
+               / ipm[0] - 1) < 0.05, ipm

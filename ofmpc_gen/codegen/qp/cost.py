@@ -9,7 +9,9 @@ instructions per tick; arm-none-eabi-gcc 12, ``-mcpu=cortex-m4 -mfpu=fpv4-sp-d16
 -mfloat-abi=hard -O2 -fno-math-errno``), median over 12 sampled instances, for nine
 designs: amb_cone M = 1..6 (NV 5..30) and amb_1dof M = 3, 6, 12 (NV 3..12); interior point
 at k in {1, 2, 4, 8} x s in {0, 1, 2, 4, 8}, dual active set at K = 0..NV+2, 2 NV, 3 NV.
-Fit: non-negative least squares on the relative error.  Errors over the 180 interior-point
+Fit: non-negative least squares on the relative error (``python -m
+ofmpc_gen.bench.qp_cost`` measures and fits again; ``tests/test_qp_das.py`` checks the
+models against QEMU on amb_cone).  Errors over the 180 interior-point
 and 171 dual active-set points: max 1.7 % (rms 0.6 %) and max 3.8 % (rms 1.2 %, the
 largest at K <= 2).  Outside NV 3..30 they are extrapolations.
 """
