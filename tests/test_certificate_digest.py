@@ -70,3 +70,68 @@ def test_a_changed_design_invalidates_the_certificate(record):
     other = build_design("amb_cone", {"alpha": 0.5 + 1e-9})
     assert _digest(other) != _digest(record)
     assert np.array_equal(other.qp.G, record.qp.G)
+
+
+# ----------------------------------------------------------------------------- das
+def _das_digest(record):
+    return certificate_digest(record, record.to_json(), get_method("das"))
+
+
+def _das_tolerances():
+    from ofmpc_gen.codegen.qp.das import model
+    return [(p, k) for p, t in sorted(model.TOL.items()) for k in sorted(t)]
+
+
+@pytest.mark.parametrize("prec,key", _das_tolerances())
+def test_changing_a_das_tolerance_invalidates_the_certificate(record, monkeypatch, prec, key):
+    from ofmpc_gen.codegen.qp.das import model
+    before = _das_digest(record)
+    tol = {p: dict(t) for p, t in model.TOL.items()}
+    tol[prec][key] *= 1.0 + 1e-3
+    monkeypatch.setattr(model, "TOL", tol)
+    assert _das_digest(record) != before, f"TOL[{prec}][{key}] is not covered"
+
+
+def test_das_constants_and_static_algorithm_are_covered(record, monkeypatch):
+    from ofmpc_gen.codegen.qp import das
+    from ofmpc_gen.codegen.qp.das import context, model
+    before = _das_digest(record)
+    monkeypatch.setattr(context, "HUGE", 2.0e30)
+    assert _das_digest(record) != before
+    monkeypatch.undo()
+    monkeypatch.setattr(model, "PHASE_COST", (1e6, 0.0, 0.0))   # one phase: no boundaries
+    assert _das_digest(record) != before
+    monkeypatch.undo()
+    real = das.static_source
+    monkeypatch.setattr(das, "static_source", lambda n: real(n) + "/* changed */\n")
+    assert _das_digest(record) != before
+
+
+def test_the_choice_is_current_only_while_nothing_it_rests_on_changed(record, monkeypatch):
+    """The checked-in certificate names its method and every other method's result: a
+    change to the other method's solver, to a recorded cost or to the cost models makes
+    it stale (the cheapest certified method may be another one now)."""
+    import copy
+    import json
+    import os
+    from ofmpc_gen.certify.certificate import certificate_current
+    from ofmpc_gen.codegen.qp import ipm
+    from ofmpc_gen.pipeline import checked_in_root
+    with open(os.path.join(checked_in_root(), "amb_cone", "certificate.json")) as fh:
+        data = json.load(fh)
+    text = record.to_json()
+    assert certificate_current(record, text, data)
+    other = [n for n in data["alternatives"]][0]
+    changed = copy.deepcopy(data)
+    changed["alternatives"][other]["cost"] = data["cost"] / 2
+    assert not certificate_current(record, text, changed)
+    changed = copy.deepcopy(data)
+    del changed["alternatives"][other]
+    assert not certificate_current(record, text, changed)
+    real = ipm.static_source
+    monkeypatch.setattr(ipm, "static_source", lambda n: real(n) + "/* changed */\n")
+    assert not certificate_current(record, text, data)
+    monkeypatch.undo()
+    from ofmpc_gen.codegen.qp import cost
+    monkeypatch.setattr(cost, "DAS_ITERATION", tuple(10 * c for c in cost.DAS_ITERATION))
+    assert not certificate_current(record, text, data)
