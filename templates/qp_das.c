@@ -378,11 +378,11 @@ DAS_NOINLINE static void ITER(QP_WORK *restrict st, real_t *restrict z)
 /* status, then the shrink z = t z into lo <= A z <= up, then the residuals of the
  * returned z with the multipliers max(lams, 0) (the IPM's info fields, same meaning) */
 static int das_finish(QP_WORK *restrict st, const real_t *restrict g, real_t *restrict z,
-                      int finite, real_t lmin, QP_INFO *restrict info)
+                      int zu_finite, real_t lmin, QP_INFO *restrict info)
 {
     real_t viol = -HUGEV, t = LIT(1), gamr = LIT(4) * ((real_t)NNZ + LIT(2)) * EPSR;
     real_t rp = LIT(0), rdmax = LIT(0), rd2 = LIT(0), gap = LIT(0);
-    int i, c, s, status, zfin = 1;
+    int i, c, s, status, finite, zfin = 1;
     k_az_abs(z, st->y, st->ya);
     DAS_UNROLL
     for (c = 0; c < NROW; ++c) {
@@ -406,7 +406,7 @@ static int das_finish(QP_WORK *restrict st, const real_t *restrict g, real_t *re
         z[i] = zi;
     }
     /* non-finite on extreme data (g finite but huge): u = 0, which is feasible */
-    finite &= zfin;
+    finite = zu_finite & zfin;
     DAS_UNROLL
     for (i = 0; i < NV; ++i) {
         z[i] = finite ? z[i] : LIT(0);

@@ -89,7 +89,9 @@ MISRA_DEVIATIONS: Dict[str, Tuple[str, Optional[str]]] = {
     "10.3": ("QP solver: a comparison result (essentially Boolean) stored in an int flag "
              "(C99 code without stdbool.h)", None),
     "10.4": ("size_t loop counters compared with the signed dimension macros (small "
-             "positive literals); the conversion is value-preserving", None),
+             "positive literals); the conversion is value-preserving; QP solver (das): an "
+             "int flag combined with a comparison result by & (no short-circuit branch)",
+             None),
     "10.6": ("QP solver: a conditional expression of two int status macros assigned to "
              "the int status field", None),
     "12.1": ("advisory: precedence of * over + in index arithmetic and of relational over "
