@@ -32,6 +32,7 @@ from ..codegen.qp import (PRECISIONS, QpMethod, QpSolverSpec, Schedule, get_meth
 from ..codegen.qp.ipm.context import DEFAULT_POLISH_STEPS
 from ..design.record import DesignRecord
 from ..errors import DesignError
+from ..toolchain.compile import BuildError
 from ..workers import parallel_map
 from .closed_loop import scenario_gradients
 from .das_schedule import certify_das
@@ -139,7 +140,7 @@ def _failure(cert: Certificate, unit: str) -> str:
 
 def certify_method(job: Tuple[str, str], problem, gs: np.ndarray, refs) -> Certificate:
     """Certify QP method ``job[0]`` in precision ``job[1]`` on (gs, refs) (the hook per
-    method; a module-level function so that the jobs run in worker processes)."""
+    method)."""
     name, precision = job
     if name == "ipm":
         return certify_schedule(problem, gs=gs, refs=refs, precision=precision,
@@ -147,6 +148,15 @@ def certify_method(job: Tuple[str, str], problem, gs: np.ndarray, refs) -> Certi
     if name == "das":
         return certify_das(problem, gs, refs, precision=precision)
     raise DesignError("qp_method", f"no certification for QP method {name!r}")
+
+
+def _certify_job(job: Tuple[str, str], problem, gs: np.ndarray, refs):
+    """:func:`certify_method` in a worker process: a method that fails to build or to
+    certify is a result (the message), not the end of the certification."""
+    try:
+        return certify_method(job, problem, gs, refs)
+    except (DesignError, BuildError) as exc:
+        return f"{type(exc).__name__}: {str(exc).splitlines()[0][:300]}"
 
 
 def applicable_methods(spec: QpSolverSpec) -> Dict[str, Optional[str]]:
@@ -229,7 +239,8 @@ def run_certification(record: DesignRecord, design_json: Optional[str] = None,
     instances (the closed-loop run's, then sampled ones) against the exact reference, in
     both precisions, and choose the certified one of least cost.
 
-    The (method, precision) jobs run in worker processes (:mod:`ofmpc_gen.workers`).
+    The (method, precision) jobs run in worker processes (:mod:`ofmpc_gen.workers`); a
+    method that fails to build or to certify is recorded with the reason.
 
     Raises
     ------
@@ -248,7 +259,7 @@ def run_certification(record: DesignRecord, design_json: Optional[str] = None,
     why = {k: v for k, v in applicable_methods(spec).items() if only is None or k in only}
     names = [k for k, v in why.items() if v is None]
     jobs = [(m, p) for p in PRECISIONS for m in names]
-    certs = dict(zip(jobs, parallel_map(certify_method, jobs, problem, gs, refs, min_chunk=1)))
+    certs = dict(zip(jobs, parallel_map(_certify_job, jobs, problem, gs, refs, min_chunk=1)))
     entries: Dict[str, dict] = {}
     costs: Dict[str, float] = {}
     for name in why:
@@ -258,8 +269,9 @@ def run_certification(record: DesignRecord, design_json: Optional[str] = None,
             entry.update(certified=False, why=why[name])
         else:
             entry["solver_digest"] = m.digest(spec)
-            bad = [_failure(certs[(name, p)], unit) for p in PRECISIONS
-                   if certs[(name, p)].certified is None]
+            bad = [certs[(name, p)] if isinstance(certs[(name, p)], str)
+                   else _failure(certs[(name, p)], unit) for p in PRECISIONS
+                   if isinstance(certs[(name, p)], str) or certs[(name, p)].certified is None]
             if bad:
                 entry.update(certified=False, why="; ".join(bad))
             else:

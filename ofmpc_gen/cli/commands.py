@@ -106,7 +106,8 @@ def _cmd_verify(args) -> int:
             r = rep[prec]
             counts = f"{r['iterations']} iterations" + (
                 f" + {r['polish_steps']} polish steps" if r.get("polish_steps") is not None else "")
-            print(f"{prec}: {rep['method']} {counts} (the folder's own {rep['controller']}_qp.c) on {r['instances']} instances, max |du0| "
+            print(f"{prec}: {rep['method']} {counts} (the folder's own "
+                  f"{rep['controller']}_qp.c) on {r['instances']} instances, max |du0| "
                   f"{r['max_du0_A']:.3g} A (tol {r['tol_du0_A']:g}), max violation "
                   f"{r['max_violation_A']:.3g} A: {'ok' if r['ok'] else 'FAILED'}")
         cl = rep["closed_loop"]

@@ -27,8 +27,10 @@ class DasMethod(QpMethod):
     counts = ("iterations",)
 
     def check(self, spec: QpSolverSpec) -> None:
-        """Raise DesignError for a QP the method is not generated for (too many variables)."""
+        """Raise DesignError for a QP the method is not generated for (too many variables,
+        or u = 0 not strictly inside the limits: the final shrink needs it)."""
         check_spec(spec)
+        build_model(spec)
 
     def default_schedule(self) -> Schedule:
         """24 iterations in both precisions (uncertified)."""
