@@ -14,7 +14,7 @@ CFLAGS  ?= -O2
 NUMERICS := -std=c99 -ffp-contract=off -fno-math-errno
 STRICT  := -Wall -Wextra -Wpedantic -Wconversion -Wshadow -Werror
 LIB_SRC := amb_1dof_data.c amb_1dof.c amb_1dof_qp.c
-LIB_HDR := amb_1dof.h amb_1dof_config.h amb_1dof_data.h amb_1dof_qp.h amb_1dof_qp_ipm.inc
+LIB_HDR := amb_1dof.h amb_1dof_config.h amb_1dof_data.h amb_1dof_qp.h amb_1dof_qp_das.inc
 PLANT_SRC := amb_1dof_plant.c amb_1dof_plant_model.c
 LIB_OBJ := $(LIB_SRC:.c=.o)
 LIB_OBJ_F := $(LIB_SRC:.c=_f.o)

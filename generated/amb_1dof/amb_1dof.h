@@ -6,7 +6,7 @@
  *   1. innovation e = (y - y0) - Caug xa, xa = [xhat; dhat] (predictor form);
  *   2. targets [xt; ut] = T [dhat; r - r0]                    (seed eq. 2.11 / 4.21);
  *   3. QP  min 1/2 z'Hz + g'z, g = F'(xhat - xt) - H [ut; ...; ut], G z <= h
- *      (fixed-iteration primal-dual interior point (Mehrotra) with an active-set polish, fixed work: certificate.json);
+ *      (fixed-work dual active set (DAQP-like, branch-free iterations), fixed work: certificate.json);
  *   4. u = u0 + z[0 .. NU-1]; time update of xa with the input returned in u[].
  *
  * Units (SI): y [m] (q); u [A]

@@ -14,7 +14,7 @@ CFLAGS  ?= -O2
 NUMERICS := -std=c99 -ffp-contract=off -fno-math-errno
 STRICT  := -Wall -Wextra -Wpedantic -Wconversion -Wshadow -Werror
 LIB_SRC := amb_cone_data.c amb_cone.c amb_cone_qp.c
-LIB_HDR := amb_cone.h amb_cone_config.h amb_cone_data.h amb_cone_qp.h amb_cone_qp_ipm.inc
+LIB_HDR := amb_cone.h amb_cone_config.h amb_cone_data.h amb_cone_qp.h amb_cone_qp_das.inc
 PLANT_SRC := amb_cone_plant.c amb_cone_plant_model.c
 LIB_OBJ := $(LIB_SRC:.c=.o)
 LIB_OBJ_F := $(LIB_SRC:.c=_f.o)

@@ -14,7 +14,7 @@ CFLAGS  ?= -O2
 NUMERICS := -std=c99 -ffp-contract=off -fno-math-errno
 STRICT  := -Wall -Wextra -Wpedantic -Wconversion -Wshadow -Werror
 LIB_SRC := amb_cone_m5_data.c amb_cone_m5.c amb_cone_m5_qp.c
-LIB_HDR := amb_cone_m5.h amb_cone_m5_config.h amb_cone_m5_data.h amb_cone_m5_qp.h amb_cone_m5_qp_ipm.inc
+LIB_HDR := amb_cone_m5.h amb_cone_m5_config.h amb_cone_m5_data.h amb_cone_m5_qp.h amb_cone_m5_qp_das.inc
 PLANT_SRC := amb_cone_m5_plant.c amb_cone_m5_plant_model.c
 LIB_OBJ := $(LIB_SRC:.c=.o)
 LIB_OBJ_F := $(LIB_SRC:.c=_f.o)

@@ -152,7 +152,7 @@ void amb_cone_m5_init(amb_cone_m5_workspace *ws)
 
 int amb_cone_m5_qp_solve(amb_cone_m5_workspace *ws, const real_t g[], real_t z[])
 {
-    return amb_cone_m5_qp_ipm_solve(&ws->qp, g, z, &ws->qp_info);
+    return amb_cone_m5_qp_das_solve(&ws->qp, g, z, &ws->qp_info);
 }
 
 /* Innovation e = (y - y0) - Caug xa, or 0 (predict only) when y is missing, non-finite or
@@ -262,7 +262,7 @@ int amb_cone_m5_step(amb_cone_m5_workspace *ws, const real_t y[], const real_t r
 #else
     targets_and_gradient(ws, xa_now, xa_now);
 #endif
-    if (amb_cone_m5_qp_ipm_solve(&ws->qp, ws->g, ws->z, &ws->qp_info) != AMB_CONE_M5_QP_OK) {
+    if (amb_cone_m5_qp_das_solve(&ws->qp, ws->g, ws->z, &ws->qp_info) != AMB_CONE_M5_QP_OK) {
         status |= AMB_CONE_M5_NOT_CONVERGED;
     }
     if (!all_finite(ws->z, NV)) {   /* never pass a non-finite move on (huge finite g) */
