@@ -23,7 +23,7 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import dataclass
-from typing import Dict, List, Mapping, Optional, Tuple
+from typing import Dict, List, Mapping, Optional
 
 import numpy as np
 
@@ -32,24 +32,22 @@ from ..codegen.qp import (PRECISIONS, QpMethod, QpSolverSpec, Schedule, get_meth
 from ..codegen.qp.ipm.context import DEFAULT_POLISH_STEPS
 from ..design.record import DesignRecord
 from ..errors import DesignError
-from ..toolchain.compile import BuildError
 from ..workers import parallel_map
-from .closed_loop import scenario_gradients
-from .das_schedule import certify_das
-from .instances import exact_solutions, problem_from_design, sample_instances
-from .schedules import Certificate, certify_schedule
+from .cert_set import certification_set
+from .instances import problem_from_design
+from .jobs import CERT_ITERATIONS, CERT_STEPS, JobResult, counts_of, run_job
 
 CERT_INSTANCES = 10000
 CERT_SEED = 2020
 #: Bump when the certification instances or criteria change (it is part of the digest).
-CERT_SCHEME = ("envelope_run v2 + certify.sample_instances v3, tolerances 1e-6 / 1e-9 / 1e-3 A; "
-               "ipm: schedule (k, s) of least work, k <= 20, s <= 10; das: smallest K with "
-               "every larger count passing; the certified method of least cost (float counts)")
-#: The (iterations, polish steps) grid the interior point's certificate chooses from.
-CERT_ITERATIONS = tuple(range(1, 21))
-CERT_STEPS = tuple(range(1, 11))
+CERT_SCHEME = ("region v1: envelope_run v2 + region_instances v1 + sample_instances v3 + "
+               "adversarial climb v1, validation on fresh region draws; tolerances 1e-6 / "
+               "1e-9 / 1e-3 A; ipm: schedule (k, s) of least work, k <= 20, s <= 10; das: "
+               "smallest K with every larger count passing; the certified method of least "
+               "cost (float counts)")
 #: What the exact reference is (recorded in certificate.json).
-REFERENCE = "Clarabel + active-set KKT polish (ofmpc_gen.design.exact_qp)"
+REFERENCE = ("DAQP active set (else Clarabel), equality QP on it, KKT-checked "
+             "(ofmpc_gen.design.exact_qp)")
 #: The counts whose cost decides between methods: the Cortex-M4F (float) build.
 COST_PRECISION = "float"
 #: What the recorded costs are.
@@ -116,12 +114,15 @@ def certificate_digest(record: DesignRecord, design_json: str, method: QpMethod)
     return h.hexdigest()
 
 
-def _summary(cert: Certificate) -> dict:
+def _summary(res: JobResult) -> dict:
     """A certified method's entry of one precision (its counts first)."""
+    cert = res.cert
     c = cert.certified
     out = {"iterations": c.iterations, "tol_du0_A": cert.tol_du0,
            "tol_violation_A": cert.tol_violation, "max_du0_A": c.max_du0, "max_dz_A": c.max_dz,
            "max_violation_A": c.max_violation, "n_not_ok_status": c.n_not_ok,
+           "instances": cert.n, "search": res.search.to_dict(),
+           "validation": res.validation,
            "scan": [{"iterations": s.iterations, "max_du0_A": s.max_du0,
                      "max_violation_A": s.max_violation} for s in cert.scan]}
     if cert.max_work is not None:
@@ -131,32 +132,15 @@ def _summary(cert: Certificate) -> dict:
     return out
 
 
-def _failure(cert: Certificate, unit: str) -> str:
-    last = cert.scan[-1].iterations if cert.scan else 0
-    best = min((s.max_du0 for s in cert.scan), default=float("nan"))
-    return (f"no count (iterations up to {last}) meets |du0| <= {cert.tol_du0:g} {unit} "
-            f"({cert.precision}) on the certification instances; best {best:.3g} {unit}")
-
-
-def certify_method(job: Tuple[str, str], problem, gs: np.ndarray, refs) -> Certificate:
-    """Certify QP method ``job[0]`` in precision ``job[1]`` on (gs, refs) (the hook per
-    method)."""
-    name, precision = job
-    if name == "ipm":
-        return certify_schedule(problem, gs=gs, refs=refs, precision=precision,
-                                steps=CERT_STEPS, iterations=CERT_ITERATIONS)
-    if name == "das":
-        return certify_das(problem, gs, refs, precision=precision)
-    raise DesignError("qp_method", f"no certification for QP method {name!r}")
-
-
-def _certify_job(job: Tuple[str, str], problem, gs: np.ndarray, refs):
-    """:func:`certify_method` in a worker process: a method that fails to build or to
-    certify is a result (the message), not the end of the certification."""
-    try:
-        return certify_method(job, problem, gs, refs)
-    except (DesignError, BuildError) as exc:
-        return f"{type(exc).__name__}: {str(exc).splitlines()[0][:300]}"
+def _why_not(res) -> Optional[str]:
+    """Why a job's result does not certify (None if it does)."""
+    if isinstance(res, str):
+        return res
+    v = res.validation
+    if v["failures"]:
+        return (f"{res.cert.precision}: {v['failures']} of {v['draws']} validation draws beyond "
+                f"tolerance at the certified counts (worst {v['max_du0_A']:.3g})")
+    return None
 
 
 def applicable_methods(spec: QpSolverSpec) -> Dict[str, Optional[str]]:
@@ -232,6 +216,27 @@ def choice_text(data: dict) -> str:
     return "; ".join(parts)
 
 
+#: Methods certified first: their cost caps the scan of the later ones.
+CERT_ORDER = ("das", "ipm")
+
+
+def _run_jobs(names: List[str], problem, cs) -> dict:
+    """Every (method, precision) job: the methods of :data:`CERT_ORDER` one after the other
+    (both precisions in parallel), each later one capped at the cost of the cheapest
+    method certified before it."""
+    order = [n for n in CERT_ORDER if n in names] + [n for n in names if n not in CERT_ORDER]
+    results: dict = {}
+    cap: Optional[float] = None
+    for name in order:
+        jobs = [(name, p) for p in PRECISIONS]
+        results.update(zip(jobs, parallel_map(run_job, jobs, problem, cs, cap, min_chunk=1)))
+        if all(_why_not(results[j]) is None for j in jobs):
+            m = get_method(name)
+            cost = m.cost(problem.spec, counts_of(name, results[(name, COST_PRECISION)].cert))
+            cap = cost if cap is None else min(cap, cost)
+    return results
+
+
 def run_certification(record: DesignRecord, design_json: Optional[str] = None,
                       n: int = CERT_INSTANCES, seed: int = CERT_SEED,
                       only: Optional[List[str]] = None) -> Certification:
@@ -250,16 +255,12 @@ def run_certification(record: DesignRecord, design_json: Optional[str] = None,
     design_json = record.to_json() if design_json is None else design_json
     problem = problem_from_design(record)
     spec = problem.spec
-    unit = record.info.input_unit()
-    g_cl = scenario_gradients(record)
-    gs = np.vstack([g_cl, sample_instances(problem, max(0, n - len(g_cl)), seed)])
-    refs = exact_solutions(problem, gs)
+    cs = certification_set(record, problem, n, seed)
     G, h = spec.G(), spec.h()
-    active = float(np.mean([np.any(G @ r.z - h > -1e-9) for r in refs]))
+    active = float(np.mean([np.any(G @ r.z - h > -1e-9) for r in cs.refs]))
     why = {k: v for k, v in applicable_methods(spec).items() if only is None or k in only}
     names = [k for k, v in why.items() if v is None]
-    jobs = [(m, p) for p in PRECISIONS for m in names]
-    certs = dict(zip(jobs, parallel_map(_certify_job, jobs, problem, gs, refs, min_chunk=1)))
+    results = _run_jobs(names, problem, cs)
     entries: Dict[str, dict] = {}
     costs: Dict[str, float] = {}
     for name in why:
@@ -269,13 +270,11 @@ def run_certification(record: DesignRecord, design_json: Optional[str] = None,
             entry.update(certified=False, why=why[name])
         else:
             entry["solver_digest"] = m.digest(spec)
-            bad = [certs[(name, p)] if isinstance(certs[(name, p)], str)
-                   else _failure(certs[(name, p)], unit) for p in PRECISIONS
-                   if isinstance(certs[(name, p)], str) or certs[(name, p)].certified is None]
+            bad = [w for w in (_why_not(results[(name, p)]) for p in PRECISIONS) if w]
             if bad:
                 entry.update(certified=False, why="; ".join(bad))
             else:
-                entry.update({p: _summary(certs[(name, p)]) for p in PRECISIONS})
+                entry.update({p: _summary(results[(name, p)]) for p in PRECISIONS})
                 costs[name] = m.cost(spec, {c: int(entry[COST_PRECISION][c]) for c in m.counts})
                 entry.update(certified=True, cost=costs[name])
         entries[name] = entry
@@ -287,8 +286,10 @@ def run_certification(record: DesignRecord, design_json: Optional[str] = None,
     best.pop("solver_digest")
     out = {"controller": record.name, "method": chosen,
            "input_digest": certificate_digest(record, design_json, get_method(chosen)),
-           "instances": len(gs), "closed_loop_instances": len(g_cl),
+           "instances": len(cs.gs), "closed_loop_instances": cs.n_closed_loop,
+           "instance_kinds": cs.counts(), "region": cs.region.to_dict(),
            "active_fraction": active, "seed": seed, "reference": REFERENCE,
+           "input_unit": record.info.input_unit(),
            "cost": best["cost"], "cost_unit": COST_UNIT,
            "double": best["double"], "float": best["float"],
            "alternatives": entries}
@@ -297,5 +298,5 @@ def run_certification(record: DesignRecord, design_json: Optional[str] = None,
 
 __all__ = ["CERT_INSTANCES", "CERT_ITERATIONS", "CERT_SCHEME", "CERT_SEED", "CERT_STEPS",
            "COST_PRECISION", "COST_UNIT", "Certification", "applicable_methods",
-           "certificate_current", "certificate_digest", "certify_method", "fixed_schedule",
+           "certificate_current", "certificate_digest", "fixed_schedule",
            "method_costs", "run_certification"]

@@ -23,7 +23,7 @@ import numpy as np
 from ..codegen.qp import get_method
 from ..design.exact_qp import ExactSolution
 from ..errors import DesignError
-from ..toolchain.binding import build_solver
+from ..toolchain.binding import CompiledQp, build_solver
 from .compare import Comparison, InstanceErrors, run_instances
 from .instances import QpProblem
 from .schedules import Certificate, _tolerance, _workdir
@@ -43,7 +43,8 @@ def certify_das(problem: QpProblem, gs: np.ndarray, refs: Sequence[ExactSolution
                 precision: str = "double", tol_du0: Optional[float] = None,
                 tol_violation: float = 1e-9, confirm: int = 2, k_max: Optional[int] = None,
                 workdir: Optional[str] = None,
-                refs_rounded: Optional[Sequence[ExactSolution]] = None) -> Certificate:
+                refs_rounded: Optional[Sequence[ExactSolution]] = None,
+                solver: Optional[CompiledQp] = None) -> Certificate:
     """The smallest certified iteration count K of the das solver of ``problem``.
 
     ``k_max`` (default 4 NV + 10) bounds the scan; an instance still changing its working
@@ -57,7 +58,8 @@ def certify_das(problem: QpProblem, gs: np.ndarray, refs: Sequence[ExactSolution
     refs = list(refs)
     rr = list(refs_rounded) if refs_rounded is not None else None
     with _workdir(workdir) as wd:
-        solver = build_solver(spec, wd, precision, method=get_method("das"), tunable=True)
+        solver = solver or build_solver(spec, wd, precision, method=get_method("das"),
+                                        tunable=True)
 
         def run(k: int, idx: Optional[np.ndarray] = None) -> InstanceErrors:
             solver.set_counts({"iterations": k})

@@ -19,17 +19,19 @@ worst instance and its score.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, List, Optional, Tuple
+from typing import Callable, Optional
 
 import numpy as np
 
-from ..design.exact_qp import solve_exact
+from ..design.exact_qp import active_set
 from ..design.record import DesignRecord
 from ..design.region import Region, default_region, gradient_map
 from ..workers import parallel_map
 
 #: Shares of the draws: uniform, vertices, faces, critical-region boundaries.
 MIX = (0.5, 0.15, 0.15, 0.2)
+#: Rounds of the adversarial climb without a new best before its step halves.
+PATIENCE = 4
 #: Bisection steps to a critical-region boundary (segment length / 2^steps).
 BISECT_STEPS = 18
 
@@ -45,8 +47,7 @@ class RegionInstances:
 
 
 def _active(theta: np.ndarray, Gt, H, G, h) -> np.ndarray:
-    sol = solve_exact(H, Gt @ theta, G, h)
-    return sol.active
+    return active_set(H, Gt @ theta, G, h)
 
 
 def _boundary(pair, Gt, H, G, h) -> np.ndarray:
@@ -90,40 +91,46 @@ def region_instances(record: DesignRecord, n: int, seed: int,
 
 @dataclass(frozen=True)
 class Worst:
-    """The worst instance a search found: its theta, g and score."""
+    """The worst instance a search found (its theta, g and score) and the final population."""
 
     theta: np.ndarray
     g: np.ndarray
     score: float
     evaluations: int
+    population: np.ndarray
+    scores: np.ndarray
 
 
-def worst_search(record: DesignRecord, score: Callable[[np.ndarray], np.ndarray],
-                 starts: np.ndarray, budget: int, seed: int,
-                 region: Optional[Region] = None) -> Worst:
-    """Climb from ``starts`` (theta rows) on ``score`` (g rows -> scores) inside the region.
+def worst_search(Gt: np.ndarray, region: Region, score: Callable[[np.ndarray], np.ndarray],
+                 starts: np.ndarray, budget: int, seed: int) -> Worst:
+    """Climb from ``starts`` (theta rows) on ``score`` (g = theta Gt' rows -> scores) inside
+    ``region``.
 
-    Each round perturbs every current point by a random step (a fraction of the box that
-    halves when a round improves nothing), clips it to the box, and keeps it where the score
-    grew.  Stops after ``budget`` evaluations of ``score``.
+    Each round perturbs every current point by a random step (a fraction of the box, halved
+    after :data:`PATIENCE` rounds without a new best, back to a quarter when it reaches
+    1/1024), clips it to the box, and keeps it where the score grew or stayed (a walk on
+    plateaus: iteration counts are integers).  Stops after ``budget`` evaluations.
     """
-    region = region or default_region(record)
     w = region.half_widths
-    Gt, _ = gradient_map(record)
     rng = np.random.default_rng(seed)
     pts = np.array(starts, float).reshape(-1, w.size)
     vals = np.asarray(score(pts @ Gt.T), float)
-    used, step = len(pts), 0.25
-    while used + len(pts) <= budget and step > 1e-6:
+    used, step, stale, best = len(pts), 0.25, 0, float(np.max(vals))
+    while used + len(pts) <= budget:
         trial = np.clip(pts + step * w * rng.uniform(-1.0, 1.0, pts.shape), -w, w)
         tv = np.asarray(score(trial @ Gt.T), float)
         used += len(trial)
-        better = tv > vals
-        pts[better], vals[better] = trial[better], tv[better]
-        if not np.any(better):
-            step *= 0.5
+        keep = tv >= vals
+        pts[keep], vals[keep] = trial[keep], tv[keep]
+        if float(np.max(vals)) > best:
+            best, stale = float(np.max(vals)), 0
+        else:
+            stale += 1
+        if stale >= PATIENCE:
+            step, stale = (step * 0.5 if step > 0.25 / 1024 else 0.25), 0
     i = int(np.argmax(vals))
-    return Worst(theta=pts[i], g=Gt @ pts[i], score=float(vals[i]), evaluations=used)
+    return Worst(theta=pts[i], g=Gt @ pts[i], score=float(vals[i]), evaluations=used,
+                 population=pts, scores=vals)
 
 
 def failure_bound(n: int, beta: float = 1e-3) -> float:
@@ -142,5 +149,5 @@ def statement(n: int, failures: int, beta: float = 1e-3) -> str:
             f"confidence {1 - beta:g} (ln(1/beta)/N); this is not a bound on the worst case")
 
 
-__all__ = ["BISECT_STEPS", "MIX", "RegionInstances", "Worst", "failure_bound",
+__all__ = ["BISECT_STEPS", "MIX", "PATIENCE", "RegionInstances", "Worst", "failure_bound",
            "region_instances", "statement", "worst_search"]

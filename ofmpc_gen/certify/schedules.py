@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import tempfile
 from dataclasses import dataclass
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -35,7 +35,7 @@ from ..codegen.qp.ipm import POLISH_STEP_COST
 from ..codegen.qp.ipm.context import DEFAULT_POLISH_STEPS
 from ..design.exact_qp import ExactSolution
 from ..errors import DesignError
-from ..toolchain.binding import build_solver
+from ..toolchain.binding import CompiledQp, build_solver
 from .compare import Comparison, InstanceErrors, run_instances
 from .instances import QpProblem, exact_solutions, sample_instances
 
@@ -73,10 +73,11 @@ class ScheduleGrid:
 
     def __init__(self, problem: QpProblem, gs: np.ndarray, refs: Sequence[ExactSolution],
                  precision: str, workdir: str, s_max: int,
-                 refs_rounded: Optional[Sequence[ExactSolution]] = None, polish: bool = True):
+                 refs_rounded: Optional[Sequence[ExactSolution]] = None, polish: bool = True,
+                 solver: Optional[CompiledQp] = None):
         self.problem, self.gs, self.refs, self.refs_r = problem, gs, refs, refs_rounded
         self.precision, self.s_max, self.polish = precision, int(s_max), polish
-        self.solver = build_solver(problem.spec, workdir, precision, tunable=True)
+        self.solver = solver or build_solver(problem.spec, workdir, precision, tunable=True)
         self._runs: Dict[Tuple[int, int], InstanceErrors] = {}
 
     def _run(self, k: int, s: int) -> InstanceErrors:
@@ -169,13 +170,18 @@ def certify_schedule(problem: QpProblem, *, steps: Sequence[int] = tuple(range(1
                      seed: int = 0, tol_du0: Optional[float] = None,
                      tol_violation: float = 1e-9, confirm: int = 2,
                      workdir: Optional[str] = None, step_cost: float = POLISH_STEP_COST,
-                     refs_rounded: Optional[Sequence[ExactSolution]] = None) -> Certificate:
+                     refs_rounded: Optional[Sequence[ExactSolution]] = None,
+                     solver: Optional[CompiledQp] = None,
+                     max_cost: Optional[Callable[[int, int], bool]] = None) -> Certificate:
     """Certify (iterations k, polish steps s) jointly: the certified pair of least work.
 
     A pair is certified when (k, s), (k, s + 1) and the next ``confirm`` counts k'
     at both s and s + 1 meet the tolerances; among certified pairs the one with the
     least k + step_cost * s wins (ties: fewer steps).  The scan of the result is the
-    k-scan at the chosen s.  One compile; 2 runs per k (see :class:`ScheduleGrid`).
+    k-scan at the chosen s.  One compile (or the tunable ``solver`` given); 2 runs per k
+    (see :class:`ScheduleGrid`).  ``max_cost(k, s)`` true: the pair is too expensive to
+    matter (another method is cheaper); the scan stops at the first k whose cheapest pair
+    is, and pairs that are are not certified.
     """
     tol_du0 = _tolerance(precision, tol_du0)
     if gs is None:
@@ -185,16 +191,21 @@ def certify_schedule(problem: QpProblem, *, steps: Sequence[int] = tuple(range(1
     steps = sorted(int(s) for s in steps)
     cols = sorted(set(steps) | {s + 1 for s in steps})
     with _workdir(workdir) as wd:
-        grid = ScheduleGrid(problem, gs, refs, precision, wd, cols[-1], refs_rounded)
+        grid = ScheduleGrid(problem, gs, refs, precision, wd, cols[-1], refs_rounded,
+                            solver=solver)
         scans: Dict[int, List[Comparison]] = {t: [] for t in cols}
         best = None
         for k in iterations:
+            if max_cost is not None and max_cost(k, steps[0]):
+                break
             for t in cols:
                 scans[t].append(grid.comparison(k, t))
             for s in steps:
                 k_s = _first_certified(scans[s], tol_du0, tol_violation, confirm)
                 k_t = _first_certified(scans[s + 1], tol_du0, tol_violation, confirm)
                 if k_s is None or k_t is None or k_t > k_s:
+                    continue
+                if max_cost is not None and max_cost(k_s, s):
                     continue
                 key = (k_s + step_cost * s, s)
                 if best is None or key < best[0]:

@@ -1,8 +1,10 @@
 """verify: rebuild a generated folder and re-check it.
 
 1. build the library in double and float with the strict flags (host cc);
-2. re-run the certification on the certificate's seeded instances with the folder's
-   own ``<name>_qp.c`` as it ships (the certified schedule is its header default):
+2. re-run the certification on the certificate's seeded instances (its closed-loop run,
+   region draws, stress cases, validation draws and the worst instances its search
+   found) with the folder's own ``<name>_qp.c`` as it ships (the certified schedule is
+   its header default):
    max |du0| and constraint violation against the exact reference (double: 1e-6 A /
    1e-9 A, float: 1e-3 A);
 3. closed loop on the nonlinear plant, the compiled controller against the
@@ -25,9 +27,10 @@ from ..toolchain.binding import CController, CompiledQp
 from ..toolchain.build import build_controller, library_sources
 from ..toolchain.compile import compile_library
 from .certificate import Certification
-from .closed_loop import envelope_run, scenario_gradients
+from .cert_set import certification_set
+from .closed_loop import envelope_run
 from .compare import compare
-from .instances import exact_solutions, problem_from_design, sample_instances
+from .instances import exact_solutions, problem_from_design
 
 
 def load_certificate(out_dir: str) -> Certification:
@@ -74,8 +77,10 @@ def verify(out_dir: str, *, n: Optional[int] = None) -> dict:
         report["builds"][prec] = {"imports": b.imports, "library": b.library.static_lib}
     problem = problem_from_design(design)
     n = int(cert.data["instances"]) if n is None else n
-    g_cl = scenario_gradients(design)[:n]
-    gs = np.vstack([g_cl, sample_instances(problem, max(0, n - len(g_cl)), int(cert.data["seed"]))])
+    cs = certification_set(design, problem, n, int(cert.data["seed"]))
+    found = [np.asarray(cert.data[p]["search"]["worst_g"], float) for p in ("double", "float")
+             if "search" in cert.data[p]]
+    gs = np.vstack([cs.gs[:n], cs.validation_g] + ([np.array(found)] if found else []))
     refs = exact_solutions(problem, gs)
     with tempfile.TemporaryDirectory() as wd:
         for prec in ("double", "float"):

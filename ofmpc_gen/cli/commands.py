@@ -75,12 +75,21 @@ def _cmd_generate(args) -> int:
 
 def _print_certificate(label: str, c: dict) -> None:
     from ..certify.certificate import choice_text, schedule_text
+    unit = c.get("input_unit", "A")
     parts = [f"{label}: {c['instances']} QP instances ({100 * c['active_fraction']:.0f} % active)"]
     for prec in ("double", "float"):
         p = c[prec]
-        parts.append(f"{prec}: {schedule_text(p)}, max |du0| {p['max_du0_A']:.3g} A, "
-                     f"max violation {p['max_violation_A']:.3g} A")
+        parts.append(f"{prec}: {schedule_text(p)}, max |du0| {p['max_du0_A']:.3g} {unit}, "
+                     f"max violation {p['max_violation_A']:.3g} {unit}")
     print("; ".join(parts))
+    if "validation" in c["double"]:
+        v = {p: c[p]["validation"] for p in ("double", "float")}
+        s = {p: c[p]["search"] for p in ("double", "float")}
+        print(f"  region: fresh draws beyond tolerance {v['double']['failures']} / "
+              f"{v['float']['failures']} of {v['double']['draws']} (double / float), flagged "
+              f"correct {v['double']['false_alarms']} / {v['float']['false_alarms']}; "
+              f"adversarial worst ({s['double']['score']}) {s['double']['worst']:.3g} / "
+              f"{s['float']['worst']:.3g}")
     print(f"  {choice_text(c)}")
 
 

@@ -190,5 +190,41 @@ def limit_macros(design: DesignRecord) -> List[str]:
                 f"#define {N}_Y0 {_init_list(design.info.y0)}  /* operating output h(x0) */"]
     return out
 
+def region_doc(record, certificate: dict) -> List[str]:
+    """Header lines: the region the certificate covers and what its validation found.
 
-__all__ = ["MAX_DIM", "check_generatable", "controller_context", "data_arrays", "y_limit"]
+    Empty for a certificate without a region (uncertified, forced counts)."""
+    reg = certificate.get("region")
+    if not reg:
+        return ["Certified region: none (this folder's counts are not certified)."]
+    info, m = record.info, record.model
+    unit = info.input_unit()
+    nr = len(reg["r"])
+    ctrl = list(np.array(info.output_names)[np.argmax(record.targets.Hsel, axis=1)])[:nr]
+    parts = ([f"{n} {v:.3g}" for n, v in zip(m.state_names, reg["xhat"])],
+             [f"{n} {v:.3g}" for n, v in zip(info.dist_names, reg["dhat"])],
+             [f"{n} {v:.3g}" for n, v in zip(ctrl, reg["r"])])
+    lines = ["Certified region (certificate.json \"region\"; deviations from the operating "
+             "point):"]
+    for label, items in zip(("|xhat| <=", "|dhat| <=", "|r - r0| <="), parts):
+        line = f"  {label} "
+        for k, it in enumerate(items):
+            piece = it + (", " if k + 1 < len(items) else "")
+            if len(line) + len(piece) > 86:
+                lines.append(line.rstrip())
+                line = "      "
+            line += piece
+        lines.append(line.rstrip())
+    v = {p: certificate[p].get("validation") for p in ("double", "float")}
+    if v["double"] and v["float"]:
+        lines.append(f"Validation: {v['double']['failures']} (double) / {v['float']['failures']} "
+                     f"(float) of {v['double']['draws']} fresh region draws beyond tolerance")
+        lines.append(f"(1e-6 / 1e-3 {unit}); outside the region u is still inside the limits but "
+                     f"its accuracy is not")
+        lines.append("certified: the status NOT_CONVERGED says when the solver cannot vouch "
+                     "for it.")
+    return lines
+
+
+__all__ = ["MAX_DIM", "check_generatable", "controller_context", "data_arrays", "region_doc",
+           "y_limit"]

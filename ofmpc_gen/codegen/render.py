@@ -7,10 +7,11 @@ certificate that certified it).
 from __future__ import annotations
 
 import hashlib
+import json
 from typing import Dict, Optional
 
 from ..design.record import DesignRecord
-from .controller import check_generatable, controller_context
+from .controller import check_generatable, controller_context, region_doc
 from .env import render
 from .manifest import files_of, manifest
 from .plant import plant_sources
@@ -63,7 +64,8 @@ def render_folder(design_json: str, method: QpMethod, schedule: Schedule, certif
            "qp_entry": method.entry(record.name),
            "lib_sources": files_of(entries, "library", compiled=True),
            "lib_headers": files_of(entries, "library", compiled=False),
-           "plant_sources": files_of(entries, "plant", compiled=True)}
+           "plant_sources": files_of(entries, "plant", compiled=True),
+           "region_doc": region_doc(record, json.loads(certificate_json))}
     out = {}
     for e in entries:
         if e.source.endswith(".j2"):

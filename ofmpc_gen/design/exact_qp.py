@@ -2,6 +2,9 @@
 
     minimise 1/2 z'Hz + g'z   subject to   G z <= h
 
+First DAQP (a dual active-set solver, 1e-12 primal tolerance) proposes an active set; the
+equality QP on it is solved and KKT-checked as below, and accepted if it passes (by
+uniqueness of the minimiser, who proposed the set does not matter).  Otherwise
 Clarabel is run at tight tolerances; its solution identifies an active set, on
 which the equality-constrained QP is solved exactly (null-space method, then
 multipliers by non-negative least squares, so that linearly dependent active
@@ -41,6 +44,8 @@ CLARABEL_TOL = 1e-12
 #: Acceptance tolerances of the polish, relative to the data scale.
 POLISH_FEAS_TOL = 1e-12
 POLISH_DUAL_TOL = 1e-11
+#: DAQP's primal tolerance: its active set then passes the polish's 1e-12 feasibility test.
+DAQP_PRIMAL_TOL = 1e-12
 #: Largest number of unresolved rows whose subsets are enumerated.
 MAX_AMBIGUOUS = 12
 #: Primal-dual active-set iterations tried before the enumeration.
@@ -119,6 +124,30 @@ def kkt_residuals(H, g, G, h, z, lam, m: Optional[float] = None) -> KktResiduals
         complementarity=float(np.max(np.abs(lam * slack), initial=0.0)),
         error_bound=error_bound(H, g, G, h, z, lam, m),
     )
+
+
+def _daqp_active(H, g, G, h):
+    """(z, active rows) of DAQP at a 1e-12 primal tolerance, or (None, None)."""
+    try:
+        import daqp
+    except ImportError:  # pragma: no cover - a dependency; Clarabel alone still works
+        return None, None
+    x, _, flag, info = daqp.solve(np.ascontiguousarray(H), np.ascontiguousarray(g),
+                                  np.ascontiguousarray(G), np.ascontiguousarray(h),
+                                  np.full(h.size, -1e30), np.zeros(h.size, dtype=np.intc),
+                                  primal_tol=DAQP_PRIMAL_TOL)
+    if flag < 1:
+        return None, None
+    return np.asarray(x, float), np.asarray(info["lam"]) != 0
+
+
+def active_set(H, g, G, h) -> np.ndarray:
+    """The optimal active set (bool per row): DAQP's, else that of :func:`solve_exact`.
+
+    Cheap (no KKT check): for locating where the active set changes, not for reference
+    values."""
+    _, act = _daqp_active(H, np.asarray(g, float), G, h)
+    return act if act is not None else solve_exact(H, g, G, h).active
 
 
 def _clarabel(H, g, G, h):
@@ -215,6 +244,13 @@ def solve_exact(H, g, G, h) -> ExactSolution:
             and np.all(np.isfinite(h))):
         raise DesignError("g", "QP data must be finite")
     m = strong_convexity(H)
+    zd, act = _daqp_active(H, g, G, h)
+    if act is not None:
+        sol = solution_on(H, g, G, h, act, m=m, status="daqp",
+                          scale_g=max(1.0, float(np.max(np.abs(g), initial=0.0)),
+                                      float(np.max(np.abs(H @ zd)))))
+        if sol is not None:
+            return sol
     zc, lc, status = _clarabel(H, g, G, h)
     scale_g = max(1.0, float(np.max(np.abs(g), initial=0.0)), float(np.max(np.abs(H @ zc))))
     scale_h = max(1.0, float(np.max(np.abs(h), initial=0.0)))

@@ -1,0 +1,147 @@
+"""One certification job: a QP method in one precision, over a :class:`~.cert_set.CertSet`.
+
+1. search: an adversarial climb over the region for the method's own score
+   (:mod:`.search`); the dual active set searches first (its score does not depend on K)
+   and certifies on the instances plus the final population; the interior point
+   certifies, searches at its certified counts, and if the search found an instance
+   beyond tolerance certifies again with the population added;
+2. certify the counts (:func:`.das_schedule.certify_das`,
+   :func:`.schedules.certify_schedule`);
+3. validate: run the certified counts on the validation draws, which chose nothing; the
+   statistical statement is about them (:func:`.region.statement`).
+"""
+from __future__ import annotations
+
+import tempfile
+from dataclasses import dataclass
+from typing import Dict, Optional, Tuple, Union
+
+import numpy as np
+
+from ..codegen.qp import get_method
+from ..design.exact_qp import solve_exact
+from ..errors import DesignError
+from ..toolchain.binding import CompiledQp, build_solver
+from ..toolchain.compile import BuildError
+from .cert_set import CertSet
+from .compare import run_instances
+from .das_schedule import certify_das
+from .instances import QpProblem
+from .region import statement
+from .schedules import Certificate, certify_schedule
+from .search import BUDGET, SearchResult, adversarial, method_score
+
+#: The (iterations, polish steps) grid the interior point's certificate chooses from.
+CERT_ITERATIONS = tuple(range(1, 21))
+CERT_STEPS = tuple(range(1, 11))
+#: Region draws the interior point's search starts from (its score needs exact solutions).
+IPM_SEARCH_STARTS = 400
+
+
+@dataclass(frozen=True)
+class JobResult:
+    """A certified job: its certificate, what the search found, the validation outcome."""
+
+    cert: Certificate
+    search: SearchResult
+    validation: Dict[str, object]
+
+
+def certify_counts(name: str, problem: QpProblem, gs, refs, precision: str,
+                   solver: Optional[CompiledQp] = None,
+                   cost_cap: Optional[float] = None) -> Certificate:
+    """Certify QP method ``name``'s counts in ``precision`` on (gs, refs) with its tunable
+    ``solver`` (built if not given); the interior point skips schedules whose cost exceeds
+    ``cost_cap`` (a cheaper method is already certified)."""
+    if name == "ipm":
+        cap = None
+        if cost_cap is not None:
+            m, spec = get_method(name), problem.spec
+            cap = lambda k, s: m.cost(spec, {"iterations": k, "polish_steps": s}) > cost_cap  # noqa: E731
+        return certify_schedule(problem, gs=gs, refs=refs, precision=precision,
+                                steps=CERT_STEPS, iterations=CERT_ITERATIONS, solver=solver,
+                                max_cost=cap)
+    if name == "das":
+        return certify_das(problem, gs, refs, precision=precision, solver=solver)
+    raise DesignError("qp_method", f"no certification for QP method {name!r}")
+
+
+def counts_of(name: str, cert: Certificate) -> Dict[str, int]:
+    """The run-time counts a certificate chose."""
+    if name == "ipm":
+        return {"iterations": int(cert.iterations), "polish_steps": int(cert.polish_steps)}
+    return {"iterations": int(cert.iterations)}
+
+
+def _with(problem: QpProblem, cs: CertSet, search: SearchResult) -> Tuple[np.ndarray, list]:
+    H, G, h = problem.spec.H, problem.spec.G(), problem.spec.h()
+    return (np.vstack([cs.gs, search.g]),
+            list(cs.refs) + [solve_exact(H, g, G, h) for g in search.g])
+
+
+def validate(solver: CompiledQp, problem: QpProblem, cs: CertSet, counts: Dict[str, int],
+             tol: float, tol_violation: float) -> dict:
+    """The certified counts on the validation draws: failures, flags, the statement."""
+    solver.set_counts(counts)
+    e = run_instances(solver, problem, cs.validation_g, cs.validation_refs)
+    bad = (e.du0 > tol) | (e.viol > tol_violation)
+    n = len(e.du0)
+    return {"draws": n, "seed": cs.seed + 1, "failures": int(bad.sum()),
+            "wrong_with_ok": int(np.sum(bad & ~e.not_ok)),
+            "flagged": int(e.not_ok.sum()),
+            "false_alarms": int(np.sum(e.not_ok & ~bad)),
+            "max_du0_A": float(e.du0.max()) if n else 0.0,
+            "statement": statement(n, int(bad.sum()))}
+
+
+def run_job(job: Tuple[str, str], problem: QpProblem, cs: CertSet,
+            cost_cap: Optional[float] = None) -> Union[JobResult, str]:
+    """Search, certify and validate QP method ``job[0]`` in precision ``job[1]`` (module
+    docstring); a method that fails to build or certify returns the reason."""
+    name, precision = job
+    try:
+        with tempfile.TemporaryDirectory() as wd:
+            solver = build_solver(problem.spec, wd, precision, method=get_method(name),
+                                  tunable=True)
+            return _run(name, precision, problem, cs, solver, cost_cap)
+    except (DesignError, BuildError) as exc:
+        return f"{type(exc).__name__}: {str(exc).splitlines()[0][:300]}"
+
+
+def _run(name: str, precision: str, problem: QpProblem, cs: CertSet, solver: CompiledQp,
+         cost_cap: Optional[float]) -> JobResult:
+    seed = cs.seed + (7 if precision == "float" else 3)
+    if name == "das":
+        score, what = method_score(name, problem, solver)
+        search = adversarial(cs.Gt, cs.region, cs.region_theta, score, what, BUDGET[name],
+                             seed)
+        cert = certify_counts(name, problem, *_with(problem, cs, search), precision, solver)
+    else:
+        cert = certify_counts(name, problem, cs.gs, cs.refs, precision, solver, cost_cap)
+        if cert.iterations is None:
+            raise DesignError("certificate", _failure(cert, cs.unit, cost_cap))
+        score, what = method_score(name, problem, solver, counts_of(name, cert), cert.tol_du0)
+        search = adversarial(cs.Gt, cs.region, cs.region_theta[:IPM_SEARCH_STARTS], score,
+                             what, BUDGET[name], seed)
+        if search.worst_score > 1.0:
+            cert = certify_counts(name, problem, *_with(problem, cs, search), precision,
+                                  solver, cost_cap)
+    if cert.iterations is None:
+        raise DesignError("certificate", _failure(cert, cs.unit, cost_cap))
+    val = validate(solver, problem, cs, counts_of(name, cert), cert.tol_du0,
+                   cert.tol_violation)
+    return JobResult(cert=cert, search=search, validation=val)
+
+
+def _failure(cert: Certificate, unit: str, cost_cap: Optional[float] = None) -> str:
+    last = cert.scan[-1].iterations if cert.scan else 0
+    best = min((s.max_du0 for s in cert.scan), default=float("nan"))
+    cheaper = (f" at a cost below {cost_cap:.0f} (a cheaper method is certified)"
+               if cost_cap is not None else "")
+    return (f"no count (iterations up to {last}) meets |du0| <= {cert.tol_du0:g} {unit} "
+            f"({cert.precision}){cheaper} on the certification instances; best "
+            f"{best:.3g} {unit}")
+
+
+__all__ = ["CERT_ITERATIONS", "CERT_STEPS", "JobResult", "certify_counts", "counts_of",
+           "run_job", "validate"]

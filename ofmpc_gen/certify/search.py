@@ -1,0 +1,88 @@
+"""The adversarial part of a certification: climb to the worst instance of the region.
+
+Each QP method has a score whose growth means "harder" (:func:`method_score`), measured on a
+tunable build of the method's own C (so the search sees what the shipped code does):
+
+- dual active set: the iterations that changed the working set (``info.polished``) at a
+  generous K: the certified K must be at least the worst found;
+- interior point: the first-move error at the given counts over the tolerance, against
+  the exact reference (one DAQP solve and a KKT check per evaluation).
+
+:func:`adversarial` starts from the hardest instances of a sample, climbs inside the region
+(:func:`ofmpc_gen.certify.region.worst_search`) and returns the final population (to be
+added to the certification instances) and the worst it found.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Mapping, Optional
+
+import numpy as np
+
+from ..design.exact_qp import solve_exact
+from ..toolchain.binding import CompiledQp
+from .instances import QpProblem
+from .region import Region, worst_search
+
+#: Points the climb keeps (the population) and evaluations it may spend, per method.
+POPULATION = 32
+BUDGET = {"das": 8000, "ipm": 1500}
+#: K of the das build the search runs: enough for any instance to finish (4 NV + 10).
+def das_search_iterations(nv: int) -> int:
+    """The das iteration count of the search build (every instance finishes well below)."""
+    return 4 * nv + 10
+
+
+@dataclass(frozen=True)
+class SearchResult:
+    """What the climb found: the final population (g rows) and the worst instance."""
+
+    g: np.ndarray
+    worst_g: np.ndarray
+    worst_theta: np.ndarray
+    worst_score: float
+    evaluations: int
+    score: str
+
+    def to_dict(self) -> dict:
+        """certificate.json's ``search`` entry (the worst instance's g in full)."""
+        return {"score": self.score, "worst": self.worst_score, "evaluations": self.evaluations,
+                "worst_theta": self.worst_theta.tolist(), "worst_g": self.worst_g.tolist()}
+
+
+def method_score(name: str, problem: QpProblem, solver: CompiledQp,
+                 counts: Optional[Mapping[str, int]] = None, tol: float = 1e-6) -> tuple:
+    """(score of g rows, what it measures) for QP method ``name`` on its tunable ``solver``
+    (module docstring)."""
+    spec = problem.spec
+    if name == "das":
+        k = das_search_iterations(spec.nv)
+
+        def work(gs: np.ndarray) -> np.ndarray:
+            solver.set_counts({"iterations": k})
+            return np.array([solver.solve(g)[2]["polished"] for g in gs], float)
+        return work, "das: iterations that changed the working set"
+    H, G, h, nu = spec.H, spec.G(), spec.h(), spec.nu
+
+    def error(gs: np.ndarray) -> np.ndarray:
+        solver.set_counts(dict(counts or {}))
+        out = np.empty(len(gs))
+        for i, g in enumerate(gs):
+            z, _, _ = solver.solve(g)
+            out[i] = float(np.max(np.abs(z[:nu] - solve_exact(H, g, G, h).z[:nu]))) / tol
+        return out
+    return error, f"{name}: first-move error / {tol:g}"
+
+
+def adversarial(Gt: np.ndarray, region: Region, theta: np.ndarray, score: Callable,
+                what: str, budget: int, seed: int) -> SearchResult:
+    """Climb from the :data:`POPULATION` hardest of ``theta`` (rows) on ``score``."""
+    s0 = score(theta @ Gt.T)
+    starts = theta[np.argsort(-s0, kind="stable")[:POPULATION]]
+    w = worst_search(Gt, region, score, starts, budget, seed)
+    return SearchResult(g=w.population @ Gt.T, worst_g=w.g, worst_theta=w.theta,
+                        worst_score=w.score, evaluations=w.evaluations + len(theta), score=what)
+
+
+__all__ = ["BUDGET", "POPULATION", "SearchResult", "adversarial", "das_search_iterations",
+           "method_score"]
