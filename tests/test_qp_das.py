@@ -247,6 +247,11 @@ def test_certify_picks_the_smallest_count_with_every_larger_one_passing(onedof, 
         s = build_solver(onedof.spec, os.path.join(workdir, "cert1"), "double", method=DAS,
                          counts={"iterations": k - 1})
         assert not compare(s, onedof, gs, refs).passes(1e-6, 1e-9)
+    # a first run too short for some instance is repeated at twice the count
+    again = certify_das(onedof, gs, refs, workdir=os.path.join(workdir, "cert2"), k_max=3)
+    assert again.iterations == k and again.max_work == cert.max_work
+    assert certify_das(onedof, gs, refs, workdir=os.path.join(workdir, "cert3"), k_max=3,
+                       k_cap=3).iterations is None
 
 
 # ----------------------------------------------------------------------------- fixed cost

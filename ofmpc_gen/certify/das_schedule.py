@@ -7,7 +7,8 @@ finds the working set optimal it changes nothing, and neither does any later one
 instance whose solve at ``k_max`` changed the working set in ``w < k_max`` iterations
 (``info.polished``) returns the same z for every K >= w.  Hence:
 
-1. one run of every instance at ``k_max`` gives its result for all K >= w_i (and w_i);
+1. one run of every instance at ``k_max`` (more while some instance is still changing
+   there) gives its result for all K >= w_i;
 2. the scan goes down from K = max w: at each K only the instances with w_i > K are
    run again; the first K that fails ends it;
 3. the certified K is the smallest with every count K' >= K passing (stronger than the
@@ -42,18 +43,20 @@ def _subset(errors: InstanceErrors, idx: np.ndarray, part: InstanceErrors) -> In
 def certify_das(problem: QpProblem, gs: np.ndarray, refs: Sequence[ExactSolution], *,
                 precision: str = "double", tol_du0: Optional[float] = None,
                 tol_violation: float = 1e-9, confirm: int = 2, k_max: Optional[int] = None,
-                workdir: Optional[str] = None,
+                k_cap: Optional[int] = None, workdir: Optional[str] = None,
                 refs_rounded: Optional[Sequence[ExactSolution]] = None) -> Certificate:
     """The smallest certified iteration count K of the das solver of ``problem``.
 
-    ``k_max`` (default 4 NV + 10) bounds the scan; an instance still changing its working
-    set at ``k_max`` leaves the method uncertified (``iterations`` None).  The scan of the
+    The first run is at ``k_max`` (default 2 NV + 10), doubled while an instance still
+    changes its working set there, up to ``k_cap`` (default 8 NV + 40); an instance still
+    changing at ``k_cap`` leaves the method uncertified (``iterations`` None).  The scan of the
     result holds the failing count below K (if any) and K .. K + confirm; ``max_work`` is
     the most working-set changes of an instance (beyond it every count passes).
     """
     tol_du0 = _tolerance(precision, tol_du0)
     spec = problem.spec
-    k_max = int(k_max) if k_max is not None else 4 * spec.nv + 10
+    k_max = int(k_max) if k_max is not None else 2 * spec.nv + 10
+    k_cap = int(k_cap) if k_cap is not None else max(k_max, 8 * spec.nv + 40)
     refs = list(refs)
     rr = list(refs_rounded) if refs_rounded is not None else None
     with _workdir(workdir) as wd:
@@ -70,6 +73,9 @@ def certify_das(problem: QpProblem, gs: np.ndarray, refs: Sequence[ExactSolution
             return e.comparison(precision, k, False)
 
         top = run(k_max)
+        while np.any(top.step >= k_max) and k_max < k_cap:
+            k_max = min(2 * k_max, k_cap)
+            top = run(k_max)
         work = top.step
         scan: List[Comparison] = []
         if np.any(work >= k_max) or not summary(k_max, top).passes(tol_du0, tol_violation):
