@@ -3,10 +3,11 @@
 A method (:class:`QpMethod`) turns the constant QP data (:class:`QpSolverSpec`) and a
 :class:`Schedule` (its run-time counts, per precision) into the solver's C files: a thin
 generated ``<name>_qp.c`` / ``<name>_qp.h`` with the problem's data and kernels, and its
-static algorithm copied verbatim.  Its certification hook lives in
-:mod:`ofmpc_gen.certify.schedules` (it needs the compiler), keyed by :attr:`QpMethod.name`;
-its cost model (:meth:`QpMethod.cost`) lets the toolchain pick the cheapest method that
-certifies.  Every method exports a C entry point ``<name>_qp_<method>_solve`` named by
+static algorithm copied verbatim.  Its certification hook lives in :mod:`ofmpc_gen.certify`
+(it needs the compiler: :mod:`~ofmpc_gen.certify.schedules` for the interior point,
+:mod:`~ofmpc_gen.certify.das_schedule` for the dual active set), keyed by
+:attr:`QpMethod.name` in :func:`ofmpc_gen.certify.certificate.certify_method`; its cost
+model (:meth:`QpMethod.cost`) lets the toolchain pick the cheapest method that certifies.  Every method exports a C entry point ``<name>_qp_<method>_solve`` named by
 :meth:`QpMethod.entry` with the same signature, the same status codes and info struct
 (:mod:`ofmpc_gen.codegen.abi`).
 """
