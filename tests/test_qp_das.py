@@ -296,3 +296,14 @@ def test_cost_models_match_the_cortex_m4f(cone, tmp_path):
     assert abs(DAS.cost(cone.spec, {"iterations": 17}) / das[0] - 1) < 0.05, das
     assert abs(get_method("ipm").cost(cone.spec, {"iterations": 4, "polish_steps": 4})
                / ipm[0] - 1) < 0.05, ipm
+
+
+def test_batch_loop_equals_one_call_per_instance(cone, cone_solvers, cone_instances, workdir):
+    """solve_many (the C loop certification uses) gives what solve gives, for both methods."""
+    gs = np.vstack([cone_instances[0][:60], np.full(cone.spec.nv, np.nan)])
+    ipm = build_solver(cone.spec, os.path.join(workdir, "batch_ipm"), "float")
+    for s in (cone_solvers["double"], cone_solvers["float"], ipm):
+        assert s._batch is not None
+        z, st, pol = s.solve_many(gs)
+        z1, st1, pol1 = _run(s, gs)
+        assert np.array_equal(z, z1) and np.array_equal(st, st1) and np.array_equal(pol, pol1)

@@ -81,13 +81,8 @@ def run_instances(solver: CompiledQp, problem: QpProblem, gs: np.ndarray,
     spec = problem.spec
     G, h, nu = spec.G(), spec.h(), spec.nu
     n = len(gs)
-    zs = np.empty((n, spec.nv))
-    not_ok = np.empty(n, bool)
-    step = np.empty(n, int)
-    for i, g in enumerate(gs):
-        zs[i], st, info = solver.solve(g)
-        not_ok[i] = st != 0
-        step[i] = info["polished"]
+    zs, status, step = solver.solve_many(np.asarray(gs, float).reshape(n, spec.nv))
+    not_ok = status != 0
     zr = np.array([r.z for r in refs])
     du0r = np.full(n, np.nan)
     if refs_rounded is not None:

@@ -28,6 +28,28 @@ from .compile import compile_library, load_library
 
 PRECISIONS = {"double": (ctypes.c_double, np.float64), "float": (ctypes.c_float, np.float32)}
 
+#: A loop over many g in C, compiled beside the solver by :func:`build_solver` (not part of a
+#: generated folder): certification runs each count on 10,000 instances, and one ctypes
+#: call per instance cost about a quarter of the time.
+BATCH = """/* many solves in one call (certification builds; not part of the controller) */
+#include "@name@_qp.h"
+
+int @name@_qp_batch(int n, const @name@_real *g, @name@_real *z, int *status, int *polished);
+
+int @name@_qp_batch(int n, const @name@_real *g, @name@_real *z, int *status, int *polished)
+{
+    static @name@_qp_work ws;
+    @name@_qp_info info;
+    int i;
+    for (i = 0; i < n; ++i) {
+        status[i] = @entry@(&ws, g + (size_t)i * @NAME@_QP_NV, z + (size_t)i * @NAME@_QP_NV,
+                            &info);
+        polished[i] = info.polished;
+    }
+    return n;
+}
+"""
+
 
 def _real(precision: str):
     if precision not in PRECISIONS:
@@ -144,6 +166,11 @@ class CompiledQp:
         ptr = np.ctypeslib.ndpointer(dtype=self.dtype, flags="C_CONTIGUOUS")
         self._solve.argtypes = [ctypes.c_void_p, ptr, ptr, ctypes.POINTER(self.Info)]
         self._solve.restype = ctypes.c_int
+        self._batch = getattr(self.lib, f"{spec.name}_qp_batch", None)
+        if self._batch is not None:
+            iptr = np.ctypeslib.ndpointer(dtype=np.intc, flags="C_CONTIGUOUS")
+            self._batch.argtypes = [ctypes.c_int, ptr, ptr, iptr, iptr]
+            self._batch.restype = ctypes.c_int
 
     def set_counts(self, counts: Mapping[str, int]) -> None:
         """Set the schedule's counts of a tunable build (e.g. iterations, polish_steps)."""
@@ -168,6 +195,20 @@ class CompiledQp:
         d = {k: getattr(info, k) for k, _ in info._fields_}
         return z.astype(float), int(st), d
 
+    def solve_many(self, gs) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Run the solver on every row of ``gs``: (z rows as float64, status, info.polished);
+        one C call where the build has the batch loop (:func:`build_solver`), else one per row."""
+        G = np.ascontiguousarray(np.atleast_2d(np.asarray(gs, dtype=float)), dtype=self.dtype)
+        n = G.shape[0]
+        if self._batch is None:
+            res = [self.solve(g) for g in G]
+            return (np.array([r[0] for r in res]).reshape(n, self.spec.nv),
+                    np.array([r[1] for r in res], int), np.array([r[2]["polished"] for r in res], int))
+        Z = np.zeros((n, self.spec.nv), dtype=self.dtype)
+        st, pol = np.zeros(n, np.intc), np.zeros(n, np.intc)
+        self._batch(n, G, Z, st, pol)
+        return Z.astype(float), st.astype(int), pol.astype(int)
+
 
 def build_solver(spec: QpSolverSpec, out_dir: str, precision: str = "double", *,
                  method: Optional[QpMethod] = None, schedule: Optional[Schedule] = None,
@@ -183,7 +224,10 @@ def build_solver(spec: QpSolverSpec, out_dir: str, precision: str = "double", *,
     method = method or get_method("ipm")
     _real(precision)
     src_dir = os.path.join(out_dir, "src")
-    paths = write_tree(src_dir, render_solver(spec, method, schedule))
+    files = render_solver(spec, method, schedule)
+    files[f"{spec.name}_qp_batch.c"] = BATCH.replace("@name@", spec.name).replace(
+        "@NAME@", spec.name.upper()).replace("@entry@", method.entry(spec.name))
+    paths = write_tree(src_dir, files)
     up = spec.name.upper()
     defs = [f"{up}_USE_FLOAT" if precision == "float" else f"{up}_USE_DOUBLE"]
     defs += [f"{up}_QP_{k.upper()}={int(v)}" for k, v in sorted((counts or {}).items())]
@@ -198,4 +242,4 @@ def build_solver(spec: QpSolverSpec, out_dir: str, precision: str = "double", *,
     return CompiledQp(res.shared_lib, spec, precision, method)
 
 
-__all__ = ["CController", "CompiledQp", "build_solver", "info_struct"]
+__all__ = ["BATCH", "CController", "CompiledQp", "build_solver", "info_struct"]
