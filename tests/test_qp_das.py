@@ -247,6 +247,11 @@ def test_certify_picks_the_smallest_count_with_every_larger_one_passing(onedof, 
         s = build_solver(onedof.spec, os.path.join(workdir, "cert1"), "double", method=DAS,
                          counts={"iterations": k - 1})
         assert not compare(s, onedof, gs, refs).passes(1e-6, 1e-9)
+    # a first run too short for some instance is repeated at twice the count
+    again = certify_das(onedof, gs, refs, workdir=os.path.join(workdir, "cert2"), k_max=3)
+    assert again.iterations == k and again.max_work == cert.max_work
+    assert certify_das(onedof, gs, refs, workdir=os.path.join(workdir, "cert3"), k_max=3,
+                       k_cap=3).iterations is None
 
 
 # ----------------------------------------------------------------------------- fixed cost
@@ -291,3 +296,14 @@ def test_cost_models_match_the_cortex_m4f(cone, tmp_path):
     assert abs(DAS.cost(cone.spec, {"iterations": 17}) / das[0] - 1) < 0.05, das
     assert abs(get_method("ipm").cost(cone.spec, {"iterations": 4, "polish_steps": 4})
                / ipm[0] - 1) < 0.05, ipm
+
+
+def test_batch_loop_equals_one_call_per_instance(cone, cone_solvers, cone_instances, workdir):
+    """solve_many (the C loop certification uses) gives what solve gives, for both methods."""
+    gs = np.vstack([cone_instances[0][:60], np.full(cone.spec.nv, np.nan)])
+    ipm = build_solver(cone.spec, os.path.join(workdir, "batch_ipm"), "float")
+    for s in (cone_solvers["double"], cone_solvers["float"], ipm):
+        assert s._batch is not None
+        z, st, pol = s.solve_many(gs)
+        z1, st1, pol1 = _run(s, gs)
+        assert np.array_equal(z, z1) and np.array_equal(st, st1) and np.array_equal(pol, pol1)
