@@ -27,7 +27,6 @@ from .codegen.render import render_folder
 from .codegen.writer import check_out_dir, differences, write_tree
 from .design.build import build_design
 from .design.record import DesignRecord
-from .errors import DesignError
 
 #: name -> (plant, --set overrides) of the controllers kept in generated/.
 CHECKED_IN: Dict[str, Tuple[str, Dict[str, object]]] = {

@@ -123,7 +123,10 @@ def test_the_choice_is_current_only_while_nothing_it_rests_on_changed(record, mo
     assert certificate_current(record, text, data)
     other = [n for n in data["alternatives"]][0]
     changed = copy.deepcopy(data)
-    changed["alternatives"][other]["cost"] = data["cost"] / 2
+    if "cost" in data["alternatives"][other]:      # a certified alternative
+        changed["alternatives"][other]["cost"] = data["cost"] / 2
+    else:                                           # the chosen method's recorded cost
+        changed["cost"] = data["cost"] / 2
     assert not certificate_current(record, text, changed)
     changed = copy.deepcopy(data)
     del changed["alternatives"][other]

@@ -104,8 +104,10 @@ def run_job(job: Tuple[str, str], problem: QpProblem, cs: CertSet,
             solver = build_solver(problem.spec, wd, precision, method=get_method(name),
                                   tunable=True)
             return _run(name, precision, problem, cs, solver, cost_cap)
-    except (DesignError, BuildError) as exc:
-        return f"{type(exc).__name__}: {str(exc).splitlines()[0][:300]}"
+    except DesignError as exc:
+        return str(exc).splitlines()[0][:300]
+    except BuildError as exc:
+        return f"BuildError: {str(exc).splitlines()[0][:300]}"
 
 
 def _run(name: str, precision: str, problem: QpProblem, cs: CertSet, solver: CompiledQp,
@@ -134,13 +136,16 @@ def _run(name: str, precision: str, problem: QpProblem, cs: CertSet, solver: Com
 
 
 def _failure(cert: Certificate, unit: str, cost_cap: Optional[float] = None) -> str:
-    last = cert.scan[-1].iterations if cert.scan else 0
-    best = min((s.max_du0 for s in cert.scan), default=float("nan"))
-    cheaper = (f" at a cost below {cost_cap:.0f} (a cheaper method is certified)"
+    if not cert.scan:
+        return (f"no count is cheaper than the certified method's {cost_cap:.0f} "
+                f"instructions ({cert.precision}); not tried further")
+    last = cert.scan[-1].iterations
+    best = min(s.max_du0 for s in cert.scan)
+    cheaper = (f" below the cost of the cheaper certified method ({cost_cap:.0f})"
                if cost_cap is not None else "")
-    return (f"no count (iterations up to {last}) meets |du0| <= {cert.tol_du0:g} {unit} "
-            f"({cert.precision}){cheaper} on the certification instances; best "
-            f"{best:.3g} {unit}")
+    return (f"no count up to {last} iterations{cheaper} meets |du0| <= {cert.tol_du0:g} "
+            f"{unit} ({cert.precision}) on the certification instances; best {best:.3g} "
+            f"{unit}")
 
 
 __all__ = ["CERT_ITERATIONS", "CERT_STEPS", "JobResult", "certify_counts", "counts_of",

@@ -45,7 +45,9 @@ QP_STATUS: Tuple[Code, ...] = (
 #: Status of ``<name>_step``: 0, or the OR of these flags.
 STEP_FLAGS: Tuple[Code, ...] = (
     Code("OK", 0, "QP solved to tolerance, inputs valid"),
-    Code("NOT_CONVERGED", 1, "QP above tolerance after the fixed schedule; u still feasible",
+    Code("NOT_CONVERGED", 1, "QP above tolerance after the fixed schedule: u is the fallback, "
+                             "the lower-cost of the solver's feasible iterate and the "
+                             "unconstrained plan shrunk into the limits; feasible",
          "apply u; a long run of this flag means the state is outside the certified region"),
     Code("BAD_MEASUREMENT", 2, "y missing or not finite: measurement update skipped, the "
                                "estimator predicts", "apply u; after a few periods in a row, "

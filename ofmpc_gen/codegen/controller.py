@@ -15,7 +15,9 @@ import numpy as np
 from ..design.record import DesignRecord
 from ..errors import DesignError
 from .abi import STEP_FLAGS
+from .fallback import fallback_code
 from .literals import CArray, c_array, c_literal
+from .qp.spec import spec_from_record
 from .sparse import nonzeros, product_body
 
 #: Generated dimensions are bounded so that the stack use of step() stays small.
@@ -145,6 +147,8 @@ def controller_context(design: DesignRecord, design_json: str) -> dict:
         "arrays": data_arrays(design), "has_offsets": 1 if has_offsets(design) else 0,
         "reduced": 1 if design.options.observer == "reduced" else 0,
         **kernels(design),
+        "fallback": fallback_code(spec_from_record(design), design.name.upper(),
+                                  design.info.input_unit()),
         "y_limit_doc": "design.json y_range" if design.y_range is not None
         else "none given: only non-finite values are rejected",
         "rate_hz": f"{1.0 / design.Ts:g}", "limit_macros": limit_macros(design),
