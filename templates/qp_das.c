@@ -381,7 +381,7 @@ static int das_finish(QP_WORK *restrict st, const real_t *restrict g, real_t *re
                       int zu_finite, real_t lmin, QP_INFO *restrict info)
 {
     real_t viol = -HUGEV, t = LIT(1), gamr = LIT(4) * ((real_t)NNZ + LIT(2)) * EPSR;
-    real_t rp = LIT(0), rdmax = LIT(0), rd2 = LIT(0), gap = LIT(0);
+    real_t rp = LIT(0), rdmax = LIT(0), rd2 = LIT(0), gap = LIT(0), tpc, tdc;
     int i, c, s, status, finite, zfin = 1;
     k_az_abs(z, st->y, st->ya);
     DAS_UNROLL
@@ -397,7 +397,10 @@ static int das_finish(QP_WORK *restrict st, const real_t *restrict g, real_t *re
         t = (hi * t > UP[c]) ? th : t;
         t = (lo * t > -LO[c]) ? tl : t;
     }
-    status = ((viol <= LIT(2) * st->tolp) & (lmin >= LIT(-2) * st->told) & !st->infeas)
+    /* the instance's tolerances, capped at the certified accuracy (TOLPC, TOLDC) */
+    tpc = (st->tolp < TOLPC) ? st->tolp : TOLPC;
+    tdc = (st->told < TOLDC) ? st->told : TOLDC;
+    status = ((viol <= LIT(2) * tpc) & (lmin >= LIT(-2) * tdc) & !st->infeas)
              ? QP_OK : QP_NOT_CONVERGED;
     DAS_UNROLL
     for (i = 0; i < NV; ++i) {

@@ -161,3 +161,31 @@ def test_held_out_on_a_user_plant(tmp_path):
     assert rep["ok"], rep["rows"]
     for row in rep["rows"]:
         assert row["beyond_tol"] == 0 and row["wrong_ok"] == 0
+
+
+@pytest.mark.parametrize("precision", ["double", "float"])
+def test_far_outside_the_region_a_wrong_answer_is_flagged(tmp_path, precision):
+    """|g| up to 1e8 (far beyond any region): the shipped das solver's answers may be wrong
+    in float, but never with status OK (the status's tolerances are capped at the
+    certified accuracy)."""
+    from ofmpc_gen.certify.instances import problem_from_design
+    from ofmpc_gen.certify.verify import load_certificate, shipped_solver
+    from ofmpc_gen.design.exact_qp import solve_exact
+    folder = os.path.join(checked_in_root(), "amb_cone")
+    rec, cert = load_record(folder), load_certificate(folder)
+    spec = problem_from_design(rec).spec
+    G, h, nu = spec.G(), spec.h(), spec.nu
+    tol = 1e-6 if precision == "double" else 1e-3
+    base = region_instances(rec, 60, seed=9).g
+    solver = shipped_solver(folder, spec, precision, str(tmp_path), cert.method)
+    wrong = 0
+    for scale in (1e6, 1e8):
+        for g0 in base:
+            g = g0 / np.max(np.abs(g0)) * scale
+            z, status, _ = solver.solve(g)
+            bad = np.max(np.abs(z[:nu] - solve_exact(spec.H, g, G, h).z[:nu])) > tol
+            assert not (bad and status == 0), (scale, g)
+            assert np.all(G @ z <= h + 1e-9 * np.max(h))
+            wrong += int(bad)
+    if precision == "float":
+        assert wrong > 0     # float cannot solve these: the test sees the flag at work

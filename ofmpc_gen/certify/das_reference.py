@@ -90,6 +90,7 @@ class DasReference:
         self.TOLP0, self.TOLP1, self.TOLD0, self.TOLD1 = (dt(v) for v in (c.tolp0, c.tolp1,
                                                                           c.told0, c.told1))
         self.TOLS, self.TOLV, self.EPS = dt(c.tols), dt(c.tolv), dt(c.eps)
+        self.TOLPC, self.TOLDC = dt(c.tolpc), dt(c.toldc)
         self.idx = packed_index(self.N)
         self.NPK = m.npk
         self.HUGE = dt(HUGE)
@@ -355,7 +356,9 @@ class DasReference:
             viol = np.where(vl > viol, vl, viol)
             t = np.where(hi * t > self.up[c], th, t)
             t = np.where(lo_ * t > -self.lo[c], tl, t)
-        ok = (viol <= dt(2.0) * tolp) & (lmin >= dt(-2.0) * told) & ~infeas
+        tpc = np.where(tolp < self.TOLPC, tolp, self.TOLPC)
+        tdc = np.where(told < self.TOLDC, told, self.TOLDC)
+        ok = (viol <= dt(2.0) * tpc) & (lmin >= dt(-2.0) * tdc) & ~infeas
         status = np.where(ok, OK, NOT_CONVERGED)
         z = t[:, None] * z
         fin = fin & np.all((z - z) == 0, axis=1)

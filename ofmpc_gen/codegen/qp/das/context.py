@@ -53,6 +53,7 @@ def _precision(model: DasModel, p: str) -> Dict[str, object]:
         "told0": literals([c.told0])[0], "told1": literals([c.told1])[0],
         "tols": literals([c.tols])[0], "tolv": literals([c.tolv])[0],
         "eps": literals([c.eps])[0],
+        "tolpc": literals([c.tolpc])[0], "toldc": literals([c.toldc])[0],
         "k_primal": k_primal(model, p),
     }
 

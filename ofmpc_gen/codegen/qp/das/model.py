@@ -31,10 +31,16 @@ HUGE = 1.0e30
 #: exact on 3 x 4000 instances in both precisions; float kp = 10 needs one more iteration.
 TOL = {
     "double": {"eps": float(np.finfo(np.float64).eps), "kp": 1.0e4, "kd": 1.0e4, "ks": 1.0e-9,
-               "kv": 1.0e3},
+               "kv": 1.0e3, "acc": 1.0e-6},
     "float": {"eps": float(np.finfo(np.float32).eps), "kp": 2.0e1, "kd": 2.0e1, "ks": 1.0e-4,
-              "kv": 1.0e1},
+              "kv": 1.0e1, "acc": 1.0e-3},
 }
+#: ``acc`` is the first-move accuracy a status OK stands for (the certificate's tolerance,
+#: input units).  The tolerances tolp, told grow with the instance (no false alarms on
+#: large but harmless g); the status caps them where a violation or a negative multiplier
+#: of that size could move z by ACC_SHARE * acc, so that on huge g (far outside any
+#: region) a wrong answer is flagged instead of returned as OK.
+ACC_SHARE = 0.25
 #: Largest number of variables the method is generated for: every kernel is unrolled per
 #: phase (amb_cone M = 5, NV = 25: 107 KB of Cortex-M4 flash), so beyond this the code
 #: outgrows a small MCU and the interior point (block kernels) is the method.
@@ -106,6 +112,8 @@ class Precision:
     tols: float
     tolv: float
     eps: float
+    tolpc: float       # status cap of tolp: row violation worth ACC_SHARE * acc
+    toldc: float       # status cap of told: multiplier worth ACC_SHARE * acc
 
 
 @dataclass(frozen=True, eq=False)
@@ -241,6 +249,7 @@ def build_model(spec: QpSolverSpec) -> DasModel:
     bs = float(max(np.abs(up).max(), np.abs(lo[:m2]).max() if m2 else 0.0))
     as1 = float(np.abs(A).sum(1).max())
     sdmin = float(S.diagonal().min())
+    hia = float(np.abs(Hi @ A.T).max())            # |dz| per unit multiplier, worst row
     prec = {}
     for p in ("double", "float"):
         t = TOL[p]
@@ -254,11 +263,13 @@ def build_model(spec: QpSolverSpec) -> DasModel:
             name=p, up=upp, lo=lop, mid=rd(mid), thr=rd(thr), S=rd(S), Sd=rd(S.diagonal()),
             aval=rd(aval), tolp0=float(rd(t["kp"] * e * bs)), tolp1=float(rd(t["kp"] * e * as1)),
             told0=float(rd(t["kd"] * e * bs / sdmin)), told1=float(rd(t["kd"] * e * as1 / sdmin)),
-            tols=float(rd(t["ks"])), tolv=float(rd(t["kv"] * e)), eps=float(rd(e)))
+            tols=float(rd(t["ks"])), tolv=float(rd(t["kv"] * e)), eps=float(rd(e)),
+            tolpc=float(rd(ACC_SHARE * t["acc"] * float(scale.min()))),
+            toldc=float(rd(ACC_SHARE * t["acc"] / max(hia, 1e-300))))
     return DasModel(spec=spec, A=A, scale=scale, m=m, m2=m2, nv=nv, nnz=nnz, Hi=Hi, acol=acol,
                     phases=phase_schedule(nv), m_h=float(np.linalg.eigvalsh(spec.H)[0]),
                     prec=prec)
 
 
-__all__ = ["BIG", "DasModel", "HUGE", "MAX_PHASES", "NV_MAX", "PHASE_COST", "Precision",
+__all__ = ["ACC_SHARE", "BIG", "DasModel", "HUGE", "MAX_PHASES", "NV_MAX", "PHASE_COST", "Precision",
            "TOL", "build_model", "check_spec", "move_rows", "phase_schedule"]
