@@ -13,14 +13,17 @@ from ..errors import DesignError
 
 
 def _commands() -> dict:
-    from . import bench, commands, sim
-    return {**commands.COMMANDS, **sim.COMMANDS, **bench.COMMANDS}
+    from . import bench, commands, sim, sweep
+    return {**commands.COMMANDS, **sim.COMMANDS, **bench.COMMANDS, **sweep.COMMANDS}
 
 
 def main(argv: Optional[List[str]] = None) -> int:
     """Run ``cli.py`` with ``argv``; returns the exit code."""
     from .parser import parser
     args = parser().parse_args(argv)
+    if getattr(args, "json", False):
+        from ..progress import set_quiet
+        set_quiet(True)
     from ..toolchain.compile import BuildError
     try:
         return _commands()[args.command](args)

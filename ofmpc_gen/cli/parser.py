@@ -7,6 +7,7 @@ import argparse
 from ..design.options import options_help
 from . import bench as cli_bench
 from . import sim as cli_sim
+from . import sweep as cli_sweep
 
 SETTINGS_EPILOG = ("KEY=VALUE for --set (plant parameters: see 'cli.py plants'); values are "
                    "JSON (numbers, lists of rows) or words (P=dare):\n")
@@ -84,6 +85,7 @@ def parser() -> argparse.ArgumentParser:
     _folder_parsers(sub)
     cli_sim.add_parsers(sub)
     cli_bench.add_parsers(sub)
+    cli_sweep.add_parsers(sub)
     m = sub.add_parser("demo", help="the main job on the default plant: design, generate, build, "
                                     "verify, simulate (what make demo runs)")
     m.add_argument("--out", default="demo", metavar="DIR", help="where to generate (default demo/)")

@@ -114,8 +114,9 @@ class Injected:
 
 
 def progress(name: str, msg: str) -> None:
-    """One progress line on stderr: ``[scenario] message``."""
-    print(f"[{name}] {msg}", file=sys.stderr, flush=True)
+    """One progress line on stderr: ``[scenario] message`` (none with ``--json``)."""
+    from ...progress import line
+    line(name, msg, sys.stderr)
 
 
 def settle_time(t: np.ndarray, y: np.ndarray, t0: float, band: float,

@@ -24,11 +24,13 @@ long run has zero offset when |mean position| over its last 50 ms is below offse
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import numpy as np
 
 from ...errors import DesignError
 from ...design.linear import discretise, linearise, transform
+from ...workers import parallel_map
 from .result import Claim, ScenarioResult
 from .common import figure, positive, progress, savefig
 from .faults_loop import Bench, fault_plant, impact
@@ -98,6 +100,64 @@ def _one_draw(b, ri, rs, par, dist, dur):
     return m
 
 
+#: Draws per worker below which the Monte Carlo stays in one process.
+MIN_DRAWS_PER_WORKER = 25
+_BENCHES: dict = {}     # per process: the bench of the last Monte Carlo spec (see _bench)
+
+
+def _spec(par, ov, c_dir, quick) -> str:
+    """The Monte Carlo's settings as canonical JSON: the key of its bench in every worker."""
+    return json.dumps({"par": par, "ov": ov, "c_dir": c_dir, "quick": bool(quick)},
+                      sort_keys=True, default=lambda o: np.asarray(o).tolist())
+
+
+def _bench(spec: str) -> Bench:
+    """The levitated bench of ``spec``, built once per process (a pure function of it)."""
+    if spec not in _BENCHES:
+        s = json.loads(spec)
+        b = Bench("fault-mismatch-mc", s["par"], s["ov"], s["c_dir"], s["quick"])
+        b.verbose = False
+        b.mc_plant, b.lin = fault_plant(b.d.plant, mismatch=True), linearise(b.d.plant)
+        _BENCHES.clear()
+        _BENCHES[spec] = b
+    return _BENCHES[spec]
+
+
+def _draw_job(pair, spec: str) -> dict:
+    """One short draw (the k_i and k_s ratios ``pair``) on the bench of ``spec``."""
+    b = _bench(spec)
+    par = b.par
+    return _one_draw(b, float(pair[0]), float(pair[1]), par,
+                     impact(par["F_r_N"], par["impact_s"]), par["draw_s"])
+
+
+def run_draws(pairs, par, ov, c_dir=None, quick: bool = False) -> list:
+    """The short draws of ``pairs`` [(k_i ratio, k_s ratio)], on the engine of
+    :func:`ofmpc_gen.workers.parallel_map` (the same metrics on every engine).
+
+    Parameters
+    ----------
+    pairs : (n, 2) array
+        The draws (:func:`draws`).
+    par : dict
+        The scenario's parameters (MC_PARAMS with ``draw_s`` already shortened by quick).
+    ov : dict
+        Design options and plant parameters.
+    c_dir : str, optional
+        Compiled controller folder (``--c``).
+    quick : bool
+        Shortened levitation.
+
+    Returns
+    -------
+    list of dict
+        Per draw: the fault-case metrics plus ri, rs, radius, overshoot_pct, stable, mode.
+    """
+    spec = _spec(par, ov, c_dir, quick)
+    return parallel_map(_draw_job, [tuple(map(float, p)) for p in pairs], spec,
+                        min_chunk=MIN_DRAWS_PER_WORKER, desc="fault-mismatch-mc draws")
+
+
 def _long_runs(b, par, dist, quick, pairs):
     corners = [(1 + sk * par["ki_pct"] / 100, 1 + ss * par["ks_pct"] / 100)
                for sk in (-1, 1) for ss in (-1, 1)]
@@ -147,15 +207,12 @@ def mc_scenario(par, ov, c_dir, quick) -> ScenarioResult:
     for k in ("ki_pct", "ks_pct"):
         if not 0 <= par[k] < 100:
             raise DesignError(k, f"scenario {name}: must be in [0, 100), got {par[k]!r}")
-    b = Bench(name, par, ov, c_dir, quick)
-    b.verbose = False
-    b.mc_plant, b.lin = fault_plant(b.d.plant, mismatch=True), linearise(b.d.plant)
+    _BENCHES.clear()            # a fresh bench (a rebuilt --c folder), inherited by forks
+    b = _bench(_spec(par, ov, c_dir, quick))
     dist = impact(par["F_r_N"], par["impact_s"])
-    cases, pairs = [], draws(n, int(par["seed"]), par["ki_pct"], par["ks_pct"])
-    for i, (ri, rs) in enumerate(pairs):
-        if i % 50 == 0:
-            progress(name, f"draw {i + 1}/{n}")
-        cases.append(_one_draw(b, ri, rs, par, dist, par["draw_s"]))
+    pairs = draws(n, int(par["seed"]), par["ki_pct"], par["ks_pct"])
+    progress(name, f"{n} draws")
+    cases = run_draws(pairs, par, ov, c_dir, quick)
     progress(name, "long runs: the four corners of the box and the first n_long draws")
     m = _summary(cases, _long_runs(b, par, dist, quick, pairs), par, b)
     claims = [Claim("issue 6", "the controller never commands coil currents outside [0, i_max]",
