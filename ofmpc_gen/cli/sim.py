@@ -37,6 +37,13 @@ def add_parsers(sub) -> None:
                                       "the claims table")
     r.add_argument("--out", metavar="DIR", required=True, help="output folder")
     r.add_argument("--quick", action="store_true", help="shortened runs")
+    r.add_argument("--html", action="store_true",
+                   help="also write report.html: one self-contained page (figures embedded)")
+    r.add_argument("--sweep", metavar="DIR", default=None,
+                   help="add the Pareto plots and front of the sweep in DIR to report.html "
+                        "(implies --html)")
+    r.add_argument("--only", metavar="NAME,...", default=None,
+                   help="run only these scenarios (default: all)")
 
 
 def _summary(res) -> str:
@@ -73,10 +80,28 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_report(args) -> int:
-    """``cli.py report``: run every scenario and write report.md."""
+    """``cli.py report``: run every scenario (or ``--only``) and write report.md, with
+    ``--html`` / ``--sweep`` also report.html."""
+    from ..errors import DesignError
+    from ..sim.scenarios.registry import SCENARIOS
+    names = None
+    if args.only is not None:
+        names = [n.strip() for n in args.only.split(",") if n.strip()]
+        bad = [n for n in names if n not in SCENARIOS]
+        if bad or not names:
+            raise DesignError("--only", f"unknown scenario {bad[0] if bad else args.only!r}; "
+                                        f"scenarios: {', '.join(SCENARIOS)}")
+    sections = []
+    if args.sweep is not None:
+        from ..sweep.html import sweep_section
+        sections.append(sweep_section(args.sweep))
     from ..sim.report import write_report
-    path = write_report(args.out, quick=args.quick)
+    html = bool(args.html or args.sweep)
+    path = write_report(args.out, quick=args.quick, names=names, html=html, sections=sections)
     print(f"wrote {path}")
+    if html:
+        import os
+        print(f"wrote {os.path.join(args.out, 'report.html')}")
     return 0
 
 

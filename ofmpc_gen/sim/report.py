@@ -1,16 +1,17 @@
-"""Run every scenario and write ``report.md``: figures, metrics and the claims table.
+"""Run every scenario and write ``report.md``: figures, metrics and the claims table;
+with ``--html`` also ``report.html`` (:mod:`.html`, one self-contained page).
 
-    python cli.py report --out DIR [--quick]
+    python cli.py report --out DIR [--quick] [--html] [--sweep SWEEP_DIR] [--only NAME,...]
 """
 from __future__ import annotations
 
 import json
 import os
-import sys
 import time
-from typing import Iterable, Optional
+from typing import Iterable, Optional, Sequence
 
 from ..errors import DesignError
+from ..progress import bar, line
 
 #: why our number differs from the seed's, per scenario (details in docs/scenarios.md)
 NOTES = {
@@ -58,12 +59,15 @@ def run_all(out_dir: str, quick: bool = False, names: Optional[Iterable[str]] = 
     from .scenarios import SCENARIOS, run
     fig_dir = os.path.join(out_dir, "figs")
     done = []
-    for name in (names or list(SCENARIOS)):
-        t0 = time.time()
-        print(f"report: {name} ...", file=sys.stderr, flush=True)
-        res = run(name, {}, c_dir, quick=quick)
-        paths = res.plot(fig_dir)
-        done.append((res, paths, time.time() - t0))
+    todo = list(names or SCENARIOS)
+    with bar(len(todo), "report", "scenario") as b:
+        for name in todo:
+            t0 = time.time()
+            line("report", f"{name} ...")
+            res = run(name, {}, c_dir, quick=quick)
+            paths = res.plot(fig_dir)
+            done.append((res, paths, time.time() - t0))
+            b.update()
     return done
 
 
@@ -96,8 +100,10 @@ def render(done, quick: bool) -> str:
 
 
 def write_report(out_dir: str, quick: bool = False, names: Optional[Iterable[str]] = None,
-                 c_dir: Optional[str] = None) -> str:
-    """Run the scenarios and write ``out_dir/report.md`` (+ figs/, metrics.json)."""
+                 c_dir: Optional[str] = None, html: bool = False,
+                 sections: Sequence = ()) -> str:
+    """Run the scenarios and write ``out_dir/report.md`` (+ figs/, metrics.json); with
+    ``html`` also ``report.html`` with the extra ``sections`` (:class:`.html.Section`)."""
     try:
         os.makedirs(out_dir, exist_ok=True)
     except OSError as exc:
@@ -109,6 +115,9 @@ def write_report(out_dir: str, quick: bool = False, names: Optional[Iterable[str
     with open(os.path.join(out_dir, "metrics.json"), "w", encoding="utf-8") as fh:
         json.dump({r.name: json.loads(r.to_json()) for r, _, _ in done}, fh, indent=1,
                   sort_keys=True)
+    if html:
+        from .html import write_html
+        write_html(out_dir, done, quick, NOTES, sections)
     return path
 
 

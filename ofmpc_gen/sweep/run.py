@@ -18,7 +18,7 @@ from typing import Any, Dict, List, Optional, Sequence
 
 from ..progress import bar
 from .engine import open_engine
-from .metrics import DEFAULT_GROUPS, columns
+from .metrics import BY_NAME, DEFAULT_GROUPS, columns
 from .pareto import best as pick_best
 from .pareto import front as pareto_front
 from .pareto import plot as pareto_plot
@@ -26,7 +26,8 @@ from .space import candidate_key, candidates
 from .store import Store, table, write_table
 from .task import evaluate
 
-#: Pareto metrics when ``--pareto`` is not given: the first of these that are measured.
+#: Pareto metrics when ``--pareto`` is not given: those of these that are measured (else
+#: every numeric metric measured).
 DEFAULT_PARETO = ("sens_peak_dB", "load_peak_rel", "load_settle_s", "mc_worst_dev_um",
                   "m4f_step_instr")
 
@@ -91,7 +92,8 @@ class SweepSpec:
         if self.pareto:
             return tuple(self.pareto)
         cols = self.metric_columns()
-        return tuple(m for m in DEFAULT_PARETO if m in cols)
+        return tuple(m for m in DEFAULT_PARETO if m in cols) or \
+            tuple(m for m in cols if BY_NAME[m].sense)
 
     def to_json(self) -> dict:
         """The spec as JSON (sweep.json)."""

@@ -24,7 +24,8 @@ from ..errors import DesignError
 from ..sim.scenarios.result import clean
 
 #: Files and folders a sweep folder may hold.
-OWN = {"sweep.json", "rows", "results.csv", "results.parquet", "pareto.csv", "summary.json",
+OWN = {"sweep.json", "rows", "results.csv", "results.parquet", "pareto.csv", "pareto.parquet",
+       "summary.json",
        "best", "gen", "figs"}
 
 
