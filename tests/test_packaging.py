@@ -15,7 +15,8 @@ def test_wheel_contains_package_and_templates_and_runs(tmp_path):
     wheels = list((tmp_path / "dist").glob("ofmpc_gen-*.whl"))
     assert len(wheels) == 1
     names = set(zipfile.ZipFile(wheels[0]).namelist())
-    for mod in ("ofmpc_gen/design/build.py", "ofmpc_gen/design/plants/amb_cone.py", "ofmpc_gen/cli/__init__.py"):
+    for mod in ("ofmpc_gen/design/build.py", "ofmpc_gen/design/plants/amb_cone.py", "ofmpc_gen/cli/__init__.py",
+                "ofmpc_gen/sweep/run.py"):
         assert mod in names
     tdir = os.path.join(ROOT, "templates")
     for dp, _, fs in os.walk(tdir):
