@@ -111,7 +111,8 @@ def plot(rows: Sequence[dict], metrics: Sequence[str], front_ids: Sequence[int],
         a.set_xlabel(f"{mx} ({BY_NAME[mx].sense})", fontsize=8)
         a.set_ylabel(f"{my} ({BY_NAME[my].sense})", fontsize=8)
         a.set_title(title, fontsize=9)
-        a.legend(fontsize=7)
+        if a.get_legend_handles_labels()[0]:      # nothing measured: no empty legend
+            a.legend(fontsize=7)
         paths.append(savefig(fig, out_dir, f"pareto_{k + 1}_{mx}_vs_{my}.png"))
     return paths
 
