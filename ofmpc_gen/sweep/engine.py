@@ -3,10 +3,11 @@ Dask cluster (``dask scheduler`` + ``dask worker`` processes).
 
 ``--scheduler`` chooses: ``serial``, ``local`` (a LocalCluster of one single-threaded
 worker process per usable core, or ``--workers N``), or an address ``tcp://HOST:8786``;
-without it, ``DASK_SCHEDULER_ADDRESS`` if set, else ``local``.  The workers of an
-external cluster must import the same ``ofmpc_gen`` (install it there, or start them with
-``PYTHONPATH`` pointing at this checkout).  Dask is imported only here, when a cluster is
-opened.
+without it, ``DASK_SCHEDULER_ADDRESS`` if set, else ``local``.  The scheduler and the
+workers of an external cluster must import the same ``ofmpc_gen`` (install it there, or
+start them with ``PYTHONPATH`` pointing at this checkout): the scheduler unpickles the
+tasks, so one that cannot import :mod:`ofmpc_gen.sweep` loses every task.  Dask is
+imported only here, when a cluster is opened.
 """
 from __future__ import annotations
 
