@@ -200,6 +200,9 @@ static void fallback(const real_t *g, real_t *z)
 {
     real_t zs[NV], zb[NV];
     int i;
+    for (i = 0; i < NV; ++i) {   /* defined before the substitutions read back */
+        zs[i] = LIT(0);
+    }
     fb_unconstrained(g, zs);
     for (i = 0; i < NV; ++i) {
         zb[i] = zs[i];

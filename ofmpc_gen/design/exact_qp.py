@@ -86,7 +86,10 @@ class KktResiduals:
 
 @dataclass(frozen=True)
 class ExactSolution:
-    """Reference minimiser with multipliers, active set and residuals."""
+    """Reference minimiser with multipliers, active set and residuals.
+
+    ``clarabel_status`` is Clarabel's status word, or "Solved" when DAQP's active set gave
+    the KKT-checked solution (Clarabel did not run)."""
 
     z: np.ndarray
     lam: np.ndarray
@@ -246,7 +249,7 @@ def solve_exact(H, g, G, h) -> ExactSolution:
     m = strong_convexity(H)
     zd, act = _daqp_active(H, g, G, h)
     if act is not None:
-        sol = solution_on(H, g, G, h, act, m=m, status="daqp",
+        sol = solution_on(H, g, G, h, act, m=m, status="Solved",
                           scale_g=max(1.0, float(np.max(np.abs(g), initial=0.0)),
                                       float(np.max(np.abs(H @ zd)))))
         if sol is not None:
