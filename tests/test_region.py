@@ -44,9 +44,11 @@ def test_region_options_override_and_bad_values_name_the_setting():
     reg = default_region(d)
     assert np.allclose(reg.x, [1e-4, 0.02]) and np.allclose(reg.d, 3.0)
     assert np.allclose(reg.r, 5e-5) and set(reg.source.values()) == {"given"}
-    with pytest.raises(DesignError) as e:
-        default_region(build_design("amb_1dof", {"region_x": [-1e-4, 0.02]}))
-    assert e.value.field == "region_x"
+    for key, bad in (("region_x", [-1e-4, 0.02]), ("region_x", [1e-4, 0.02, 1.0]),
+                     ("region_d", "abc"), ("region_r", float("nan"))):
+        with pytest.raises(DesignError) as e:      # refused at design time, naming the key
+            build_design("amb_1dof", {key: bad})
+        assert e.value.field == key
 
 
 def test_gradient_map_is_the_controllers_gradient(cone):

@@ -31,6 +31,7 @@ from ..codegen.qp import (PRECISIONS, QpMethod, QpSolverSpec, Schedule, get_meth
                           spec_from_record)
 from ..codegen.qp.ipm.context import DEFAULT_POLISH_STEPS
 from ..design.record import DesignRecord
+from ..codegen.qp.das.model import NV_MAX
 from ..errors import DesignError
 from ..workers import parallel_map
 from .cert_set import certification_set
@@ -280,7 +281,9 @@ def run_certification(record: DesignRecord, design_json: Optional[str] = None,
         entries[name] = entry
     if not costs:
         raise DesignError("certificate", "no QP method certifies: " + "; ".join(
-            f"{k}: {e['why']}" for k, e in entries.items()))
+            f"{k}: {e['why']}" for k, e in entries.items()) + f" (remedies: fewer moves M "
+            f"(NV = M x nu = {spec.nv}; das applies up to {NV_MAX}), a smaller declared region "
+            "(region_x / region_d / region_r), or a better conditioned design (R, alpha))")
     chosen = min(costs, key=lambda k: (costs[k], k))
     best = entries.pop(chosen)
     best.pop("solver_digest")

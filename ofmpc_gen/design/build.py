@@ -16,6 +16,7 @@ from ..errors import DesignError
 from ..validate import per_channel
 from .augment import AugmentedModel, augment
 from .condense import condense, first_move_gain, pd_gains
+from .region import default_region
 from .estimator import Estimator, block_covariance, derivative_filter, kalman
 from .linear import DiscreteModel, discretise, linearise, transform
 from .options import DesignOptions, resolve
@@ -177,11 +178,13 @@ def build_design(plant: "str | PlantSpec", overrides: Optional[Mapping[str, Any]
                                       "y the measured positions (C = [I 0]) and one input per "
                                       "output; use observer=full")
     ref = plant if isinstance(plant, str) else spec.name
-    return DesignRecord(name=o.name, info=PlantInfo.of(pm, ref, y0), options=o,
-                        overrides=dict(overrides or {}), model=model, f0=lin.f0, aug=aug,
-                        est=est, targets=sel, Q=Q, R=R, P=P, qp=qp, K=K, pd=pd, dfilter=dfilt,
-                        coil=pm.coil, limits=limits, y_scale=y_scale, y_range=y_range,
-                        live_plant=pm)
+    record = DesignRecord(name=o.name, info=PlantInfo.of(pm, ref, y0), options=o,
+                          overrides=dict(overrides or {}), model=model, f0=lin.f0, aug=aug,
+                          est=est, targets=sel, Q=Q, R=R, P=P, qp=qp, K=K, pd=pd,
+                          dfilter=dfilt, coil=pm.coil, limits=limits, y_scale=y_scale,
+                          y_range=y_range, live_plant=pm)
+    default_region(record)     # region_x / region_d / region_r checked now, not at generate
+    return record
 
 
 def operating_output(plant: PlantModel) -> np.ndarray:

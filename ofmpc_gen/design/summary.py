@@ -63,6 +63,12 @@ def design_summary(d: DesignRecord) -> str:
     if np.any(d.info.u0) or np.any(d.info.y0):
         lines.append(f"  operating point: u0 = {d.info.u0.tolist()} {unit}, y0 = "
                      f"{d.info.y0.tolist()} {yunit}")
+    from .region import default_region
+    reg = default_region(d)
+    lines.append("  certified region (half-widths; region_x / region_d / region_r): xhat "
+                 + ", ".join(f"{v:.3g}" for v in reg.x) + "; dhat "
+                 + ", ".join(f"{v:.3g}" for v in reg.d) + "; r "
+                 + ", ".join(f"{v:.3g}" for v in reg.r))
     lines.append("  first-move gain K (du0 = -K (x - xt) + ut):")
     lines.append(_fmt_matrix(d.K))
     lines.append("  predictor gain L (rows [x; d]):")
