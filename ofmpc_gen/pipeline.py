@@ -27,6 +27,7 @@ from .codegen.render import render_folder
 from .codegen.writer import check_out_dir, differences, write_tree
 from .design.build import build_design
 from .design.record import DesignRecord
+from .design.region import run_scale
 
 #: name -> (plant, --set overrides) of the controllers kept in generated/.
 CHECKED_IN: Dict[str, Tuple[str, Dict[str, object]]] = {
@@ -90,6 +91,36 @@ def generate(plant: str, overrides: Mapping[str, object], out_dir: str, *,
     return write_tree(out_dir, render_all(record, cert, default_float)), cert
 
 
+def generate_pid(plant: str, overrides: Mapping[str, object], out_dir: str, *,
+                 default_float: bool = False) -> Tuple[List[str], dict]:
+    """The decentralised PD read off the design (``generate --controller pid``): no QP, so
+    nothing to certify; the certification run (lift-up and impacts on the nonlinear plant)
+    with the Python statement of the C must hold the plant, else the design is refused."""
+    import numpy as np
+    from .certify.closed_loop import envelope_run
+    from .design.pid import PidController, require_pd
+    check_out_dir(out_dir)
+    record = build_design(plant, overrides)
+    check_generatable(record)
+    require_pd(record)
+    run = envelope_run(record, PidController(record))
+    scale = run_scale(record)
+    info = {"controller": record.name, "kind": "pid", "method": "none",
+            "qp": "none: the decentralised PD read off the OF-MPC's first-move gain "
+                  "(seed 4.6.3), command shrunk into the input limits; nothing to certify",
+            "Kp": record.pd.Kp.tolist(), "Kd": record.pd.Kd.tolist(),
+            "tau_inv": record.pd.tau_inv.tolist(),
+            "certification_run": {
+                "steps": int(len(run.t)),
+                "max_abs_y_over_range": float(np.max(np.abs(run.y - record.info.y0) / scale)),
+                "rms_y_over_range_second_half": float(np.sqrt(np.mean(
+                    ((run.y - record.info.y0) / scale)[len(run.t) // 2:] ** 2)))}}
+    text = json.dumps(info, indent=1, sort_keys=True) + "\n"
+    files = render_folder(record.to_json(), None, None, text, digest="0" * 16,
+                          default_float=default_float, record=record, controller="pid")
+    return write_tree(out_dir, files), info
+
+
 def check(root: str) -> List[str]:
     """Problems with the checked-in controllers under ``root`` (empty: up to date)."""
     problems = []
@@ -104,4 +135,4 @@ def check(root: str) -> List[str]:
     return problems
 
 
-__all__ = ["CHECKED_IN", "check", "checked_in_root", "generate", "render_all"]
+__all__ = ["CHECKED_IN", "check", "checked_in_root", "generate", "generate_pid", "render_all"]

@@ -237,11 +237,7 @@ static const real_t FB_LO[8] = {
     LIT(1.5), LIT(1.5), LIT(1.5), LIT(1.5)
 };
 
-/* ---- the command after NOT_CONVERGED (ofmpc_gen/codegen/fallback.py) -----------
- * The solver's z is feasible but not certified.  The second candidate is the
- * unconstrained minimiser zs = -H^-1 g with every move shrunk toward u = 0 into its
- * limits; the one of lower QP cost is kept.  Runs only in a NOT_CONVERGED period:
- * about 2 NV^2 multiply-adds and at most NM NCOIL divisions more than a certified step. */
+/* ---- the input limits of one move and the shrink into them (codegen/fallback.py) */
 #define FB_NCOIL 8
 #ifdef AMB_CONE_M5_USE_FLOAT
 #define FB_EPS LIT(1.1920928955078125e-07)   /* FLT_EPSILON */
@@ -250,6 +246,42 @@ static const real_t FB_LO[8] = {
 #endif
 #define FB_LOWER 1   /* 1: the rows have lower bounds */
 
+/* each move t u with the largest t in (0, 1] inside its rows (u = 0 is inside) */
+static void fb_shrink(real_t *z, int moves)
+{
+    const real_t gam = ((real_t)NU + LIT(2)) * FB_EPS;
+    int k, j, i;
+    for (k = 0; k < moves; ++k) {
+        real_t *u = z + k * NU;
+        real_t t = LIT(1);
+        for (j = 0; j < FB_NCOIL; ++j) {
+            real_t a = LIT(0), aa = LIT(0), hi, lo;
+            for (i = 0; i < NU; ++i) {
+                real_t kv = FB_KU[j * NU + i];
+                a += kv * u[i];
+                aa += ((kv < LIT(0)) ? -kv : kv) * ((u[i] < LIT(0)) ? -u[i] : u[i]);
+            }
+            hi = a + gam * aa;
+            lo = -a + gam * aa;
+            t = (hi * t > FB_UP[j]) ? FB_UP[j] / hi : t;
+#if FB_LOWER
+            t = (lo * t > FB_LO[j]) ? FB_LO[j] / lo : t;
+#else
+            (void)lo;
+#endif
+        }
+        for (i = 0; i < NU; ++i) {
+            u[i] = t * u[i];
+        }
+    }
+}
+
+
+/* ---- the command after NOT_CONVERGED (ofmpc_gen/codegen/fallback.py) -----------
+ * The solver's z is feasible but not certified.  The second candidate is the
+ * unconstrained minimiser zs = -H^-1 g with every move shrunk toward u = 0 into its
+ * limits; the one of lower QP cost is kept.  Runs only in a NOT_CONVERGED period:
+ * about 2 NV^2 multiply-adds and at most NM NCOIL divisions more than a certified step. */
 /* L(i, j) of the packed lower triangle */
 #define FB_LIJ(i, j) FB_L[((i) * ((i) + 1)) / 2 + (j)]
 
@@ -288,36 +320,6 @@ static real_t fb_excess(const real_t *z, const real_t *zs)
     return c;
 }
 
-/* each move t u with the largest t in (0, 1] inside its rows (u = 0 is inside) */
-static void fb_shrink(real_t *z)
-{
-    const real_t gam = ((real_t)NU + LIT(2)) * FB_EPS;
-    int k, j, i;
-    for (k = 0; k < NM; ++k) {
-        real_t *u = z + k * NU;
-        real_t t = LIT(1);
-        for (j = 0; j < FB_NCOIL; ++j) {
-            real_t a = LIT(0), aa = LIT(0), hi, lo;
-            for (i = 0; i < NU; ++i) {
-                real_t kv = FB_KU[j * NU + i];
-                a += kv * u[i];
-                aa += ((kv < LIT(0)) ? -kv : kv) * ((u[i] < LIT(0)) ? -u[i] : u[i]);
-            }
-            hi = a + gam * aa;
-            lo = -a + gam * aa;
-            t = (hi * t > FB_UP[j]) ? FB_UP[j] / hi : t;
-#if FB_LOWER
-            t = (lo * t > FB_LO[j]) ? FB_LO[j] / lo : t;
-#else
-            (void)lo;
-#endif
-        }
-        for (i = 0; i < NU; ++i) {
-            u[i] = t * u[i];
-        }
-    }
-}
-
 /* NOT_CONVERGED: z (feasible) or the shrunk unconstrained plan, whichever costs less */
 static void fallback(const real_t *g, real_t *z)
 {
@@ -330,7 +332,7 @@ static void fallback(const real_t *g, real_t *z)
     for (i = 0; i < NV; ++i) {
         zb[i] = zs[i];
     }
-    fb_shrink(zb);
+    fb_shrink(zb, NM);
     if (all_finite(zb, NV) && fb_excess(zb, zs) < fb_excess(z, zs)) {
         for (i = 0; i < NV; ++i) {
             z[i] = zb[i];
@@ -429,8 +431,8 @@ static int check_inputs(amb_cone_m5_workspace *ws, const real_t y[], const real_
     return status;
 }
 
-/* Targets [xt; ut] = T [dhat; r] and the QP term g = F'(xq - xt) - Hu ut, xq the state the
- * QP starts from (xhat, or [y; filtered dy/dt] with the reduced observer). */
+/* Targets [xt; ut] = T [dhat; r] and the QP term g = F'(xq - xt) - Hu ut, xq the
+ * state it starts from (xhat, or [y; filtered dy/dt]: reduced observer, PID). */
 static void targets_and_gradient(amb_cone_m5_workspace *ws, const real_t xa_now[],
                                  const real_t xq[])
 {

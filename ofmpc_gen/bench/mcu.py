@@ -137,7 +137,13 @@ def bench_folder(ctrl_dir: str, steps: int = DEFAULT_STEPS, *,
                                             "gcc-arm-none-eabi libnewlib-arm-none-eabi "
                                             "qemu-system-arm)"}
     record = load_record(ctrl_dir)
-    inputs = dict(zip(FUNCTIONS, mcu_inputs(ctrl_dir, steps)))
+    from ..codegen.manifest import folder_kind
+    if folder_kind(ctrl_dir) == "pid":        # no QP: step only, fed the PID's own run
+        from ..design.pid import PidController
+        functions = [f for f in functions if f == "step"]
+        inputs = {"step": envelope_run(record, PidController(record), steps, 1).y}
+    else:
+        inputs = dict(zip(FUNCTIONS, mcu_inputs(ctrl_dir, steps)))
     rows, hosts = [], {}
     with work_dir(work, "ofmpc_mcu_") as wd:
         for target, prec in builds:

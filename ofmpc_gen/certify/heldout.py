@@ -23,6 +23,7 @@ import numpy as np
 
 from ..design.exact_qp import ExactSolution, solution_on, solve_exact
 from ..design.record import DesignRecord, load_record
+from ..errors import DesignError
 from ..workers import parallel_map
 from .instances import problem_from_design
 from .region import region_instances
@@ -94,7 +95,10 @@ def references(record: DesignRecord, gs: np.ndarray) -> List[tuple]:
 def held_out(out_dir: str, n: int = 20000, seed: int = HELD_OUT_SEED,
              precisions: Sequence[str] = ("double", "float")) -> Dict[str, object]:
     """Run the folder's shipped QP solver on ``n`` held-out region draws (module docstring)."""
+    from ..codegen.manifest import folder_kind
     from .verify import load_certificate, shipped_solver
+    if folder_kind(out_dir) == "pid":
+        raise DesignError("--held-out", f"{out_dir!r} is a PID read-off: it has no QP to check")
     record = load_record(out_dir)
     cert = load_certificate(out_dir)
     problem = problem_from_design(record)

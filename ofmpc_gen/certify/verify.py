@@ -20,6 +20,7 @@ from typing import Optional
 
 import numpy as np
 
+from ..codegen.manifest import folder_kind
 from ..design.record import load_record
 from ..design.reference import ReferenceController
 from ..errors import DesignError
@@ -42,10 +43,12 @@ def load_certificate(out_dir: str) -> Certification:
         return Certification(json.load(fh))
 
 
-def closed_loop_agreement(design, out_dir: str, steps: int = 1200, seed: int = 4) -> dict:
-    """Compiled vs Python reference on the same nonlinear run (same noise, same impacts)."""
+def closed_loop_agreement(design, out_dir: str, steps: int = 1200, seed: int = 4,
+                          reference=None) -> dict:
+    """Compiled vs Python reference (default :class:`ReferenceController`) on the same
+    nonlinear run (same noise, same impacts)."""
     rc = envelope_run(design, CController(out_dir), steps, seed)
-    rp = envelope_run(design, ReferenceController(design), steps, seed)
+    rp = envelope_run(design, reference or ReferenceController(design), steps, seed)
     Gu, hu = design.limits.rows
     margin = float(np.max((rc.u - design.info.u0) @ Gu.T - hu))
     out = {"steps": steps, "max_du_A": float(np.max(np.abs(rc.u - rp.u))),
@@ -67,8 +70,30 @@ def shipped_solver(out_dir: str, spec, precision: str, work: str, method=None) -
     return CompiledQp(res.shared_lib, spec, precision, method)
 
 
+def _closed_loop_ok(cl: dict) -> bool:
+    return bool(cl["max_du_A"] <= 1e-6 and cl["max_dx"] <= 1e-9 and cl["limit_margin"] <= 1e-9)
+
+
+def verify_pid(out_dir: str) -> dict:
+    """A PID read-off folder: both builds, then the compiled controller against its Python
+    statement (:class:`ofmpc_gen.design.pid.PidController`) in the certification run."""
+    from ..design.pid import PidController
+    design = load_record(out_dir)
+    report = {"controller": design.name, "method": "none", "kind": "pid", "builds": {}}
+    for prec in ("double", "float"):
+        b = build_controller(out_dir, prec)
+        report["builds"][prec] = {"imports": b.imports, "library": b.library.static_lib}
+    cl = closed_loop_agreement(design, out_dir, reference=PidController(design))
+    cl["ok"] = _closed_loop_ok(cl)
+    report["closed_loop"] = cl
+    report["ok"] = cl["ok"]
+    return report
+
+
 def verify(out_dir: str, *, n: Optional[int] = None) -> dict:
     """Rebuild and re-check ``out_dir``; returns the report (``report["ok"]``)."""
+    if folder_kind(out_dir) == "pid":
+        return verify_pid(out_dir)
     design = load_record(out_dir)
     cert = load_certificate(out_dir)
     report = {"controller": design.name, "method": cert.method.name, "builds": {}}
@@ -95,7 +120,6 @@ def verify(out_dir: str, *, n: Optional[int] = None) -> dict:
                             "ok": bool(c.max_du0 <= tol and c.max_violation <= 1e-9)}
     report["closed_loop"] = closed_loop_agreement(design, out_dir)
     cl = report["closed_loop"]
-    report["closed_loop"]["ok"] = bool(cl["max_du_A"] <= 1e-6 and cl["max_dx"] <= 1e-9
-                                       and cl["limit_margin"] <= 1e-9)
+    cl["ok"] = _closed_loop_ok(cl)
     report["ok"] = all(report[p]["ok"] for p in ("double", "float")) and cl["ok"]
     return report

@@ -47,6 +47,9 @@ def _cmd_design(args) -> int:
 
 
 def _cmd_generate(args) -> int:
+    if args.all and args.controller != "mpc":
+        raise DesignError("--controller", "--all regenerates the checked-in MPC controllers; "
+                                          "give PLANT and --out DIR for a PID")
     if not args.all:
         if not args.plant or not args.out:
             raise DesignError("generate", "give PLANT and --out DIR (or --all)")
@@ -66,6 +69,15 @@ def _cmd_generate(args) -> int:
         for name, (plant, sets) in CHECKED_IN.items():
             _, cert = generate(plant, sets, os.path.join(root, name), recertify=args.recertify)
             _print_certificate(name, cert.data)
+        return 0
+    if args.controller == "pid":
+        from ..pipeline import generate_pid
+        _, info = generate_pid(args.plant, values, args.out, default_float=args.default_float)
+        run = info["certification_run"]
+        print(f"{args.out}: PID read-off (no QP); Kp = "
+              + ", ".join(f"{v:.5g}" for v in info["Kp"]) + "; Kd = "
+              + ", ".join(f"{v:.4g}" for v in info["Kd"])
+              + f"; certification run: peak |y| {run['max_abs_y_over_range']:.3g} of the range")
         return 0
     _, cert = generate(args.plant, values, args.out, recertify=args.recertify,
                        default_float=args.default_float)
@@ -119,7 +131,7 @@ def _cmd_verify(args) -> int:
     if args.json:
         print(json.dumps(rep, sort_keys=True, indent=1))
     else:
-        for prec in ("double", "float"):
+        for prec in ("double", "float") if rep.get("kind") != "pid" else ():
             r = rep[prec]
             counts = f"{r['iterations']} iterations" + (
                 f" + {r['polish_steps']} polish steps" if r.get("polish_steps") is not None else "")

@@ -52,7 +52,7 @@ def check_generatable(design: DesignRecord) -> None:
                                f"{ev[-1] / max(ev[0], 1e-300):.3g})")
 
 
-def data_arrays(design: DesignRecord) -> List[CArray]:
+def data_arrays(design: DesignRecord, pid: bool = False) -> List[CArray]:
     """The constant arrays of ``<name>_data.c``: measurement and reference ranges, and the
     operating point when it is not zero (the maps themselves are straight-line code)."""
     Hsel = design.targets.Hsel
@@ -61,7 +61,7 @@ def data_arrays(design: DesignRecord) -> List[CArray]:
                               "sensor fault (design.json y_range)", lim),
            c_array("r_limit", "range of each reference, |r - r0| (the controlled outputs' "
                               "y_limit)", Hsel @ lim)]
-    if design.options.observer == "reduced":
+    if design.options.observer == "reduced" or pid:
         out.append(c_array("df_a", "reduced observer: derivative-filter pole exp(-Ts / tau_f) "
                                    "per output (design.json dfilter_a)", design.dfilter.a))
     if has_offsets(design):
@@ -80,15 +80,16 @@ def _function(doc: str, sig: str, body) -> str:
     return f"/* {doc} */\nstatic void {sig}\n{{\n" + "\n".join(body) + "\n}\n"
 
 
-def kernels(design: DesignRecord) -> dict:
-    """The straight-line products of the step as C functions, and their multiply-adds."""
+def kernels(design: DesignRecord, pid: bool = False) -> dict:
+    """The straight-line products of the step as C functions, and their multiply-adds
+    (``pid``: the PD read-off's command instead of the QP's linear term)."""
     aug, est, qp = design.aug, design.est, design.qp
     nu, M = design.model.nu, design.M
     Hu = qp.H @ np.kron(np.ones((M, 1)), np.eye(nu))
     fns = [_function("e = Caug xa: the predicted measurement (design.json C, Cd)",
                      "predicted_output(const real_t *xa, real_t *e)",
                      product_body("e", [(aug.Caug, "xa")]))]
-    mats = [aug.Caug, design.targets.T, qp.F.T, Hu, aug.Aaug, aug.Baug]
+    mats = [aug.Caug, design.targets.T, aug.Aaug, aug.Baug]
     if est.form == "current":
         fns.append(_function("out = xa + Lc e: the current estimate (design.json Lc)",
                              "correct(const real_t *xa, const real_t *e, real_t *out)",
@@ -105,12 +106,22 @@ def kernels(design: DesignRecord) -> dict:
                            product_body("next", [(aug.Aaug, "xa"), (est.L, "e"),
                                                  (aug.Baug, "u")]))
         mats.append(est.L)
-    fns += [_function("tu = [xt; ut] = T [dhat; r] (design.json target)",
-                      "targets(const real_t *dr, real_t *tu)",
-                      product_body("tu", [(design.targets.T, "dr")])),
-            _function("g = F'(x - xt) - H [I; ...; I] ut (design.json F, H)",
-                      "gradient(const real_t *dx, const real_t *ut, real_t *g)",
-                      product_body("g", [(qp.F.T, "dx"), (-Hu, "ut")])), update]
+    fns.append(_function("tu = [xt; ut] = T [dhat; r] (design.json target)",
+                         "targets(const real_t *dr, real_t *tu)",
+                         product_body("tu", [(design.targets.T, "dr")])))
+    if pid:
+        Kpd = np.hstack([np.diag(design.pd.Kp), np.diag(design.pd.Kd)])
+        fns.append(_function("du = ut - [diag(Kp) diag(Kd)] (xq - xt): the decentralised PD "
+                             "read off K (design.json pd.Kp, pd.Kd)",
+                             "pd_command(const real_t *dx, const real_t *ut, real_t *du)",
+                             product_body("du", [(-Kpd, "dx"), (np.eye(nu), "ut")])))
+        mats.append(Kpd)
+    else:
+        fns.append(_function("g = F'(x - xt) - H [I; ...; I] ut (design.json F, H)",
+                             "gradient(const real_t *dx, const real_t *ut, real_t *g)",
+                             product_body("g", [(qp.F.T, "dx"), (-Hu, "ut")])))
+        mats += [qp.F.T, Hu]
+    fns.append(update)
     return {"kernels": "\n".join(fns), "macs": nonzeros(*mats)}
 
 
@@ -129,8 +140,9 @@ def _names(seq) -> str:
     return ", ".join(seq)
 
 
-def controller_context(design: DesignRecord, design_json: str) -> dict:
-    """Names, sizes and arrays of the controller templates (header, data, step)."""
+def controller_context(design: DesignRecord, design_json: str, pid: bool = False) -> dict:
+    """Names, sizes and arrays of the controller templates (header, data, step); ``pid``:
+    the PD read-off controller (no QP)."""
     m = design.model
     digest = hashlib.sha256(design_json.encode()).hexdigest()[:16]
     return {
@@ -144,11 +156,12 @@ def controller_context(design: DesignRecord, design_json: str) -> dict:
         "state_names": _names(m.state_names), "input_names": _names(design.info.input_names),
         "output_names": _names(design.info.output_names),
         "dist_names": _names(design.info.dist_names),
-        "arrays": data_arrays(design), "has_offsets": 1 if has_offsets(design) else 0,
-        "reduced": 1 if design.options.observer == "reduced" else 0,
-        **kernels(design),
+        "arrays": data_arrays(design, pid), "has_offsets": 1 if has_offsets(design) else 0,
+        "reduced": 1 if design.options.observer == "reduced" or pid else 0,
+        "pid": 1 if pid else 0, "tg": "targets_and_pd" if pid else "targets_and_gradient",
+        **kernels(design, pid),
         "fallback": fallback_code(spec_from_record(design), design.name.upper(),
-                                  design.info.input_unit()),
+                                  design.info.input_unit(), plan=not pid),
         "y_limit_doc": "design.json y_range" if design.y_range is not None
         else "none given: only non-finite values are rejected",
         "rate_hz": f"{1.0 / design.Ts:g}", "limit_macros": limit_macros(design),
@@ -156,8 +169,8 @@ def controller_context(design: DesignRecord, design_json: str) -> dict:
         "output_units": _units(design.info.output_units),
         "controlled_names": "(" + _names(np.array(design.info.output_names)[
             np.argmax(design.targets.Hsel, axis=1)]) + ")",
-        "exports": ["workspace_size", "init", "step", "qp_solve", "get_estimate",
-                    "get_targets"],
+        "exports": ["workspace_size", "init", "step", *([] if pid else ["qp_solve"]),
+                    "get_estimate", "get_targets"],
     }
 
 

@@ -30,27 +30,18 @@ from typing import List, Optional
 
 import numpy as np
 
+from ..design.limits import shrink_move
 from .literals import c_literal
 from .qp.spec import QpSolverSpec
 
 
 def _shrink(spec: QpSolverSpec, z: np.ndarray, eps: float) -> np.ndarray:
-    """Each move scaled by the largest t in (0, 1] that keeps it inside its rows (with the
-    rounding margin of the C)."""
+    """Each move shrunk into its rows (:func:`ofmpc_gen.design.limits.shrink_move`)."""
     nu = spec.Ku.shape[1]
-    gam = (nu + 2) * eps
     out = np.array(z, float)
     for k in range(spec.M):
-        u = out[k * nu:(k + 1) * nu]
-        a, aa = spec.Ku @ u, np.abs(spec.Ku) @ np.abs(u)
-        t = 1.0
-        for j in range(len(a)):
-            hi, lo = a[j] + gam * aa[j], -a[j] + gam * aa[j]
-            if hi * t > spec.b_up[j]:
-                t = spec.b_up[j] / hi
-            if spec.b_lo is not None and lo * t > spec.b_lo[j]:
-                t = spec.b_lo[j] / lo
-        out[k * nu:(k + 1) * nu] = t * u
+        out[k * nu:(k + 1) * nu] = shrink_move(spec.Ku, spec.b_up, spec.b_lo,
+                                               out[k * nu:(k + 1) * nu], eps)
     return out
 
 
@@ -79,16 +70,20 @@ def _array(name: str, doc: str, values, per_line: int = 4) -> str:
     return f"/* {doc} */\nstatic const real_t {name}[{len(values)}] = {{\n    {body}\n}};\n"
 
 
-def fallback_code(spec: QpSolverSpec, NAME: str, unit: str = "input units") -> str:
-    """The C of the fallback (constants and ``static void fallback(g, z)``) for
-    ``templates/controller.c.j2``."""
-    H = np.asarray(spec.H, float)
-    L = np.linalg.cholesky(H)
+def fallback_code(spec: QpSolverSpec, NAME: str, unit: str = "input units", *,
+                  plan: bool = True) -> str:
+    """The C of the fallback for ``templates/controller.c.j2``: the limits, ``fb_shrink(z,
+    moves)`` and, with ``plan``, H's factor and ``fallback(g, z)`` (the PID controller
+    needs the shrink only)."""
     lo: Optional[np.ndarray] = spec.b_lo
-    parts = [
-        _array("FB_L", "H = L L' (Cholesky of the QP Hessian), packed rows of the lower "
-                       "triangle", _packed(L)),
-        _array("FB_LDINV", "1 / diag(L)", [1.0 / float(v) for v in np.diag(L)]),
+    parts = []
+    if plan:
+        L = np.linalg.cholesky(np.asarray(spec.H, float))
+        parts += [
+            _array("FB_L", "H = L L' (Cholesky of the QP Hessian), packed rows of the lower "
+                           "triangle", _packed(L)),
+            _array("FB_LDINV", "1 / diag(L)", [1.0 / float(v) for v in np.diag(L)])]
+    parts += [
         _array("FB_KU", "rows of one move, Ku (row-major, NCOIL x NU)",
                [float(v) for v in spec.Ku.ravel()]),
         _array("FB_UP", f"Ku du <= FB_UP per move [{unit}]", [float(v) for v in spec.b_up]),
@@ -96,16 +91,14 @@ def fallback_code(spec: QpSolverSpec, NAME: str, unit: str = "input units") -> s
     if lo is not None:
         parts.append(_array("FB_LO", f"-Ku du <= FB_LO per move [{unit}]",
                             [float(v) for v in lo]))
-    parts.append(_C_FUNCTIONS.replace("@LOWER@", "1" if lo is not None else "0")
+    parts.append(_C_SHRINK.replace("@LOWER@", "1" if lo is not None else "0")
                  .replace("@NCOIL@", str(spec.Ku.shape[0])).replace("@NAME@", NAME))
+    if plan:
+        parts.append(_C_PLAN)
     return "\n".join(parts)
 
 
-_C_FUNCTIONS = r"""/* ---- the command after NOT_CONVERGED (ofmpc_gen/codegen/fallback.py) -----------
- * The solver's z is feasible but not certified.  The second candidate is the
- * unconstrained minimiser zs = -H^-1 g with every move shrunk toward u = 0 into its
- * limits; the one of lower QP cost is kept.  Runs only in a NOT_CONVERGED period:
- * about 2 NV^2 multiply-adds and at most NM NCOIL divisions more than a certified step. */
+_C_SHRINK = r"""/* ---- the input limits of one move and the shrink into them (codegen/fallback.py) */
 #define FB_NCOIL @NCOIL@
 #ifdef @NAME@_USE_FLOAT
 #define FB_EPS LIT(1.1920928955078125e-07)   /* FLT_EPSILON */
@@ -114,6 +107,43 @@ _C_FUNCTIONS = r"""/* ---- the command after NOT_CONVERGED (ofmpc_gen/codegen/fa
 #endif
 #define FB_LOWER @LOWER@   /* 1: the rows have lower bounds */
 
+/* each move t u with the largest t in (0, 1] inside its rows (u = 0 is inside) */
+static void fb_shrink(real_t *z, int moves)
+{
+    const real_t gam = ((real_t)NU + LIT(2)) * FB_EPS;
+    int k, j, i;
+    for (k = 0; k < moves; ++k) {
+        real_t *u = z + k * NU;
+        real_t t = LIT(1);
+        for (j = 0; j < FB_NCOIL; ++j) {
+            real_t a = LIT(0), aa = LIT(0), hi, lo;
+            for (i = 0; i < NU; ++i) {
+                real_t kv = FB_KU[j * NU + i];
+                a += kv * u[i];
+                aa += ((kv < LIT(0)) ? -kv : kv) * ((u[i] < LIT(0)) ? -u[i] : u[i]);
+            }
+            hi = a + gam * aa;
+            lo = -a + gam * aa;
+            t = (hi * t > FB_UP[j]) ? FB_UP[j] / hi : t;
+#if FB_LOWER
+            t = (lo * t > FB_LO[j]) ? FB_LO[j] / lo : t;
+#else
+            (void)lo;
+#endif
+        }
+        for (i = 0; i < NU; ++i) {
+            u[i] = t * u[i];
+        }
+    }
+}
+
+"""
+
+_C_PLAN = r"""/* ---- the command after NOT_CONVERGED (ofmpc_gen/codegen/fallback.py) -----------
+ * The solver's z is feasible but not certified.  The second candidate is the
+ * unconstrained minimiser zs = -H^-1 g with every move shrunk toward u = 0 into its
+ * limits; the one of lower QP cost is kept.  Runs only in a NOT_CONVERGED period:
+ * about 2 NV^2 multiply-adds and at most NM NCOIL divisions more than a certified step. */
 /* L(i, j) of the packed lower triangle */
 #define FB_LIJ(i, j) FB_L[((i) * ((i) + 1)) / 2 + (j)]
 
@@ -152,36 +182,6 @@ static real_t fb_excess(const real_t *z, const real_t *zs)
     return c;
 }
 
-/* each move t u with the largest t in (0, 1] inside its rows (u = 0 is inside) */
-static void fb_shrink(real_t *z)
-{
-    const real_t gam = ((real_t)NU + LIT(2)) * FB_EPS;
-    int k, j, i;
-    for (k = 0; k < NM; ++k) {
-        real_t *u = z + k * NU;
-        real_t t = LIT(1);
-        for (j = 0; j < FB_NCOIL; ++j) {
-            real_t a = LIT(0), aa = LIT(0), hi, lo;
-            for (i = 0; i < NU; ++i) {
-                real_t kv = FB_KU[j * NU + i];
-                a += kv * u[i];
-                aa += ((kv < LIT(0)) ? -kv : kv) * ((u[i] < LIT(0)) ? -u[i] : u[i]);
-            }
-            hi = a + gam * aa;
-            lo = -a + gam * aa;
-            t = (hi * t > FB_UP[j]) ? FB_UP[j] / hi : t;
-#if FB_LOWER
-            t = (lo * t > FB_LO[j]) ? FB_LO[j] / lo : t;
-#else
-            (void)lo;
-#endif
-        }
-        for (i = 0; i < NU; ++i) {
-            u[i] = t * u[i];
-        }
-    }
-}
-
 /* NOT_CONVERGED: z (feasible) or the shrunk unconstrained plan, whichever costs less */
 static void fallback(const real_t *g, real_t *z)
 {
@@ -194,7 +194,7 @@ static void fallback(const real_t *g, real_t *z)
     for (i = 0; i < NV; ++i) {
         zb[i] = zs[i];
     }
-    fb_shrink(zb);
+    fb_shrink(zb, NM);
     if (all_finite(zb, NV) && fb_excess(zb, zs) < fb_excess(z, zs)) {
         for (i = 0; i < NV; ++i) {
             z[i] = zb[i];

@@ -86,7 +86,20 @@ def folder_manifest(folder: str) -> Tuple[str, List[GeneratedFile]]:
     if os.path.isfile(cert):
         with open(cert, encoding="utf-8") as fh:
             method = json.load(fh).get("method", method)
+    if method == "none":                 # the PID read-off: no QP files
+        return name, manifest(name, ())
     return name, manifest(name, tuple(sorted(get_method(method).files(name))))
 
 
-__all__ = ["GeneratedFile", "ROLES", "files_of", "folder_manifest", "manifest"]
+def folder_kind(folder: str) -> str:
+    """"pid" for a PID read-off folder (``generate --controller pid``: its certificate.json
+    says ``"kind": "pid"``), else "mpc"."""
+    path = os.path.join(folder, "certificate.json")
+    if os.path.isfile(path):
+        with open(path, encoding="utf-8") as fh:
+            if json.load(fh).get("kind") == "pid":
+                return "pid"
+    return "mpc"
+
+
+__all__ = ["GeneratedFile", "ROLES", "files_of", "folder_kind", "folder_manifest", "manifest"]

@@ -31,9 +31,10 @@ def _example_context(record: DesignRecord) -> dict:
             "example_steps": EXAMPLE_STEPS, "example_every": EXAMPLE_EVERY}
 
 
-def render_folder(design_json: str, method: QpMethod, schedule: Schedule, certificate_json: str,
-                  *, digest: str, default_float: bool = False,
-                  record: Optional[DesignRecord] = None) -> Dict[str, str]:
+def render_folder(design_json: str, method: Optional[QpMethod], schedule: Optional[Schedule],
+                  certificate_json: str, *, digest: str, default_float: bool = False,
+                  record: Optional[DesignRecord] = None, controller: str = "mpc"
+                  ) -> Dict[str, str]:
     """Every file of the folder: {name: text}, byte-for-byte deterministic.
 
     Parameters
@@ -41,7 +42,7 @@ def render_folder(design_json: str, method: QpMethod, schedule: Schedule, certif
     design_json : str
         The design.json text (the record is rebuilt from it).
     method, schedule : QpMethod, Schedule
-        The QP method and its certified counts.
+        The QP method and its certified counts (None for ``controller="pid"``).
     certificate_json : str
         certificate.json text.
     digest : str
@@ -51,21 +52,30 @@ def render_folder(design_json: str, method: QpMethod, schedule: Schedule, certif
     record : DesignRecord, optional
         A record equal to the one ``design_json`` describes whose plant is already built
         (saves rebuilding the CasADi model); its JSON must equal ``design_json``.
+    controller : {"mpc", "pid"}
+        The OF-MPC with its QP solver, or the decentralised PD read off it (no QP files).
     """
     if record is None or record.to_json() != design_json:
         record = DesignRecord.from_json(design_json)
     check_generatable(record)
-    qp_files = method.render(spec_from_record(record), schedule, digest=digest[:16])
+    pid = controller == "pid"
+    if pid:
+        from ..design.pid import require_pd
+        require_pd(record)
+        qp_files: Dict[str, str] = {}
+    else:
+        qp_files = method.render(spec_from_record(record), schedule, digest=digest[:16])
     plant_files, pctx = plant_sources(record)
     entries = manifest(record.name, tuple(sorted(qp_files)))
-    ctx = {**controller_context(record, design_json), **pctx, **_example_context(record),
-           "default_float": 1 if default_float else 0, "qp_method": method.name,
-           "qp_title": method.title,
-           "qp_entry": method.entry(record.name),
+    ctx = {**controller_context(record, design_json, pid), **pctx, **_example_context(record),
+           "default_float": 1 if default_float else 0,
+           "qp_method": "none" if pid else method.name,
+           "qp_title": "" if pid else method.title,
+           "qp_entry": "" if pid else method.entry(record.name),
            "lib_sources": files_of(entries, "library", compiled=True),
            "lib_headers": files_of(entries, "library", compiled=False),
            "plant_sources": files_of(entries, "plant", compiled=True),
-           "region_doc": region_doc(record, json.loads(certificate_json))}
+           "region_doc": [] if pid else region_doc(record, json.loads(certificate_json))}
     out = {}
     for e in entries:
         if e.source.endswith(".j2"):

@@ -96,4 +96,22 @@ def input_limits(u0: np.ndarray, coil: Optional[CoilMap], u_min=None,
                        u_min=None if u_min is None else lo_u, u_max=None if u_min is None else hi_u)
 
 
-__all__ = ["InputLimits", "input_limits"]
+def shrink_move(A: np.ndarray, up: np.ndarray, lo: Optional[np.ndarray], u: np.ndarray,
+                eps: float) -> np.ndarray:
+    """``u`` scaled by the largest t in (0, 1] with A (t u) <= up and -A (t u) <= lo (u = 0
+    strictly inside), each row counted with the rounding margin (NU + 2) eps |A| |u| of the
+    generated C (``fb_shrink``), so that the result meets its rows in that precision."""
+    u = np.asarray(u, float)
+    gam = (u.size + 2) * eps
+    a, aa = A @ u, np.abs(A) @ np.abs(u)
+    t = 1.0
+    for j in range(len(a)):
+        hi, lw = a[j] + gam * aa[j], -a[j] + gam * aa[j]
+        if hi * t > up[j]:
+            t = up[j] / hi
+        if lo is not None and lw * t > lo[j]:
+            t = lo[j] / lw
+    return t * u
+
+
+__all__ = ["InputLimits", "input_limits", "shrink_move"]

@@ -141,15 +141,25 @@ class ReferenceController:
             xt, ut = constrained_target(d.model, d.aug, d.targets, d.limits, dhat, r)
         else:
             xt, ut = d.targets(dhat, r)
-        if d.options.observer == "reduced":
+        if self.uses_filtered_state:
             xq = self._reduced_state(d.aug.Caug @ xa_now if self.fault else y)
         else:
             xq = xhat
-        g = d.qp.gradient(xq - xt, ut)
-        theta = np.concatenate([xq, dhat, ut, self.u_prev])
-        sol = self.qp_solver.solve(g, d.qp.rhs(theta))
-        du = sol.z[:d.model.nu].copy()
+        du, status, z = self._command(xq, dhat, xt, ut)
         self.xa = d.est.update(d.aug, self.xa, meas, du)
         self.u_prev = du
         return d.info.u0 + du, StepInfo(xhat=xhat, dhat=dhat, xt=xt, ut=ut,
-                                        qp_status=sol.status, z=sol.z)
+                                        qp_status=status, z=z)
+
+    @property
+    def uses_filtered_state(self) -> bool:
+        """Whether the command starts from [y; filtered dy/dt] (the reduced observer)."""
+        return self.d.options.observer == "reduced"
+
+    def _command(self, xq, dhat, xt, ut):
+        """(du, status, z) of one period: the QP from state ``xq`` and the targets."""
+        d = self.d
+        g = d.qp.gradient(xq - xt, ut)
+        theta = np.concatenate([xq, dhat, ut, self.u_prev])
+        sol = self.qp_solver.solve(g, d.qp.rhs(theta))
+        return sol.z[:d.model.nu].copy(), sol.status, sol.z

@@ -111,6 +111,10 @@ def build_fuzzer(out_dir: str, precision: str = "double", *, cc: Optional[str] =
     QP breakdown for |g| above about 1/eps; ``step`` still sees any input)."""
     if precision not in ("double", "float"):
         raise DesignError("precision", f"must be 'double' or 'float', got {precision!r}")
+    from ..codegen.manifest import folder_kind
+    if folder_kind(out_dir) == "pid":
+        raise DesignError("DIR", f"{out_dir!r} is a PID read-off: the fuzz harness drives the "
+                                 "QP solver, which it does not have (check DIR covers it)")
     compiler = cc or find_clang()
     if compiler is None:
         raise BuildError(["clang"], "", "clang not found (libFuzzer needs clang)")

@@ -25,12 +25,11 @@ import dataclasses
 import casadi as ca
 import numpy as np
 
-from ...design.reference import StepInfo
+from ...design.pid import PidController
 from ...errors import DesignError
 from ...design.plants import amb_cone
 from ...design.plants.base import rk4_step
 from ..simulate import simulate
-from ...design.targets import constrained_target
 from .result import Claim, ScenarioResult
 from .common import Picker, design, figure, positive, progress, reference, savefig, sensor_positions
 
@@ -38,45 +37,14 @@ UM = 1e6
 TAU_INV = [2000.0, 2500.0, 2500.0, 2500.0, 2500.0]   # Table 4.4
 
 
-class PIDController:
-    """Decentralised PIDs of Table 4.4 behind the controller interface."""
+class PIDController(PidController):
+    """Decentralised PIDs of Table 4.4 behind the controller interface: the PD read-off
+    (:class:`ofmpc_gen.design.pid.PidController`, the statement of ``generate --controller
+    pid``) without its shrink, on a plant whose coils saturate physically
+    (:func:`saturated_plant`)."""
 
     def __init__(self, design):
-        if design.pd is None or design.dfilter is None:
-            raise DesignError("observer", "the PID needs a design with states [y; dy/dt]")
-        self.d = design
-        self.reset()
-
-    def reset(self):
-        """Estimates, the derivative filter and the previous measurement to zero."""
-        n = self.d.aug.Aaug.shape[0]
-        self.xa = np.zeros(n)
-        self.y_prev = None
-        self.v = np.zeros(self.d.model.ny)
-
-    def _targets(self, dhat, r):
-        d = self.d
-        if d.options.target == "constrained" and d.limits is not None:
-            return constrained_target(d.model, d.aug, d.targets, d.limits, dhat, r)
-        return d.targets(dhat, r)
-
-    def step(self, y, r=None):
-        """One period of the decentralised PIDs with the OF-MPC's estimator and targets."""
-        d, y = self.d, np.asarray(y, float)
-        ny, nx = d.model.ny, d.model.nx
-        r = np.zeros(d.targets.Hsel.shape[0]) if r is None else np.asarray(r, float)
-        meas = d.est.measure(d.aug, self.xa, y)
-        xa_now = meas.xa_now
-        dhat = xa_now[nx:]
-        xt, ut = self._targets(dhat, r)
-        f = d.dfilter
-        if self.y_prev is None:
-            self.y_prev = y.copy()
-        self.v = f.step(self.v, y, self.y_prev)
-        self.y_prev = y.copy()
-        u = ut - d.pd.Kp * (y - xt[:ny]) - d.pd.Kd * (self.v - xt[ny:])
-        self.xa = d.est.update(d.aug, self.xa, meas, u)
-        return u, StepInfo(xhat=xa_now[:nx], dhat=dhat, xt=xt, ut=ut, qp_status="pid", z=u)
+        super().__init__(design, saturate=False)
 
 
 def saturated_plant(base):
