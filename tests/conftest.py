@@ -18,3 +18,20 @@ from hypothesis import settings  # noqa: E402
 settings.register_profile("ci", derandomize=True, print_blob=True, database=None)
 settings.register_profile("explore", max_examples=500)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def cone():
+    """The QP problem of the default amb_cone design (certify.instances.reference_problem)."""
+    from ofmpc_gen.certify.instances import reference_problem
+    return reference_problem("amb_cone")
+
+
+@pytest.fixture(scope="module")
+def onedof():
+    """The QP problem of the default amb_1dof design."""
+    from ofmpc_gen.certify.instances import reference_problem
+    return reference_problem("amb_1dof")

@@ -27,16 +27,6 @@ OK, NOT_CONVERGED, BAD_INPUT = 0, 1, 2
 
 
 @pytest.fixture(scope="module")
-def cone():
-    return reference_problem("amb_cone")
-
-
-@pytest.fixture(scope="module")
-def onedof():
-    return reference_problem("amb_1dof")
-
-
-@pytest.fixture(scope="module")
 def workdir(tmp_path_factory):
     return str(tmp_path_factory.mktemp("qp_c"))
 

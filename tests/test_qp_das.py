@@ -22,18 +22,8 @@ from ofmpc_gen.toolchain.binding import build_solver
 
 DAS = get_method("das")
 OK, NOT_CONVERGED, BAD_INPUT = 0, 1, 2
-#: Counts at or above the certified ones (generated/*/certificate.json: 17, 12).
+#: Counts at or above the certified ones (generated/*/certificate.json: 20, 12).
 K_CONE, K_1DOF = 20, 14
-
-
-@pytest.fixture(scope="module")
-def cone():
-    return reference_problem("amb_cone")
-
-
-@pytest.fixture(scope="module")
-def onedof():
-    return reference_problem("amb_1dof")
 
 
 @pytest.fixture(scope="module")
