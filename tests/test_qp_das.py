@@ -136,6 +136,36 @@ def test_one_sided_and_scaled_rows(workdir):
         assert np.array_equal(z, ref.z) and np.array_equal(st, ref.status)
 
 
+def test_wide_refinement_of_an_ill_conditioned_float_build(workdir):
+    """dc_motor at M = 4 (cond(H) 1.2e3, limits 24 V): the float build refines in double.
+    The C equals its reference bit for bit (gcc and clang, strict flags), and the
+    refinement cuts the first-move error against the exact solution."""
+    p = reference_problem(os.path.join(os.path.dirname(__file__), "plants", "dc_motor.py"),
+                          M=4)
+    model = build_model(p.spec)
+    assert model.wide_refine
+    gs = np.vstack([np.zeros(p.spec.nv), sample_instances(p, 400, seed=3),
+                    np.full(p.spec.nv, np.nan)])
+    for cc in ("gcc", "clang"):
+        if shutil.which(cc) is None:
+            continue
+        s = build_solver(p.spec, os.path.join(workdir, f"wide_{cc}"), "float", method=DAS,
+                         cc=cc, counts={"iterations": 12})
+        z, st, _ = _run(s, gs)
+        ref = DasReference(p.spec, "float", 12).solve(gs)
+        assert np.array_equal(z, ref.z) and np.array_equal(st, ref.status), cc
+    exact = np.array([r.z for r in exact_solutions(p, gs[1:-1])])
+    narrow = DasReference(p.spec, "float", 12)
+    narrow.wide = False
+    rn = narrow.solve(gs[1:-1])
+    e_wide = np.abs(ref.z[1:-1, 0] - exact[:, 0])
+    e_narrow = np.abs(rn.z[:, 0] - exact[:, 0])
+    # measured: 90th percentile 2.2e-4 against 4.9e-4 V; wrong with OK 0 against 3
+    assert np.quantile(e_wide, 0.9) < 0.6 * np.quantile(e_narrow, 0.9)
+    assert not np.any((e_wide > 1e-3) & (ref.status[1:-1] == 0))
+    assert np.any((e_narrow > 1e-3) & (rn.status == 0))
+
+
 # ----------------------------------------------------------------------------- accuracy
 @pytest.mark.parametrize("precision,tol", [("double", 1e-6), ("float", 1e-3)])
 def test_matches_the_exact_reference(cone, cone_solvers, cone_instances, precision, tol):

@@ -375,6 +375,37 @@ DAS_NOINLINE static void ITER(QP_WORK *restrict st, real_t *restrict z)
 #endif /* QP_DAS_PART == 2 */
 
 #if QP_DAS_PART == 3
+#if WIDE_REFINE
+/* Float builds of ill-conditioned QPs: z -= H^-1 rd with the stationarity residual
+ * rd = H z + g + A' lc accumulated in double (the explicit H^-1 in float leaves an error
+ * of about cond(H) eps |b| in z; the residual in double removes it).  Fixed work. */
+static void das_wide_refine(QP_WORK *restrict st, real_t *restrict z)
+{
+    double rd[NV];
+    int i, j, c, k;
+    for (i = 0; i < NV; ++i) {
+        double acc = (double)st->gg[i];   /* g (0 when g was not finite) */
+        for (j = 0; j < NV; ++j) {
+            acc += HW[i * NV + j] * (double)z[j];
+        }
+        rd[i] = acc;
+    }
+    for (c = 0; c < NROW; ++c) {
+        double l = (double)st->lc[c];
+        for (k = 0; k < NNZ; ++k) {
+            rd[ACOL[c * NNZ + k]] += (double)AVAL[c * NNZ + k] * l;
+        }
+    }
+    for (i = 0; i < NV; ++i) {
+        real_t t0 = z[i];
+        DAS_OPAQUE_R(t0); /* no memcpy */
+        st->w[i] = (real_t)rd[i];
+        st->gg[i] = t0;
+    }
+    k_hiw(st->gg, st->w, z);   /* z = z - H^-1 rd */
+}
+#endif
+
 /* status, then the shrink z = t z into lo <= A z <= up, then the residuals of the
  * returned z with the multipliers max(lams, 0) (the IPM's info fields, same meaning) */
 static int das_finish(QP_WORK *restrict st, const real_t *restrict g, real_t *restrict z,
@@ -552,6 +583,9 @@ int QP_SOLVE(QP_WORK *ws, const real_t g[], real_t z[], QP_INFO *info)
     /* one refinement step on the small residual of the working rows (rho = (sg A)_W z -
      * b_W, no cancellation): lams += B rho, z -= H^-1 A_W' B rho */
     (void)k_primal(st->lc, st->zu, st->thr, z, &dum, &dum);
+#if WIDE_REFINE
+    das_wide_refine(st, z);
+#endif
     k_az(z, st->y);
     st->y[NROW] = LIT(0);
     DAS_UNROLL

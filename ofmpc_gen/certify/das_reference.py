@@ -91,6 +91,7 @@ class DasReference:
                                                                           c.told0, c.told1))
         self.TOLS, self.TOLV, self.EPS = dt(c.tols), dt(c.tolv), dt(c.eps)
         self.TOLPC, self.TOLDC = dt(c.tolpc), dt(c.toldc)
+        self.wide = bool(m.wide_refine) and precision == "float"
         self.idx = packed_index(self.N)
         self.NPK = m.npk
         self.HUGE = dt(HUGE)
@@ -312,16 +313,37 @@ class DasReference:
                     modes[:, it] = np.where(isadd, 0, np.where(isrem, 1, np.where(isexc, 2, 3)))
                     rows[:, it] = np.where(isadd, j, k)
                     it += 1
-            z = self._finish(G, zu, lc, thr, B, sg, lams, x, v, cid, ar, fin, tolp, told, infeas)
+            z = self._finish(G, zu, lc, thr, B, sg, lams, x, v, cid, ar, fin, tolp, told, infeas,
+                             gg)
         status = np.where(~gfin, BAD_INPUT, z[1])
         return DasResult(z=z[0].astype(float), status=status, work=nwork, modes=modes, rows=rows)
 
-    def _finish(self, G, zu, lc, thr, B, sg, lams, x, v, cid, ar, fin, tolp, told, infeas):
+    def _wide_refine(self, z, gg, lc):
+        """das_wide_refine: z - H^-1 rd, rd = H z + g + A' lc accumulated in float64 in
+        the C's order."""
+        z64, rd = z.astype(np.float64), np.empty(z.shape, np.float64)
+        HW = np.asarray(self.model.spec.H, float)
+        for i in range(self.N):
+            acc = gg[:, i].astype(np.float64)
+            for j in range(self.N):
+                acc = acc + HW[i, j] * z64[:, j]
+            rd[:, i] = acc
+        for c in range(self.M):
+            lv = lc[:, c].astype(np.float64)
+            for k in range(self.NNZ):
+                col = int(self.acol[c * self.NNZ + k])
+                rd[:, col] = rd[:, col] + self.aval[c * self.NNZ + k].astype(np.float64) * lv
+        return self._hiw(z.copy(), rd.astype(self.dt))
+
+    def _finish(self, G, zu, lc, thr, B, sg, lams, x, v, cid, ar, fin, tolp, told, infeas,
+                gg):
         """Refinement step, status and shrink (the end of QP_SOLVE and das_finish)."""
         dt, N, M = self.dt, self.N, self.M
         one, zero = dt(1.0), dt(0.0)
         ni = G.shape[0]
         _, _, _, z = self._primal(lc, zu, thr)
+        if self.wide:
+            z = self._wide_refine(z, gg, lc)
         y = np.hstack([self._az(z), np.zeros((ni, 1), dt)])
         for s in range(N):
             cs = cid[:, s]

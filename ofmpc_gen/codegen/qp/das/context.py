@@ -82,6 +82,9 @@ def solver_context(model: DasModel, counts: Mapping[str, Mapping[str, object]],
         "k_hiw": k_hiw(model), "k_atl": k_atl(model), "k_az": k_az(model),
         "k_az_abs": k_az_abs(model), "k_hz": k_hz(model),
         "d": _precision(model, "double"), "f": _precision(model, "float"),
+        "wide": 1 if model.wide_refine else 0,
+        "hw": _lines(literals(np.asarray(model.spec.H, float).reshape(-1)))
+        if model.wide_refine else [],
     }
 
 

@@ -41,6 +41,10 @@ TOL = {
 #: of that size could move z by ACC_SHARE * acc, so that on huge g (far outside any
 #: region) a wrong answer is flagged instead of returned as OK.
 ACC_SHARE = 0.25
+#: A float build refines in double (the stationarity residual H z + g + A' l, the few
+#: operations float cannot afford) when cond(H) eps_float max|b| exceeds this share of the
+#: float accuracy: the explicit H^-1 then loses more than a tenth of the tolerance.
+WIDE_REFINE_SHARE = 0.1
 #: Largest number of variables the method is generated for: every kernel is unrolled per
 #: phase (amb_cone M = 5, NV = 25: 107 KB of Cortex-M4 flash), so beyond this the code
 #: outgrows a small MCU and the interior point (block kernels) is the method.
@@ -156,6 +160,7 @@ class DasModel:
     phases: Tuple[Tuple[int, int], ...]
     m_h: float
     prec: Dict[str, Precision]
+    wide_refine: bool = False   # float build: the refinement's residual in double
 
     @property
     def npk(self) -> int:
@@ -266,10 +271,13 @@ def build_model(spec: QpSolverSpec) -> DasModel:
             tols=float(rd(t["ks"])), tolv=float(rd(t["kv"] * e)), eps=float(rd(e)),
             tolpc=float(rd(ACC_SHARE * t["acc"] * float(scale.min()))),
             toldc=float(rd(ACC_SHARE * t["acc"] / max(hia, 1e-300))))
+    bmax = float(max(np.max(spec.b_up), np.max(spec.b_lo) if spec.b_lo is not None else 0.0))
+    wide = (float(np.linalg.cond(spec.H)) * TOL["float"]["eps"] * bmax
+            > WIDE_REFINE_SHARE * TOL["float"]["acc"])
     return DasModel(spec=spec, A=A, scale=scale, m=m, m2=m2, nv=nv, nnz=nnz, Hi=Hi, acol=acol,
                     phases=phase_schedule(nv), m_h=float(np.linalg.eigvalsh(spec.H)[0]),
-                    prec=prec)
+                    prec=prec, wide_refine=bool(wide))
 
 
-__all__ = ["ACC_SHARE", "BIG", "DasModel", "HUGE", "MAX_PHASES", "NV_MAX", "PHASE_COST", "Precision",
+__all__ = ["ACC_SHARE", "BIG", "WIDE_REFINE_SHARE", "DasModel", "HUGE", "MAX_PHASES", "NV_MAX", "PHASE_COST", "Precision",
            "TOL", "build_model", "check_spec", "move_rows", "phase_schedule"]
