@@ -26,7 +26,9 @@ from .codegen.controller import check_generatable
 from .codegen.render import render_folder
 from .codegen.writer import check_out_dir, differences, write_tree
 from .design.build import build_design
+from .codegen.qp import spec_from_record
 from .design.record import DesignRecord
+from .errors import DesignError
 from .design.region import run_scale
 
 #: name -> (plant, --set overrides) of the controllers kept in generated/.
@@ -73,10 +75,11 @@ def render_all(record: DesignRecord, cert: Certification,
 
 
 def generate(plant: str, overrides: Mapping[str, object], out_dir: str, *,
-             recertify: bool = False, default_float: bool = False
+             recertify: bool = False, default_float: bool = False, method: str = "auto"
              ) -> Tuple[List[str], Certification]:
     """Design, certify every QP method and choose (or reuse a current certificate), render,
-    write.
+    write.  ``method`` "das" or "ipm" certifies that method alone, uncapped (a part short of
+    flash takes the interior point); "auto" keeps the certified one of least cost.
 
     Every argument (the folder, the settings, that the design can be generated) is checked
     before the certification starts.
@@ -85,9 +88,17 @@ def generate(plant: str, overrides: Mapping[str, object], out_dir: str, *,
     record = build_design(plant, overrides)
     check_generatable(record)
     design_json = record.to_json()
+    only = None if method == "auto" else [method]
+    if only is not None:
+        from .certify.certificate import applicable_methods
+        why = applicable_methods(spec_from_record(record)).get(method, "unknown method")
+        if why is not None:
+            raise DesignError("--method", f"{method} does not apply to this design: {why}")
     cert = None if recertify else _known_certificate(out_dir, record, design_json)
+    if cert is not None and (cert.data.get("method_request") or None) != only:
+        cert = None
     if cert is None:
-        cert = run_certification(DesignRecord.from_json(design_json), design_json)
+        cert = run_certification(DesignRecord.from_json(design_json), design_json, only=only)
     return write_tree(out_dir, render_all(record, cert, default_float)), cert
 
 

@@ -183,3 +183,23 @@ def test_out_file_is_not_half_written_on_error(tmp_path):
     out = run("design", "amb_cone", "--set", "alpha=2", "--out", str(target))
     assert out.returncode == 2
     assert target.read_text() == "user data"
+
+
+def test_generate_method_ipm_certifies_that_method_alone_and_reuses_it(tmp_path):
+    """--method ipm: the interior point certified uncapped and kept (a part short of flash);
+    the certificate says it was asked for and is reused by the next generate."""
+    import time
+    out = str(tmp_path / "ipm")
+    r = run("generate", "amb_1dof", "--method", "ipm", "--out", out)
+    assert r.returncode == 0, r.stderr
+    with open(os.path.join(out, "certificate.json")) as fh:
+        cert = json.load(fh)
+    assert cert["method"] == "ipm" and cert["method_request"] == ["ipm"]
+    assert cert["alternatives"] == {}
+    t = time.time()
+    r = run("generate", "amb_1dof", "--method", "ipm", "--out", out)
+    assert r.returncode == 0 and time.time() - t < 20      # reused, not re-certified
+    r = run("generate", "amb_1dof", "--method", "das", "--out", str(tmp_path / "das"),
+             "--set", "N=50", "--set", "M=45")
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+    assert "--method" in r.stderr and "das" in r.stderr

@@ -176,6 +176,8 @@ def certificate_current(record: DesignRecord, design_json: str, data: dict) -> b
         method = get_method(data.get("method", "ipm"))
         if data.get("input_digest") != certificate_digest(record, design_json, method):
             return False
+        if "method_request" in data:     # generate --method: the one asked for, certified
+            return data["method_request"] == [method.name]
         spec = spec_from_record(record)
         alternatives = data.get("alternatives", {})
         if set(methods()) != {method.name, *alternatives}:
@@ -296,6 +298,8 @@ def run_certification(record: DesignRecord, design_json: Optional[str] = None,
            "cost": best["cost"], "cost_unit": COST_UNIT,
            "double": best["double"], "float": best["float"],
            "alternatives": entries}
+    if only is not None:
+        out["method_request"] = sorted(only)
     return Certification(out)
 
 

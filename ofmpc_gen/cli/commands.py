@@ -47,9 +47,10 @@ def _cmd_design(args) -> int:
 
 
 def _cmd_generate(args) -> int:
-    if args.all and args.controller != "mpc":
-        raise DesignError("--controller", "--all regenerates the checked-in MPC controllers; "
-                                          "give PLANT and --out DIR for a PID")
+    if args.all and (args.controller != "mpc" or args.method != "auto"):
+        raise DesignError("--controller", "--all regenerates the checked-in MPC controllers "
+                                          "with the cheapest method; give PLANT and --out DIR "
+                                          "for a PID or a chosen --method")
     if not args.all:
         if not args.plant or not args.out:
             raise DesignError("generate", "give PLANT and --out DIR (or --all)")
@@ -80,7 +81,7 @@ def _cmd_generate(args) -> int:
               + f"; certification run: peak |y| {run['max_abs_y_over_range']:.3g} of the range")
         return 0
     _, cert = generate(args.plant, values, args.out, recertify=args.recertify,
-                       default_float=args.default_float)
+                       default_float=args.default_float, method=args.method)
     _print_certificate(args.out, cert.data)
     return 0
 

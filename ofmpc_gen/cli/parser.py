@@ -49,6 +49,10 @@ def _design_parsers(sub) -> None:
                         "(-D<NAME>_USE_DOUBLE still selects double)")
     g.add_argument("--recertify", action="store_true",
                    help="re-run the certification even when the folder's certificate matches")
+    g.add_argument("--method", choices=("auto", "das", "ipm"), default="auto",
+                   help="QP method: auto keeps the certified one of fewest estimated M4F "
+                        "instructions (default); das or ipm certifies that one alone (ipm: "
+                        "less flash, more instructions)")
     g.add_argument("--controller", choices=("mpc", "pid"), default="mpc",
                    help="mpc: the OF-MPC with its certified QP solver (default); pid: the "
                         "decentralised PD read off it (seed 4.6.3), same API, no QP "
