@@ -1,6 +1,7 @@
 """Plant registry.
 
-Built-in plants are ``amb_1dof`` and ``amb_cone``.  A user plant is a Python
+Built-in plants are ``amb_1dof``, ``amb_cone`` and ``amb_flywheel`` (a gyroscopic rim rotor
+on the cone's bearings).  A user plant is a Python
 module that defines ``SPEC = PlantSpec(...)`` (see ``docs/plants.md``); it is
 used either by registering it::
 
@@ -20,6 +21,7 @@ from typing import Dict
 from ...errors import DesignError
 from . import amb_1dof
 from . import amb_cone
+from . import amb_flywheel
 from .base import CoilMap, Param, PlantModel, PlantSpec, positive_param
 
 __all__ = ["CoilMap", "Param", "PlantModel", "PlantSpec", "positive_param",
@@ -80,3 +82,4 @@ def get_plant(ref: str) -> PlantSpec:
 
 register(amb_1dof.SPEC)
 register(amb_cone.SPEC)
+register(amb_flywheel.SPEC)
