@@ -17,11 +17,11 @@ from __future__ import annotations
 
 import tempfile
 from dataclasses import asdict, dataclass
-from typing import Dict, List, Optional, Sequence
+from typing import Dict, List, Sequence
 
 import numpy as np
 
-from ..design.exact_qp import ExactSolution, solution_on, solve_exact
+from ..design.exact_qp import ExactSolution, daqp_solution, solution_on, solve_exact
 from ..design.record import DesignRecord, load_record
 from ..errors import DesignError
 from ..workers import parallel_map
@@ -58,21 +58,10 @@ class HeldOutRow:
                 and self.false_alarm_share <= 1e-3)
 
 
-def _daqp(g: np.ndarray, H, G, h) -> Optional[np.ndarray]:
-    try:
-        import daqp
-    except ImportError:
-        return None
-    lo = np.full(h.size, -1e30)
-    x, _, flag, _ = daqp.solve(H, np.ascontiguousarray(g), np.ascontiguousarray(G),
-                               np.ascontiguousarray(h), lo, np.zeros(h.size, dtype=np.intc))
-    return np.asarray(x, float) if flag >= 1 else None
-
-
 def _reference(g: np.ndarray, H, G, h) -> tuple:
     """(z*, disagreement between the references [input units], source)."""
     sol: ExactSolution = solve_exact(H, g, G, h)
-    zd = _daqp(g, H, G, h)
+    zd, _ = daqp_solution(H, g, G, h, primal_tol=None)   # DAQP as users run it
     if zd is None:
         return sol.z, float("nan"), "exact_qp"
     diff = float(np.max(np.abs(zd - sol.z)))

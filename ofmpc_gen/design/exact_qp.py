@@ -129,16 +129,18 @@ def kkt_residuals(H, g, G, h, z, lam, m: Optional[float] = None) -> KktResiduals
     )
 
 
-def _daqp_active(H, g, G, h):
-    """(z, active rows) of DAQP at a 1e-12 primal tolerance, or (None, None)."""
+def daqp_solution(H, g, G, h, primal_tol: Optional[float] = DAQP_PRIMAL_TOL):
+    """(z, active rows) of DAQP on min 1/2 z'Hz + g'z, G z <= h, at ``primal_tol`` (None:
+    DAQP's own default), or (None, None) when it fails or is not installed."""
     try:
         import daqp
     except ImportError:  # pragma: no cover - a dependency; Clarabel alone still works
         return None, None
+    kw = {} if primal_tol is None else {"primal_tol": primal_tol}
     x, _, flag, info = daqp.solve(np.ascontiguousarray(H), np.ascontiguousarray(g),
                                   np.ascontiguousarray(G), np.ascontiguousarray(h),
                                   np.full(h.size, -1e30), np.zeros(h.size, dtype=np.intc),
-                                  primal_tol=DAQP_PRIMAL_TOL)
+                                  **kw)
     if flag < 1:
         return None, None
     return np.asarray(x, float), np.asarray(info["lam"]) != 0
@@ -149,7 +151,7 @@ def active_set(H, g, G, h) -> np.ndarray:
 
     Cheap (no KKT check): for locating where the active set changes, not for reference
     values."""
-    _, act = _daqp_active(H, np.asarray(g, float), G, h)
+    _, act = daqp_solution(H, np.asarray(g, float), G, h)
     return act if act is not None else solve_exact(H, g, G, h).active
 
 
@@ -247,7 +249,7 @@ def solve_exact(H, g, G, h) -> ExactSolution:
             and np.all(np.isfinite(h))):
         raise DesignError("g", "QP data must be finite")
     m = strong_convexity(H)
-    zd, act = _daqp_active(H, g, G, h)
+    zd, act = daqp_solution(H, g, G, h)
     if act is not None:
         sol = solution_on(H, g, G, h, act, m=m, status="Solved",
                           scale_g=max(1.0, float(np.max(np.abs(g), initial=0.0)),
