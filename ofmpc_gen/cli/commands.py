@@ -71,6 +71,8 @@ def _cmd_generate(args) -> int:
             _, cert = generate(plant, sets, os.path.join(root, name), recertify=args.recertify)
             _print_certificate(name, cert.data)
         return 0
+    if args.schedule is not None:
+        return _generate_scheduled(args, values)
     if args.controller == "pid":
         from ..pipeline import generate_pid
         _, info = generate_pid(args.plant, values, args.out, default_float=args.default_float)
@@ -84,6 +86,38 @@ def _cmd_generate(args) -> int:
                        default_float=args.default_float, method=args.method)
     _print_certificate(args.out, cert.data)
     return 0
+
+
+def _generate_scheduled(args, values) -> int:
+    if args.controller != "mpc" or args.method != "auto" or args.default_float:
+        raise DesignError("--schedule", "a scheduled controller is the OF-MPC with each cell's "
+                                        "cheapest certified method, double by default: drop "
+                                        "--controller, --method and --float")
+    from ..progress import line
+    from ..schedule.generate import ScheduleSettings, generate_scheduled, parse_schedule
+    var, lo, hi = parse_schedule(args.plant, args.schedule)
+    st = ScheduleSettings(args.plant, values, var, lo, hi, model_tol=args.schedule_tol,
+                          peak_max_dB=args.schedule_peak)
+    _, data = generate_scheduled(st, args.out, recertify=args.recertify,
+                                 progress=lambda m: line("generate", m, sys.stderr))
+    print(schedule_summary(args.out, data))
+    return 0
+
+
+def schedule_summary(label: str, data: dict) -> str:
+    """Lines for a scheduled folder: its cells, their checks and QP methods."""
+    g = data["grid"]
+    lines = [f"{label}: {len(g['cells'])} cells of {g['variable']} [{g['unit']}], hysteresis "
+             f"{g['hysteresis']:.4g}, model error <= {g['model_tol']:g}, peak < "
+             f"{g['peak_max_dB']:g} dB"]
+    for c, info in zip(g["cells"], data["cells"]):
+        pk = max(p["peak_dB"] for p in c["probes"])
+        err = max(p["model_error"] for p in c["probes"])
+        k = ", ".join(f"{p} {'/'.join(str(v) for v in info['counts'][p].values())}"
+                      for p in ("double", "float"))
+        lines.append(f"  {info['name']}: [{c['lo']:.6g}, {c['hi']:.6g}) at {c['at']:.6g}, "
+                     f"model error {err:.3f}, peak {pk:.2f} dB; {info['method']} ({k})")
+    return "\n".join(lines)
 
 
 def _print_certificate(label: str, c: dict) -> None:
@@ -107,7 +141,16 @@ def _print_certificate(label: str, c: dict) -> None:
 
 
 def _cmd_build(args) -> int:
+    from ..codegen.manifest import folder_kind
     from ..toolchain.build import build_controller
+    if folder_kind(args.dir) == "scheduled":
+        if args.target != "host":
+            raise DesignError("--target", "bench --mcu measures a scheduled folder's cells: "
+                                          "give DIR/<cell>")
+        from ..schedule.verify import build_scheduled
+        for prec in ("double", "float"):
+            print(f"{prec}: {build_scheduled(args.dir, prec, cc=args.cc).static_lib}")
+        return 0
     if args.target != "host":
         from .bench import mcu_command
         return mcu_command(args.dir, args.target)
@@ -119,6 +162,9 @@ def _cmd_build(args) -> int:
 
 
 def _cmd_verify(args) -> int:
+    from ..codegen.manifest import folder_kind
+    if folder_kind(args.dir) == "scheduled":
+        return _verify_scheduled(args)
     if args.held_out is not None:
         from ..certify.heldout import format_held_out, held_out
         if args.held_out < 1:
@@ -146,6 +192,28 @@ def _cmd_verify(args) -> int:
         print(f"closed loop vs Python reference ({cl['steps']} steps): max |du| "
               f"{cl['max_du_A']:.3g}, max |dx| {cl['max_dx']:.3g}, {limits}: "
               f"{'ok' if cl['ok'] else 'FAILED'}")
+    return 0 if rep["ok"] else 1
+
+
+def _verify_scheduled(args) -> int:
+    if args.held_out is not None:
+        raise DesignError("--held-out", "run it on one cell of the scheduled folder: "
+                                        "verify DIR/<cell> --held-out N")
+    from ..schedule.verify import verify_scheduled
+    rep = verify_scheduled(args.dir, n=args.instances)
+    if args.json:
+        print(json.dumps(rep, sort_keys=True, indent=1))
+        return 0 if rep["ok"] else 1
+    for name, c in rep["cells"].items():
+        print(f"{name}: {c['method']}, max |du0| {c['double_max_du0']:.3g} / "
+              f"{c['float_max_du0']:.3g} (double / float), closed loop max |du| "
+              f"{c['closed_loop_max_du']:.3g}: {'ok' if c['ok'] else 'FAILED'}")
+    r = rep["runup"]
+    print(f"run-up over the range in {r['seconds']:g} s ({r['steps']} steps), compiled vs Python "
+          f"scheduler: cells {r['cells_visited']}, {r['switches']} switches (Python "
+          f"{r['switches_python']}), max |du| {r['max_du']:.3g}, max |dx| {r['max_dx']:.3g}, "
+          f"max |y| {r['max_abs_y']:.3g}, NOT_CONVERGED {r['not_converged']}: "
+          f"{'ok' if r['ok'] else 'FAILED'}")
     return 0 if rep["ok"] else 1
 
 

@@ -57,6 +57,18 @@ def _design_parsers(sub) -> None:
                    help="mpc: the OF-MPC with its certified QP solver (default); pid: the "
                         "decentralised PD read off it (seed 4.6.3), same API, no QP "
                         "(needs states [y; dy/dt])")
+    g.add_argument("--schedule", metavar="VAR[=LO:HI]", default=None,
+                   help="a speed-scheduled controller over the plant parameter VAR (a run-time "
+                        "input w, e.g. omega) from LO to HI (default: the plant's declared "
+                        "range): cells chosen from the model error and the closed loop, one "
+                        "certified controller per cell, a scheduler <name>_step(ws, y, r, VAR, "
+                        "u) (docs/scheduling.md)")
+    g.add_argument("--schedule-tol", dest="schedule_tol", type=float, default=0.1,
+                   metavar="E", help="with --schedule: largest relative model error in a cell "
+                                     "(default 0.1)")
+    g.add_argument("--schedule-peak", dest="schedule_peak", type=float, default=9.5,
+                   metavar="DB", help="with --schedule: largest sensitivity peak in a cell "
+                                      "[dB] (default 9.5, ISO 14839-3 zone A)")
 
 
 def _folder_parsers(sub) -> None:

@@ -59,6 +59,14 @@ STEP_FLAGS: Tuple[Code, ...] = (
                                                       "touchdown, stop"),
 )
 
+#: The scheduler's own step flag (a speed-scheduled folder, :mod:`ofmpc_gen.schedule`),
+#: OR-ed with the active cell's :data:`STEP_FLAGS`.
+SCHEDULE_FLAGS: Tuple[Code, ...] = (
+    Code("BAD_SCHEDULE", 16, "the scheduling variable is not finite (the active cell is kept) "
+                             "or outside the scheduled range (the end cell runs)",
+         "apply u; check the speed sensor, and keep the machine inside the range"),
+)
+
 #: Fields of ``<name>_qp_info`` in order: (name, C type: "int" or "real", meaning).
 QP_INFO_FIELDS: Tuple[Tuple[str, str, str], ...] = (
     ("status", "int", "one of the QP status codes"),
@@ -101,5 +109,6 @@ def codes(table: Tuple[Code, ...]) -> Dict[str, int]:
     return {c.name: c.value for c in table}
 
 
-__all__ = ["Code", "QP_INFO_FIELDS", "QP_INFO_METHOD_DOCS", "QP_STATUS", "STEP_FLAGS", "SUFFIX",
+__all__ = ["Code", "QP_INFO_FIELDS", "QP_INFO_METHOD_DOCS", "QP_STATUS", "SCHEDULE_FLAGS",
+           "STEP_FLAGS", "SUFFIX",
            "codes", "info_fields", "symbol"]

@@ -93,7 +93,10 @@ def folder_manifest(folder: str) -> Tuple[str, List[GeneratedFile]]:
 
 def folder_kind(folder: str) -> str:
     """"pid" for a PID read-off folder (``generate --controller pid``: its certificate.json
-    says ``"kind": "pid"``), else "mpc"."""
+    says ``"kind": "pid"``), "scheduled" for a speed-scheduled one (``generate --schedule``:
+    it has a schedule.json), else "mpc"."""
+    if os.path.isfile(os.path.join(folder, "schedule.json")):
+        return "scheduled"
     path = os.path.join(folder, "certificate.json")
     if os.path.isfile(path):
         with open(path, encoding="utf-8") as fh:

@@ -1,6 +1,7 @@
 """The one writer of the project: atomic writing of a file or of a whole generated folder.
 
-- Files are written as bytes exactly as rendered (UTF-8, '\\n' line ends).
+- Files are written as bytes exactly as rendered (UTF-8, '\\n' line ends); a name may
+  carry one folder (``cell/file.c``: the cells of a scheduled controller).
 - A folder is written whole or not at all: everything goes to a temporary
   sibling first, which then replaces the target with two renames.
 - Files the generator did not write are never deleted or overwritten: an
@@ -32,7 +33,8 @@ def foreign_entries(out_dir: str) -> List[str]:
     """Entries of ``out_dir`` this generator did not write."""
     if not os.path.isdir(out_dir):
         return []
-    owned = _owned(out_dir) | {LISTING} | set(OWNED_DIRS)
+    listed = _owned(out_dir)
+    owned = listed | {n.split("/")[0] for n in listed} | {LISTING} | set(OWNED_DIRS)
     return sorted(e for e in os.listdir(out_dir) if e not in owned)
 
 
@@ -68,9 +70,13 @@ def write_tree(out_dir: str, files: Dict[str, str]) -> List[str]:
     tmp = tempfile.mkdtemp(prefix=".ofmpc_tmp_", dir=parent)
     try:
         for name in sorted(files):
-            if os.sep in name or name.startswith("."):
+            parts = name.split("/")
+            if (len(parts) > 2 or any(not p or p.startswith(".") or os.sep in p for p in parts)
+                    or (len(parts) == 2 and parts[0] in OWNED_DIRS)):
                 raise DesignError("file", f"refusing to write {name!r}")
-            with open(os.path.join(tmp, name), "wb") as fh:
+            if len(parts) == 2:
+                os.makedirs(os.path.join(tmp, parts[0]), exist_ok=True)
+            with open(os.path.join(tmp, *parts), "wb") as fh:
                 fh.write(files[name].encode("utf-8"))
         with open(os.path.join(tmp, LISTING), "wb") as fh:
             fh.write("".join(f"{n}\n" for n in sorted(files)).encode("utf-8"))
@@ -126,6 +132,12 @@ def differences(out_dir: str, files: Dict[str, str]) -> List[str]:
             if fh.read() != text.encode("utf-8"):
                 diffs.append(name)
     if os.path.isdir(out_dir):
-        extra = set(os.listdir(out_dir)) - set(files) - {LISTING} - set(OWNED_DIRS)
+        subdirs = {n.split("/")[0] for n in files if "/" in n}
+        present = set(os.listdir(out_dir)) - subdirs
+        for d in subdirs:
+            if os.path.isdir(os.path.join(out_dir, d)):
+                present |= {f"{d}/{e}" for e in os.listdir(os.path.join(out_dir, d))
+                            if e not in OWNED_DIRS}
+        extra = present - set(files) - {LISTING} - set(OWNED_DIRS)
         diffs += [f"{e} (not generated)" for e in sorted(extra)]
     return diffs

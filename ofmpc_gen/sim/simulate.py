@@ -19,7 +19,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from ..codegen.abi import STEP_FLAGS, codes
+from ..codegen.abi import SCHEDULE_FLAGS, STEP_FLAGS, codes
 from ..design.plants.base import PlantModel, rk4_step
 from ..errors import DesignError
 from ..validate import int_in
@@ -112,7 +112,10 @@ def step_status(controller) -> int:
     reference the same flags from its measurement rule (its exact QP always converges)."""
     if hasattr(controller, "statuses"):
         return int(controller.statuses[-1])
-    return _REFERENCE_FLAGS.get(getattr(controller, "fault", ""), 0)
+    flags = _REFERENCE_FLAGS.get(getattr(controller, "fault", ""), 0)
+    if getattr(controller, "schedule_fault", False):
+        flags |= codes(SCHEDULE_FLAGS)["BAD_SCHEDULE"]
+    return flags
 
 
 def _vec(fn, t, default) -> np.ndarray:
@@ -132,7 +135,9 @@ def simulate(plant: PlantModel, controller, Ts: float, steps: int, *, x0=None, t
     plant : PlantModel
         The nonlinear plant.
     controller : object
-        ``step(y, r)`` returning the input and a StepInfo (reference, compiled C, PID).
+        ``step(y, r)`` returning the input and a StepInfo (reference, compiled C, PID);
+        ``step(y, r, w)`` when it has ``takes_schedule`` (a speed-scheduled controller
+        measures w, :mod:`ofmpc_gen.schedule`).
     Ts : float
         Sampling time [s].
     steps : int
@@ -175,7 +180,10 @@ def simulate(plant: PlantModel, controller, Ts: float, steps: int, *, x0=None, t
         if sensor is not None:
             yk = np.asarray(sensor(k, yk), float)
         dk, wk = _vec(disturbance, t, zero_d), _vec(schedule, t, plant.w0)
-        u, info = controller.step(yk, None if reference is None else np.asarray(reference(t), float))
+        rk = None if reference is None else np.asarray(reference(t), float)
+        # a scheduled controller also measures the scheduling variables w
+        u, info = (controller.step(yk, rk, wk) if getattr(controller, "takes_schedule", False)
+                   else controller.step(yk, rk))
         u_plant = u if input_offset is None else u + np.asarray(input_offset(t), float)
         for key, val in (("t", t), ("x", x), ("y", yk), ("yt", y_true), ("u", u),
                          ("up", u_plant), ("d", dk), ("w", wk), ("xh", info.xhat),

@@ -184,4 +184,6 @@ SPEC = PlantSpec(
         "y_frac": 0.25,       # eq. (4.22a): 25 % of the clearance
         "u_frac": 0.5,        # eq. (4.22b), see weights.py for the reading chosen
     },
+    # the seed's run-up (sec. 4.7.5, cone-runup): to 20,000 rpm
+    schedule_ranges={"omega": (0.0, 20000.0 * math.pi / 30.0)},
 )

@@ -44,4 +44,5 @@ SPEC = PlantSpec(
     params=PARAMS,
     build=build,
     design_defaults=dict(amb_cone.SPEC.design_defaults),
+    schedule_ranges={"omega": (0.0, OMEGA_MAX)},
 )

@@ -148,6 +148,10 @@ class PlantSpec:
         ``build(values: dict[str, float]) -> PlantModel``.
     design_defaults : mapping
         Default design options for this plant (Ts, N, M, weights, noise...).
+    schedule_ranges : mapping
+        Parameter name -> (lo, hi): the range ``generate --schedule NAME`` covers when it
+        is given without one (a parameter that is also a run-time input w, such as the
+        spin speed).
     """
 
     name: str
@@ -155,6 +159,7 @@ class PlantSpec:
     params: Tuple[Param, ...]
     build: Callable[[Mapping[str, float]], PlantModel]
     design_defaults: Mapping[str, object] = field(default_factory=dict)
+    schedule_ranges: Mapping[str, Tuple[float, float]] = field(default_factory=dict)
 
     def __post_init__(self):
         from ..options import option_names

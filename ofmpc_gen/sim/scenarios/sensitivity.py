@@ -1,19 +1,12 @@
 """Output sensitivity of the closed loop (seed 4.7.3-4.7.4, Fig. 4.15-4.18, ISO 14839-3).
 
-Linear part: the unconstrained controller is linear (u = -K (x - xt) + ut with the
-targets linear in dhat), so the loop plant (ZOH model) + controller is an LTI system
-from a signal w added to the measurements to the disturbed measurements ym = y + w;
-its diagonal is S_j = ym_j / w_j (eq. 4.28).  python-control evaluates it.
+Linear part: :mod:`ofmpc_gen.design.loop` (the LTI loop of plant and unconstrained
+controller, its diagonal S_j = ym_j / w_j of eq. 4.28, the ISO zones).
 
 Simulation part: the way the standard measures it.  A stepped sine (10 um) is added
 to one measurement channel of the nonlinear plant + reference controller loop, and
 S is the ratio of the two channels' DFT lines at the excitation frequency (a
 dual-channel FFT evaluated at the line that carries the excitation).
-
-ISO 14839-3:2006 zone limits for the peak of |S|: A/B 9.5 dB (|S| = 3.0), B/C 12 dB (4.0),
-C/D 14 dB (5.0).  Only the A/B value is confirmed by the seed itself (section 4.7.3,
-citing the standard as [90]); B/C and C/D are the values commonly quoted for the
-standard and were not checked against its text here.
 """
 from __future__ import annotations
 
@@ -21,6 +14,8 @@ import math
 
 import numpy as np
 
+from ...design.loop import (ZONES, controller_ss, diag_sensitivity, loop,  # noqa: F401
+                            spectral_radius, zone)
 from ...errors import DesignError
 from ..simulate import simulate
 from .result import Claim, ScenarioResult
@@ -28,85 +23,6 @@ from .common import Injected, Picker, design, figure, progress, savefig, sim_pla
 from .pid import TAU_INV
 
 CHANNELS = ("z", "x1", "y1", "x2", "y2")
-ZONES = ((9.5, "A"), (12.0, "B"), (14.0, "C"))
-
-
-def zone(peak_db: float) -> str:
-    """ISO 14839-3 zone (A to D) of a sensitivity peak [dB]."""
-    for lim, z in ZONES:
-        if peak_db < lim:
-            return z
-    return "D"
-
-
-def _gains(d, kind):
-    """(Kpos, Kvel, Gd): u = -Kpos y - Kvel v + Gd dhat (unconstrained, r = 0)."""
-    T = d.targets.T[:, :d.aug.nd]
-    Tx, Tu = T[:d.model.nx], T[d.model.nx:]
-    ny = d.model.ny
-    K = d.K if kind != "pid" else np.hstack([np.diag(d.pd.Kp), np.diag(d.pd.Kd)])
-    return K[:, :ny], K[:, ny:], K @ Tx + Tu, K
-
-
-def controller_ss(d, kind: str = "ofmpc"):
-    """Controller (Ak, Bk, Ck, Dk) from ym to u.  ``kind``: 'ofmpc' (the design's observer)
-    or 'pid' (decentralised PDs + the same estimator and targets, Fig. 4.10 b)."""
-    a, ny, nx = d.aug, d.model.ny, d.model.nx
-    Kp, Kv, Gd, K = _gains(d, kind)
-    n = a.Aaug.shape[0]
-    if kind == "ofmpc" and d.options.observer == "full":
-        Gx = np.hstack([-K, Gd])
-        if d.est.form == "current":
-            Ik = np.eye(n) - d.est.Lc @ a.Caug
-            Acl = a.Aaug + a.Baug @ Gx
-            return Acl @ Ik, Acl @ d.est.Lc, Gx @ Ik, Gx @ d.est.Lc
-        return a.Aaug + a.Baug @ Gx - d.est.L @ a.Caug, d.est.L, Gx, np.zeros((d.model.nu, ny))
-    if d.est.form == "current":
-        raise DesignError("estimator", "the sensitivity of the reduced observer / PID loop is "
-                                       "implemented for the predictor form only")
-    fa = np.diag(d.dfilter.a)
-    fb = np.diag((1.0 - d.dfilter.a) / d.dfilter.Ts)
-    Ck = np.hstack([np.hstack([np.zeros((d.model.nu, nx)), Gd]), -Kv @ fa, Kv @ fb])
-    Dk = -Kp - Kv @ fb
-    Z = np.zeros
-    Ak = np.block([[a.Aaug - d.est.L @ a.Caug, Z((n, ny)), Z((n, ny))],
-                   [Z((ny, n)), fa, -fb], [Z((ny, n)), Z((ny, ny)), Z((ny, ny))]])
-    Ak[:n] += a.Baug @ Ck
-    Bk = np.vstack([d.est.L + a.Baug @ Dk, fb, np.eye(ny)])
-    return Ak, Bk, Ck, Dk
-
-
-def _control():
-    """python-control, the loop-analysis dependency (``pip install 'ofmpc_gen[analysis]'``)."""
-    try:
-        import control
-    except ImportError:
-        raise DesignError("SCENARIO", "the sensitivity analysis needs python-control: "
-                                      "pip install 'ofmpc_gen[analysis]'") from None
-    return control
-
-
-def loop(d, kind: str = "ofmpc", model=None) -> "control.StateSpace":
-    """Closed loop w -> ym = y + w with the plant ``model`` (default: the design's)."""
-    m = model or d.model
-    A, B, C = m.A, m.B, m.C
-    Ak, Bk, Ck, Dk = controller_ss(d, kind)
-    Acl = np.block([[A + B @ Dk @ C, B @ Ck], [Bk @ C, Ak]])
-    Bcl = np.vstack([B @ Dk, Bk])
-    Ccl = np.hstack([C, np.zeros((C.shape[0], Ak.shape[0]))])
-    return _control().ss(Acl, Bcl, Ccl, np.eye(C.shape[0]), m.Ts)
-
-
-def diag_sensitivity(sys: "control.StateSpace", f: np.ndarray) -> np.ndarray:
-    """|S_jj| [dB], shape (5, len(f))."""
-    resp = _control().frequency_response(sys, 2 * np.pi * f, squeeze=False)
-    mag = np.abs(resp.magnitude)  # (outputs, inputs, freqs)
-    return 20 * np.log10(np.array([mag[j, j] for j in range(mag.shape[0])]))
-
-
-def spectral_radius(sys: "control.StateSpace") -> float:
-    """Largest |eigenvalue| of a discrete closed loop (below 1: stable)."""
-    return float(max(abs(np.linalg.eigvals(sys.A))))
 
 
 def stepped_sine(d, ctrl, channel: int, freqs, amp: float, pre_s: float, plant=None):

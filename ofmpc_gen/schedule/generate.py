@@ -1,0 +1,256 @@
+"""``generate PLANT --schedule VAR[=LO:HI]``: the speed-scheduled folder.
+
+The folder holds one complete generated controller per cell (``<name>_s<i>/``, each its
+own design.json, certificate.json and C, certified on its own and verifiable alone with
+``verify DIR/<name>_s<i>``), the scheduler (``<name>.c``, ``<name>.h``,
+``<name>_config.h``), a Makefile and a CMake snippet that build all of it with one
+precision, and ``schedule.json`` (the settings, the grid with every probe it passed, and
+each cell's QP method).  What a cell's folder holds is exactly what ``generate`` writes for
+that design, so every check of an unscheduled folder applies to each cell.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+from dataclasses import dataclass
+from typing import Dict, List, Mapping, Optional, Tuple
+
+from ..codegen.abi import SCHEDULE_FLAGS
+from ..codegen.controller import check_generatable
+from ..codegen.env import render
+from ..codegen.literals import c_literal
+from ..codegen.manifest import files_of, manifest
+from ..codegen.qp import get_method
+from ..codegen.writer import check_out_dir, write_tree
+from ..design.build import build_design
+from ..design.plants import get_plant
+from ..design.record import DesignRecord
+from ..errors import DesignError
+from .grid import ScheduleGrid, choose_grid
+from .reference import check_cells
+
+SCHEDULE_JSON = "schedule.json"
+
+
+@dataclass(frozen=True)
+class ScheduleSettings:
+    """What a scheduled folder is generated from (schedule.json ``settings``).
+
+    Attributes
+    ----------
+    plant : str
+        The plant (registry name or path).
+    overrides : dict
+        ``--set`` values (design options and plant parameters), ``name`` included.
+    variable : str
+        The scheduled plant parameter.
+    lo, hi : float
+        Its range.
+    model_tol, peak_max_dB, hysteresis : float
+        The grid's acceptance limits (:func:`~ofmpc_gen.schedule.grid.choose_grid`).
+    """
+    plant: str
+    overrides: Mapping[str, object]
+    variable: str
+    lo: float
+    hi: float
+    model_tol: float = 0.1
+    peak_max_dB: float = 9.5
+    hysteresis: float = 0.02
+
+    @property
+    def name(self) -> str:
+        """The scheduled controller's name (the C prefix of the scheduler)."""
+        return str(self.overrides.get("name") or get_plant(self.plant).name)
+
+    def cell_name(self, i: int) -> str:
+        """Name (and folder) of cell ``i``."""
+        return f"{self.name}_s{i}"
+
+    def to_dict(self) -> dict:
+        """For schedule.json."""
+        return {"plant": self.plant, "overrides": dict(self.overrides),
+                "variable": self.variable, "lo": self.lo, "hi": self.hi,
+                "model_tol": self.model_tol, "peak_max_dB": self.peak_max_dB,
+                "hysteresis": self.hysteresis}
+
+    @classmethod
+    def from_dict(cls, d: Mapping) -> "ScheduleSettings":
+        """Inverse of :meth:`to_dict`."""
+        return cls(str(d["plant"]), dict(d["overrides"]), str(d["variable"]), float(d["lo"]),
+                   float(d["hi"]), float(d["model_tol"]), float(d["peak_max_dB"]),
+                   float(d["hysteresis"]))
+
+
+def parse_schedule(spec_name: str, text: str) -> Tuple[str, float, float]:
+    """``VAR`` (the plant's declared range) or ``VAR=LO:HI`` -> (variable, lo, hi)."""
+    var, _, rng = text.partition("=")
+    var = var.strip()
+    spec = get_plant(spec_name)
+    if not rng:
+        ranges = getattr(spec, "schedule_ranges", {}) or {}
+        if var not in ranges:
+            raise DesignError("--schedule", f"plant {spec.name!r} declares no range for "
+                                            f"{var!r}: give it as {var}=LO:HI")
+        lo, hi = ranges[var]
+        return var, float(lo), float(hi)
+    try:
+        lo_s, hi_s = rng.split(":")
+        return var, float(lo_s), float(hi_s)
+    except ValueError:
+        raise DesignError("--schedule", f"expected VAR or VAR=LO:HI, got {text!r}") from None
+
+
+def _cell_records(settings: ScheduleSettings, grid: ScheduleGrid) -> List[DesignRecord]:
+    base = {k: v for k, v in settings.overrides.items() if k != "name"}
+    return [build_design(settings.plant, {**base, settings.variable: c.at,
+                                          "name": settings.cell_name(i)})
+            for i, c in enumerate(grid.cells)]
+
+
+def _num(v: float) -> str:
+    return c_literal(float(v))
+
+
+def _rows(values, per_row: int = 3) -> str:
+    """LIT(v) entries, ``per_row`` to a line (indented for an initialiser)."""
+    items = [f"LIT({c_literal(v)})" for v in values]
+    return ",\n    ".join(", ".join(items[i:i + per_row]) for i in range(0, len(items), per_row))
+
+
+def _rpm(unit: str, v: float) -> str:
+    return f" ({v * 30.0 / math.pi:.0f} rpm)" if unit == "rad/s" else ""
+
+
+def scheduler_files(settings: ScheduleSettings, grid: ScheduleGrid,
+                    records: List[DesignRecord], cell_methods: List[str],
+                    schedule_json: str) -> Dict[str, str]:
+    """The scheduler's own files (module docstring), from the grid and the cells' records."""
+    name, first = settings.name, records[0]
+    digest = hashlib.sha256(schedule_json.encode()).hexdigest()[:16]
+    lib_sources = [f"{name}.c"]
+    for rec, meth in zip(records, cell_methods):
+        entries = manifest(rec.name, tuple(sorted(get_method(meth).files(rec.name))))
+        lib_sources += [f"{rec.name}/{f}" for f in files_of(entries, "library", compiled=True)]
+    reduced = first.options.observer == "reduced"
+    info = first.info
+    cells = [{"name": r.name, "NAME": r.name.upper(), "lo": f"{c.lo:.6g}", "hi": f"{c.hi:.6g}",
+              "at": f"{c.at:.6g}", "rpm": _rpm(grid.unit, c.at)}
+             for r, c in zip(records, grid.cells)]
+    units = lambda us: (sorted(set(us))[0] if len(set(us)) == 1 else ", ".join(us)) or "-"  # noqa: E731
+    ctx = {"name": name, "NAME": name.upper(), "plant": first.info.name,
+           "digest": digest, "Ts": _num(first.Ts), "rate_hz": f"{1.0 / first.Ts:g}",
+           "variable": settings.variable, "unit": grid.unit, "cells": cells,
+           "NCELL": len(cells), "NAME_CELL0": cells[0]["NAME"],
+           "lo": _num(grid.lo), "hi": _num(grid.hi), "band": _num(grid.hysteresis),
+           "edges": " \\\n    ".join(_num(e) + "," for e in grid.edges).rstrip(",") or "0.0",
+           "cell_lo": _rows([c.lo for c in grid.cells]),
+           "cell_hi": _rows([c.hi for c in grid.cells]),
+           "nx": first.model.nx, "ny": first.model.ny, "nu": first.model.nu,
+           "nr": first.targets.Hsel.shape[0], "nxa": first.aug.Aaug.shape[0],
+           "y_unit": units(info.output_units), "u_unit": units(info.input_units),
+           "y_names": ", ".join(info.output_names), "u_names": ", ".join(info.input_names),
+           "r_names": ", ".join(info.output_names[i] for i in
+                                [int(j) for j in first.targets.Hsel.argmax(axis=1)]),
+           "flags": SCHEDULE_FLAGS, "reduced": reduced,
+           "exports": ("workspace_size", "init", "step", "active_cell", "get_estimate",
+                       "get_targets"),
+           "pad": " " * (len(name) + 9), "lib_sources": lib_sources,
+           "save_reduced": ("copy(h.y_prev, (w).y_prev, NY); copy(h.v_filt, (w).v_filt, NY); "
+                            "h.have_prev = (w).have_prev; " if reduced else ""),
+           "load_reduced": ("copy((w).y_prev, h.y_prev, NY); copy((w).v_filt, h.v_filt, NY); "
+                            "(w).have_prev = h.have_prev; " if reduced else "")}
+    return {f"{name}.h": render("schedule/sched.h.j2", ctx),
+            f"{name}_config.h": render("schedule/sched_config.h.j2", ctx),
+            f"{name}.c": render("schedule/sched.c.j2", ctx),
+            "Makefile": render("schedule/sched_Makefile.j2", ctx),
+            f"{name}.cmake": render("schedule/sched_cmake.j2", ctx)}
+
+
+def _cell_certificate(folders: List[str], record: DesignRecord, design_json: str):
+    from ..pipeline import _existing_certificate
+    for folder in folders:
+        cert = _existing_certificate(folder, record, design_json)
+        if cert is not None and not cert.data.get("method_request"):
+            return cert
+    return None
+
+
+def render_scheduled(settings: ScheduleSettings, *, recertify: bool = False,
+                     search: Tuple[str, ...] = (), progress=None,
+                     reuse_only: bool = False) -> Tuple[Dict[str, str], dict]:
+    """Every file of the scheduled folder, and schedule.json's content.
+
+    ``search`` are folders whose cell certificates may be reused when current;
+    ``reuse_only`` reports a missing or stale certificate instead of certifying.
+    """
+    from ..certify.certificate import run_certification
+    from ..pipeline import render_all
+    grid, _ = choose_grid(settings.plant, {k: v for k, v in settings.overrides.items()
+                                           if k != "name"}, settings.variable, settings.lo,
+                          settings.hi, model_tol=settings.model_tol,
+                          peak_max_dB=settings.peak_max_dB, hysteresis=settings.hysteresis)
+    records = _cell_records(settings, grid)
+    check_cells(records)
+    for r in records:
+        check_generatable(r)
+    files: Dict[str, str] = {}
+    cells_info = []
+    for i, rec in enumerate(records):
+        text = rec.to_json()
+        cert = None if recertify else _cell_certificate(
+            [os.path.join(s, rec.name) for s in search], rec, text)
+        if cert is None:
+            if reuse_only:
+                raise DesignError("certificate", f"{rec.name}: certificate.json missing or out "
+                                                 "of date")
+            if progress:
+                progress(f"{rec.name}: certifying (cell {i + 1} of {len(records)})")
+            try:
+                cert = run_certification(DesignRecord.from_json(text), text)
+            except DesignError as exc:   # name the cell: its speed is part of the cause
+                raise DesignError(exc.field, f"cell {rec.name} ({settings.variable} = "
+                                             f"{grid.cells[i].at:g}{_rpm(grid.unit, grid.cells[i].at)}): "
+                                             f"{exc.message}") from None
+        for fname, body in render_all(rec, cert).items():
+            files[f"{rec.name}/{fname}"] = body
+        cells_info.append({"name": rec.name, "method": cert.method.name,
+                           "counts": {p: dict(cert.schedule().of(p)) for p in
+                                      ("double", "float")}})
+    data = {"kind": "scheduled", "name": settings.name, "settings": settings.to_dict(),
+            "grid": grid.to_dict(), "cells": cells_info}
+    text = json.dumps(data, indent=1, sort_keys=True) + "\n"
+    files[SCHEDULE_JSON] = text
+    files.update(scheduler_files(settings, grid, records,
+                                 [c["method"] for c in cells_info], text))
+    return files, data
+
+
+def generate_scheduled(settings: ScheduleSettings, out_dir: str, *, recertify: bool = False,
+                       progress=None) -> Tuple[List[str], dict]:
+    """Choose the grid, design and certify every cell (or reuse current certificates in
+    ``out_dir``), render and write the scheduled folder."""
+    from ..pipeline import checked_in_root
+    check_out_dir(out_dir)
+    files, data = render_scheduled(settings, recertify=recertify, progress=progress,
+                                   search=(out_dir, os.path.join(checked_in_root(),
+                                                                 settings.name)))
+    return write_tree(out_dir, files), data
+
+
+def load_schedule(folder: str) -> Tuple[ScheduleSettings, ScheduleGrid, dict]:
+    """(settings, grid, raw data) of a scheduled folder's schedule.json."""
+    path = os.path.join(folder, SCHEDULE_JSON)
+    if not os.path.isfile(path):
+        raise DesignError("DIR", f"{folder!r} has no {SCHEDULE_JSON}; generate it with "
+                                 "--schedule first")
+    with open(path, encoding="utf-8") as fh:
+        data = json.load(fh)
+    return (ScheduleSettings.from_dict(data["settings"]), ScheduleGrid.from_dict(data["grid"]),
+            data)
+
+
+__all__ = ["SCHEDULE_JSON", "ScheduleSettings", "generate_scheduled", "load_schedule",
+           "parse_schedule", "render_scheduled", "scheduler_files"]
