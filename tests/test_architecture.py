@@ -11,7 +11,7 @@ PKG = os.path.join(ROOT, "ofmpc_gen")
 #: The stages in pipeline order (docs/architecture.md); a module may import its own stage
 #: and earlier ones only.
 STAGES = {"errors": 0, "validate": 0, "workers": 0, "design": 1, "codegen": 2, "toolchain": 3,
-          "sim": 4, "certify": 5, "pipeline": 6, "bench": 7, "sweep": 8, "cli": 9,
+          "sim": 4, "certify": 5, "pipeline": 6, "schedule": 6.5, "bench": 7, "sweep": 8, "cli": 9,
           "progress": 0, "__init__": 0}
 
 

@@ -61,7 +61,8 @@ def _cmd_generate(args) -> int:
     if args.all:
         root = args.root or checked_in_root()
         if args.check:
-            problems = check(root)
+            from ..schedule.generate import check_scheduled
+            problems = check(root) + check_scheduled(root)
             for p in problems:
                 print(f"out of date: {p}")
             print("generated/ is up to date" if not problems else
@@ -70,6 +71,12 @@ def _cmd_generate(args) -> int:
         for name, (plant, sets) in CHECKED_IN.items():
             _, cert = generate(plant, sets, os.path.join(root, name), recertify=args.recertify)
             _print_certificate(name, cert.data)
+        from ..schedule.generate import (CHECKED_IN_SCHEDULED, checked_in_settings,
+                                         generate_scheduled)
+        for name in CHECKED_IN_SCHEDULED:
+            _, data = generate_scheduled(checked_in_settings(name), os.path.join(root, name),
+                                         recertify=args.recertify)
+            print(schedule_summary(name, data))
         return 0
     if args.schedule is not None:
         return _generate_scheduled(args, values)

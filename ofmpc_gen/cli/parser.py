@@ -39,7 +39,8 @@ def _design_parsers(sub) -> None:
     g.add_argument("--out", metavar="DIR", help="output folder (created or regenerated)")
     _settings_args(g, "as for design")
     g.add_argument("--all", action="store_true",
-                   help="the checked-in controllers (amb_1dof, amb_cone, amb_cone_m5)")
+                   help="the checked-in controllers (amb_1dof, amb_cone, amb_cone_m5, and the "
+                        "scheduled amb_flywheel)")
     g.add_argument("--check", action="store_true",
                    help="with --all: exit 1 when generated/ differs from a fresh generation")
     g.add_argument("--root", default=None, metavar="DIR",

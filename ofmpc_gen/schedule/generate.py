@@ -28,10 +28,19 @@ from ..design.build import build_design
 from ..design.plants import get_plant
 from ..design.record import DesignRecord
 from ..errors import DesignError
-from .grid import ScheduleGrid, choose_grid
+from .grid import ScheduleGrid, choose_grid, schedule_index
 from .reference import check_cells
 
 SCHEDULE_JSON = "schedule.json"
+
+#: name -> (plant, --set overrides, variable) of the speed-scheduled controllers kept in
+#: generated/ beside :data:`ofmpc_gen.pipeline.CHECKED_IN` (the range is the plant's
+#: declared one).  The flywheel's cells certify a recovery from 20 % of the gap: at
+#: 13,125 rpm a lift-up from 30-40 % is lost even with the exact QP (docs/scheduling.md);
+#: a lift-up happens at standstill.
+CHECKED_IN_SCHEDULED: Dict[str, Tuple[str, Dict[str, object], str]] = {
+    "amb_flywheel": ("amb_flywheel", {"cert_offset": 0.2}, "omega"),
+}
 
 
 @dataclass(frozen=True)
@@ -89,6 +98,7 @@ def parse_schedule(spec_name: str, text: str) -> Tuple[str, float, float]:
     var, _, rng = text.partition("=")
     var = var.strip()
     spec = get_plant(spec_name)
+    schedule_index(spec, {}, var)            # a parameter that is a run-time input w
     if not rng:
         ranges = getattr(spec, "schedule_ranges", {}) or {}
         if var not in ranges:
@@ -240,6 +250,30 @@ def generate_scheduled(settings: ScheduleSettings, out_dir: str, *, recertify: b
     return write_tree(out_dir, files), data
 
 
+def checked_in_settings(name: str) -> "ScheduleSettings":
+    """The settings of the checked-in scheduled controller ``name``."""
+    plant, sets, var = CHECKED_IN_SCHEDULED[name]
+    _, lo, hi = parse_schedule(plant, var)
+    return ScheduleSettings(plant, dict(sets), var, lo, hi)
+
+
+def check_scheduled(root: str) -> List[str]:
+    """Problems with the checked-in scheduled controllers under ``root`` (empty: current);
+    certificates are reused, never re-run."""
+    from ..codegen.writer import differences
+    problems = []
+    for name in CHECKED_IN_SCHEDULED:
+        out_dir = os.path.join(root, name)
+        try:
+            files, _ = render_scheduled(checked_in_settings(name), search=(out_dir,),
+                                        reuse_only=True)
+        except DesignError as exc:
+            problems.append(f"{name}: {exc.message}")
+            continue
+        problems += [f"{name}/{d}" for d in differences(out_dir, files)]
+    return problems
+
+
 def load_schedule(folder: str) -> Tuple[ScheduleSettings, ScheduleGrid, dict]:
     """(settings, grid, raw data) of a scheduled folder's schedule.json."""
     path = os.path.join(folder, SCHEDULE_JSON)
@@ -252,5 +286,6 @@ def load_schedule(folder: str) -> Tuple[ScheduleSettings, ScheduleGrid, dict]:
             data)
 
 
-__all__ = ["SCHEDULE_JSON", "ScheduleSettings", "generate_scheduled", "load_schedule",
+__all__ = ["CHECKED_IN_SCHEDULED", "SCHEDULE_JSON", "ScheduleSettings", "check_scheduled",
+           "checked_in_settings", "generate_scheduled", "load_schedule",
            "parse_schedule", "render_scheduled", "scheduler_files"]
