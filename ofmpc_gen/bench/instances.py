@@ -76,7 +76,8 @@ def closed_loop(design: DesignRecord, steps: int, seed: int = 1):
     res = envelope_run(design, ReferenceController(design), steps, seed)
     nr = design.targets.Hsel.shape[0]
     xt = np.array([design.targets(dh, np.zeros(nr))[0] for dh in res.dhat])
-    gs = np.array([design.qp.gradient(x - t, u) for x, t, u in zip(res.xhat, xt, res.ut)])
+    gs = np.array([design.gradient(x - t, u, dh)
+                   for x, t, u, dh in zip(res.xhat, xt, res.ut, res.dhat)])
     ys = np.asarray(res.y, float)
     scale = design.plant.output_scale if design.plant.output_scale is not None \
         else np.full(ys.shape[1], np.inf)

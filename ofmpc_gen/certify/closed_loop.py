@@ -74,7 +74,8 @@ def scenario_gradients(design: DesignRecord, steps: int = 1500, seed: int = 1) -
     res = envelope_run(design, ReferenceController(design), steps, seed)
     nr = design.targets.Hsel.shape[0]
     xt = np.array([design.targets(dh, np.zeros(nr))[0] for dh in res.dhat])
-    return np.array([design.qp.gradient(x - t, u) for x, t, u in zip(res.xhat, xt, res.ut)])
+    return np.array([design.gradient(x - t, u, dh)
+                     for x, t, u, dh in zip(res.xhat, xt, res.ut, res.dhat)])
 
 
 __all__ = ["envelope_run", "scenario_gradients"]

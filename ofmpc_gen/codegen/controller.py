@@ -117,9 +117,18 @@ def kernels(design: DesignRecord, pid: bool = False) -> dict:
                              product_body("du", [(-Kpd, "dx"), (np.eye(nu), "ut")])))
         mats.append(Kpd)
     else:
-        fns.append(_function("g = F'(x - xt) - H [I; ...; I] ut (design.json F, H)",
-                             "gradient(const real_t *dx, const real_t *ut, real_t *g)",
-                             product_body("g", [(qp.F.T, "dx"), (-Hu, "ut")])))
+        if design.sync is None:
+            fns.append(_function("g = F'(x - xt) - H [I; ...; I] ut (design.json F, H)",
+                                 "gradient(const real_t *dx, const real_t *ut, real_t *g)",
+                                 product_body("g", [(qp.F.T, "dx"), (-Hu, "ut")])))
+        else:
+            Gs = design.sync.Gs
+            fns.append(_function("g = F'(x - xt) - H [I; ...; I] ut + Gs s, s the rotating "
+                                 "unbalance states (design.json F, H, sync.Gs)",
+                                 "gradient(const real_t *dx, const real_t *ut, const real_t *s, "
+                                 "real_t *g)",
+                                 product_body("g", [(qp.F.T, "dx"), (-Hu, "ut"), (Gs, "s")])))
+            mats.append(Gs)
         mats += [qp.F.T, Hu]
     fns.append(update)
     return {"kernels": "\n".join(fns), "macs": nonzeros(*mats)}
@@ -150,12 +159,16 @@ def controller_context(design: DesignRecord, design_json: str, pid: bool = False
         "step_flags": STEP_FLAGS,
         "digest": digest, "Ts": c_literal(design.Ts), "N": design.N,
         "estimator": design.est.form, "current_form": 1 if design.est.form == "current" else 0,
-        "nx": m.nx, "nu": m.nu, "ny": m.ny, "nd": m.nd, "nr": design.targets.Hsel.shape[0],
+        "nx": m.nx, "nu": m.nu, "ny": m.ny, "nd": design.aug.nd,
+        "nr": design.targets.Hsel.shape[0],
+        "gradient_call": ("gradient(dx, ws->ut, ws->g);" if design.sync is None else
+                          f"gradient(dx, ws->ut, xa_now + NX + ND - {design.sync.ns}, ws->g);"
+                          "   /* the last states of dhat: the rotating ones */"),
         "nxa": design.aug.Aaug.shape[0], "nm": design.M, "nv": design.qp.nv,
         "nc": design.qp.nc, "ncoil": design.limits.A.shape[0],
         "state_names": _names(m.state_names), "input_names": _names(design.info.input_names),
         "output_names": _names(design.info.output_names),
-        "dist_names": _names(design.info.dist_names),
+        "dist_names": _names(design.disturbance_state_names),
         "arrays": data_arrays(design, pid), "has_offsets": 1 if has_offsets(design) else 0,
         "reduced": 1 if design.options.observer == "reduced" or pid else 0,
         "pid": 1 if pid else 0, "tg": "targets_and_pd" if pid else "targets_and_gradient",
@@ -219,7 +232,7 @@ def region_doc(record, certificate: dict) -> List[str]:
     nr = len(reg["r"])
     ctrl = list(np.array(info.output_names)[np.argmax(record.targets.Hsel, axis=1)])[:nr]
     parts = ([f"{n} {v:.3g}" for n, v in zip(m.state_names, reg["xhat"])],
-             [f"{n} {v:.3g}" for n, v in zip(info.dist_names, reg["dhat"])],
+             [f"{n} {v:.3g}" for n, v in zip(record.disturbance_state_names, reg["dhat"])],
              [f"{n} {v:.3g}" for n, v in zip(ctrl, reg["r"])])
     lines = ["Certified region (certificate.json \"region\"; deviations from the operating "
              "point):"]

@@ -1,4 +1,9 @@
-"""Disturbance-augmented model (seed eq. 2.3) and its observability checks (eq. 2.4)."""
+"""Disturbance-augmented model (seed eq. 2.3) and its observability checks (eq. 2.4).
+
+The disturbance states are the seed's constant disturbances d and, with unbalance
+rejection, the rotating states s of :mod:`.synchronous` (disturbance dynamics
+blkdiag(I, Rs) instead of I).
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -13,7 +18,11 @@ from ..validate import matrix
 
 @dataclass(frozen=True)
 class AugmentedModel:
-    """[x; d]+ = Aaug [x; d] + Baug u,  y = Caug [x; d]; Aaug = [[A, Bd], [0, I]], Caug = [C, Cd]."""
+    """[x; d]+ = Aaug [x; d] + Baug u,  y = Caug [x; d]; Aaug = [[A, Bd], [0, Ad]], Caug = [C, Cd].
+
+    ``nd`` counts every disturbance state; the last ``ns`` of them rotate (Ad =
+    blkdiag(I, Rs), :mod:`.synchronous`), the others are constant (Ad = I, the seed's).
+    """
 
     Aaug: np.ndarray
     Baug: np.ndarray
@@ -22,6 +31,12 @@ class AugmentedModel:
     Cd: np.ndarray
     nx: int
     nd: int
+    ns: int = 0
+
+    @property
+    def nd_const(self) -> int:
+        """The constant disturbance states (the plant's channels)."""
+        return self.nd - self.ns
 
 
 def _unobservable_modes(A: np.ndarray, C: np.ndarray, *, only_unstable: bool,
@@ -39,21 +54,29 @@ def _unobservable_modes(A: np.ndarray, C: np.ndarray, *, only_unstable: bool,
     return bad
 
 
-def augmented_matrices(model: DiscreteModel, Bd: np.ndarray, Cd: np.ndarray):
-    """(Aaug, Baug, Caug) = ([[A, Bd], [0, I]], [B; 0], [C, Cd]) of eq. (2.3)."""
+def augmented_matrices(model: DiscreteModel, Bd: np.ndarray, Cd: np.ndarray,
+                       Rs: Optional[np.ndarray] = None):
+    """(Aaug, Baug, Caug) = ([[A, Bd], [0, Ad]], [B; 0], [C, Cd]) of eq. (2.3), Ad = I or
+    blkdiag(I, Rs) when the last Rs.shape[0] disturbance states rotate."""
     nx, nd = model.nx, Bd.shape[1]
-    Aaug = np.block([[model.A, Bd], [np.zeros((nd, nx)), np.eye(nd)]])
+    Ad = np.eye(nd)
+    if Rs is not None and Rs.size:
+        ns = Rs.shape[0]
+        Ad[nd - ns:, nd - ns:] = Rs
+    Aaug = np.block([[model.A, Bd], [np.zeros((nd, nx)), Ad]])
     Baug = np.vstack([model.B, np.zeros((nd, model.nu))])
     Caug = np.hstack([model.C, Cd])
     return Aaug, Baug, Caug
 
 
 def augment(model: DiscreteModel, Bd: Optional[np.ndarray] = None,
-            Cd: Optional[np.ndarray] = None) -> AugmentedModel:
+            Cd: Optional[np.ndarray] = None, Bs: Optional[np.ndarray] = None,
+            Rs: Optional[np.ndarray] = None) -> AugmentedModel:
     """Build the augmented model and check it can be estimated.
 
     Defaults: the model's own disturbance input (the input/force disturbance
-    model of the seed) and Cd = 0.  Raises DesignError naming the condition
+    model of the seed) and Cd = 0; ``Bs``, ``Rs`` add rotating disturbance states
+    (:mod:`.synchronous`) after the constant ones.  Raises DesignError naming the condition
     that fails: detectability of (C, A), the rank condition (2.4), or
     detectability of the augmented pair.
     """
@@ -74,9 +97,17 @@ def augment(model: DiscreteModel, Bd: Optional[np.ndarray] = None,
         raise DesignError("Bd", f"rank test of eq. (2.4) fails: rank [[A-I, Bd], [C, Cd]] = {r} "
                                 f"< nx + nd = {nx + nd}; choose Bd/Cd so that every disturbance "
                                 "moves the steady-state output differently")
-    Aaug, Baug, Caug = augmented_matrices(model, Bd, Cd)
+    ns = 0
+    if Bs is not None:
+        ns = Bs.shape[1]
+        Bd = np.hstack([Bd, Bs])
+        Cd = np.hstack([Cd, np.zeros((ny, ns))])
+    Aaug, Baug, Caug = augmented_matrices(model, Bd, Cd, Rs)
     bad = _unobservable_modes(Aaug, Caug, only_unstable=True)
     if bad:
-        raise DesignError("Bd", f"augmented pair (Caug, Aaug) is not detectable (modes {bad}); "
-                                "change the disturbance model Bd/Cd")
-    return AugmentedModel(Aaug=Aaug, Baug=Baug, Caug=Caug, Bd=Bd, Cd=Cd, nx=nx, nd=nd)
+        raise DesignError("unbalance" if ns else "Bd",
+                          f"augmented pair (Caug, Aaug) is not detectable (modes {bad}); "
+                          + ("the measurements cannot tell the rotating disturbance apart"
+                             if ns else "change the disturbance model Bd/Cd"))
+    return AugmentedModel(Aaug=Aaug, Baug=Baug, Caug=Caug, Bd=Bd, Cd=Cd, nx=nx, nd=nd + ns,
+                          ns=ns)

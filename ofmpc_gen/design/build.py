@@ -24,7 +24,9 @@ from .plants import get_plant
 from .plants.base import PlantModel, PlantSpec
 from .record import DesignRecord, PlantInfo
 from .limits import input_limits
-from .targets import selection, target_selector
+from .synchronous import (SynchronousModel, regulator, rotating_input, rotation_gradient,
+                          synchronous_pairs)
+from .targets import TargetSelector, selection, target_selector
 from .weights import alpha_weights, check_weights, terminal_weight
 
 #: Derivative-filter bandwidth 1/tau_f of the PD read-off when none is given [1/s].
@@ -79,10 +81,18 @@ def _scales(plant: PlantModel, o: DesignOptions, ny: int):
                                                           lower_open=True)
 
 
-def _estimator(aug: AugmentedModel, o: DesignOptions) -> Estimator:
-    """Kalman gains from W0/V0 or the per-channel variances."""
-    nx, nd, ny = aug.nx, aug.nd, aug.Caug.shape[0]
+def _estimator(aug: AugmentedModel, o: DesignOptions, pairs=()) -> Estimator:
+    """Kalman gains from W0/V0 or the per-channel variances (rotating states: var_ws,
+    default 100 var_wd of their channels)."""
+    nx, nd, ny = aug.nx, aug.nd_const, aug.Caug.shape[0]
     W0 = o.W0 if o.W0 is not None else block_covariance(nx, nd, o.var_wx, o.var_wd)
+    if aug.ns and o.W0 is None:
+        if o.var_ws is not None:
+            ws = per_channel("var_ws", o.var_ws, aug.ns, lower=0.0)
+        else:
+            wd = per_channel("var_wd", o.var_wd, nd, lower=0.0)
+            ws = 100.0 * np.array([wd[c] for p in pairs for c in p])
+        W0 = np.diag(np.concatenate([np.diag(W0), ws]))
     if o.V0 is not None:
         V0 = o.V0
     else:
@@ -156,16 +166,22 @@ def build_design(plant: "str | PlantSpec", overrides: Optional[Mapping[str, Any]
     if pm.state_transform is not None:
         model = transform(model, pm.state_transform, pm.transformed_state_names, pm.dist_transform)
     aug = augment(model, o.Bd, o.Cd)
-    est = _estimator(aug, o)
+    rot = _rotating(pm, lin, o) if o.unbalance else None
+    if rot is not None:
+        aug_c, aug = aug, augment(model, o.Bd, o.Cd, rot[1], rot[2])
+    est = _estimator(aug, o, rot[0] if rot else ())
     y_scale, y_range = _scales(pm, o, model.ny)
     lo_u, hi_u = _abs_input_limits(pm, o) or (None, None)
     limits = input_limits(np.asarray(pm.u0, float), pm.coil, lo_u, hi_u)
     Q, R, P = _weights(model, pm, o, y_scale, limits)
-    sel = target_selector(model, aug, selection(pm.output_names, o.controlled, model.nu,
-                                                pm.controlled), R)
+    sel = target_selector(model, aug_c if rot else aug,
+                          selection(pm.output_names, o.controlled, model.nu, pm.controlled), R)
     y0 = operating_output(pm)
     qp = condense(model, Q, R, P, o.N, o.M, limits, _minus("y_min", o.y_min, y0),
                   _minus("y_max", o.y_max, y0), o.du_max)
+    sync = None
+    if rot is not None:
+        sync, sel = _synchronous(model, sel, qp, aug, rot, float(pm.w0[pm.spin_input]))
     K = first_move_gain(qp)
     check_stabilising(model, K, o)
     pd, dfilt = None, None
@@ -182,9 +198,40 @@ def build_design(plant: "str | PlantSpec", overrides: Optional[Mapping[str, Any]
                           overrides=dict(overrides or {}), model=model, f0=lin.f0, aug=aug,
                           est=est, targets=sel, Q=Q, R=R, P=P, qp=qp, K=K, pd=pd,
                           dfilter=dfilt, coil=pm.coil, limits=limits, y_scale=y_scale,
-                          y_range=y_range, live_plant=pm)
+                          y_range=y_range, sync=sync, live_plant=pm)
     default_region(record)     # region_x / region_d / region_r checked now, not at generate
     return record
+
+
+def _rotating(pm: PlantModel, lin, o: DesignOptions):
+    """(pairs, Bs, Rs) of ``unbalance=true`` (:mod:`.synchronous`), or DesignError naming
+    the setting that rules it out."""
+    for key, bad in (("y_min", o.y_min is not None), ("y_max", o.y_max is not None),
+                     ("du_max", o.du_max is not None), ("target", o.target != "exact")):
+        if bad:
+            raise DesignError("unbalance", f"unbalance rejection is built for input limits "
+                                           f"and exact targets; drop {key}")
+    pairs = synchronous_pairs(pm.dist_names, pm.synchronous)
+    omega = float(pm.w0[pm.spin_input])
+    if not abs(omega) * o.Ts > 1e-6:
+        raise DesignError("unbalance", f"the design's spin speed is {omega:g} rad/s: nothing "
+                                       "rotates; design at the running speed (--set omega=...) "
+                                       "or schedule over it (--schedule omega)")
+    Bs, Rs = rotating_input(lin.A, lin.Bd, pairs, omega, o.Ts, pm.state_transform)
+    return pairs, Bs, Rs
+
+
+def _synchronous(model: DiscreteModel, sel: TargetSelector, qp, aug: AugmentedModel, rot,
+                 omega: float):
+    """The rotating states' targets inserted into the target map, and their QP term."""
+    pairs, Bs, Rs = rot
+    Pi, Gamma = regulator(model.A, model.B, model.C, sel.Hsel, Bs, Rs)
+    nd = aug.nd_const
+    T = np.hstack([sel.T[:, :nd], np.vstack([Pi, Gamma]), sel.T[:, nd:]])
+    sel = TargetSelector(T=T, Hsel=sel.Hsel, nx=sel.nx, nu=sel.nu)
+    sync = SynchronousModel(pairs=pairs, omega=omega, Bs=Bs, Rs=Rs, Pi=Pi, Gamma=Gamma,
+                            Gs=rotation_gradient(qp.H, Gamma, Rs, qp.M))
+    return sync, sel
 
 
 def operating_output(plant: PlantModel) -> np.ndarray:

@@ -72,6 +72,13 @@ class DesignOptions:
                               group="estimator")
     var_wn: PerChannel = _opt(2.5e-11, "measurement noise variance (scalar or list)",
                               group="estimator")
+    unbalance: bool = _opt(False, "unbalance rejection: estimate the disturbance that turns "
+                                  "with the rotor (the plant's synchronous pairs, at its "
+                                  "speed omega) and hold the outputs still against it "
+                                  "(docs/scheduling.md)", group="estimator")
+    var_ws: Optional[PerChannel] = _opt(None, "process-noise variance of the rotating "
+                                              "unbalance states (default 100 var_wd of their "
+                                              "channels)", group="estimator")
     rho: float = _opt(0.0, "Doyle robustification, W = W0 + rho^2 Baug Baug' (rho >= 0)",
                       group="estimator")
     estimator: EstimatorForm = _opt("predictor", "'predictor' (the seed's form) or 'current' "

@@ -23,6 +23,7 @@ from .limits import InputLimits
 from .linear import DiscreteModel
 from .options import DesignOptions
 from .plants.base import CoilMap, PlantModel
+from .synchronous import SynchronousModel
 from .targets import TargetSelector
 
 #: Version of the design.json layout (bump when a key changes meaning).
@@ -111,7 +112,8 @@ class DesignRecord:
     (first-move gain), ``pd`` and ``dfilter`` (PD read-off, where the state is
     [y; dy/dt]), ``coil`` (coil-current limits), ``limits`` (the QP's input rows, in
     deviations from u0), ``y_scale`` (the alpha rule's output scale) and ``y_range``
-    (|y - y0| beyond it is a sensor fault; None: no range check).
+    (|y - y0| beyond it is a sensor fault; None: no range check), ``sync`` (the rotating
+    unbalance states, :mod:`.synchronous`; None without ``unbalance``).
     """
 
     name: str
@@ -134,7 +136,26 @@ class DesignRecord:
     limits: Optional[InputLimits]
     y_scale: np.ndarray
     y_range: Optional[np.ndarray]
+    sync: Optional[SynchronousModel] = None
     live_plant: Optional[PlantModel] = field(default=None, compare=False, repr=False)
+
+    @property
+    def disturbance_state_names(self) -> Tuple[str, ...]:
+        """Names of every disturbance state of dhat: the plant's channels, then the rotating
+        unbalance states (``F_x~``, ...)."""
+        names = tuple(self.info.dist_names)
+        if self.sync is None:
+            return names
+        from .synchronous import state_names
+        return names + state_names(names, self.sync.pairs)
+
+    def gradient(self, dx: np.ndarray, ut: np.ndarray, dhat: np.ndarray) -> np.ndarray:
+        """The QP's linear term g = F'(x - xt) - H [ut; ...; ut] (+ Gs s with unbalance
+        rejection, s the rotating states at the end of ``dhat``)."""
+        g = self.qp.gradient(dx, ut)
+        if self.sync is not None:
+            g = g + self.sync.Gs @ np.asarray(dhat, float)[-self.sync.ns:]
+        return g
 
     @property
     def plant(self) -> PlantModel:
@@ -245,6 +266,8 @@ def record_to_dict(d: DesignRecord) -> dict:
                      "dropped_coupling": d.pd.coupling}
     if d.dfilter is not None:
         out["dfilter_a"] = _mat(d.dfilter.a)
+    if d.sync is not None:
+        out["sync"] = d.sync.to_dict()
     return out
 
 
@@ -272,8 +295,10 @@ def record_from_dict(data: dict) -> DesignRecord:
     Ts = float(data["Ts"])
     model = DiscreteModel(A=A, B=B, Bd=_arr(data, "Bd_plant", (nx, -1)), C=C, Ts=Ts,
                           state_names=tuple(data["state_names"]))
-    Aaug, Baug, Caug = augmented_matrices(model, Bd, Cd)
-    aug = AugmentedModel(Aaug=Aaug, Baug=Baug, Caug=Caug, Bd=Bd, Cd=Cd, nx=nx, nd=Bd.shape[1])
+    sync = SynchronousModel.from_dict(data["sync"]) if "sync" in data else None
+    Aaug, Baug, Caug = augmented_matrices(model, Bd, Cd, None if sync is None else sync.Rs)
+    aug = AugmentedModel(Aaug=Aaug, Baug=Baug, Caug=Caug, Bd=Bd, Cd=Cd, nx=nx, nd=Bd.shape[1],
+                         ns=0 if sync is None else sync.ns)
     est = Estimator(L=_arr(data, "L"), Lc=_arr(data, "Lc"), Pcov=_arr(data, "Pcov"),
                     W=_arr(data, "W"), V=_arr(data, "V"), rho=float(data["rho"]),
                     form=data["estimator"],
@@ -318,7 +343,7 @@ def record_from_dict(data: dict) -> DesignRecord:
                         aug=aug, est=est, targets=targets, Q=_arr(data, "Q"), R=_arr(data, "R"),
                         P=_arr(data, "P"), qp=qp, K=_arr(data, "K"), pd=pd, dfilter=dfilter,
                         coil=coil, limits=limits, y_scale=_arr(data, "y_scale"),
-                        y_range=_opt_arr(data["y_range"]))
+                        y_range=_opt_arr(data["y_range"]), sync=sync)
 
 
 def load_record(folder: str) -> DesignRecord:

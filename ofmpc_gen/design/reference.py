@@ -159,7 +159,7 @@ class ReferenceController:
     def _command(self, xq, dhat, xt, ut):
         """(du, status, z) of one period: the QP from state ``xq`` and the targets."""
         d = self.d
-        g = d.qp.gradient(xq - xt, ut)
+        g = d.gradient(xq - xt, ut, dhat)
         theta = np.concatenate([xq, dhat, ut, self.u_prev])
         sol = self.qp_solver.solve(g, d.qp.rhs(theta))
         return sol.z[:d.model.nu].copy(), sol.status, sol.z

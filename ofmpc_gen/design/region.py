@@ -101,6 +101,9 @@ def default_region(d: DesignRecord) -> Region:
         dd, src["dhat"] = per_channel("region_d", o.region_d, d.model.nd, lower=0.0), "given"
     else:
         dd, src["dhat"] = disturbance_reach(d), "derived: the actuators' static reach"
+    if d.sync is not None:   # the rotating states: up to their channels' box
+        dd = np.concatenate([dd, [dd[c] for p in d.sync.pairs for c in p]])
+        src["dhat"] += "; the rotating unbalance states as their channels"
     if o.region_r is not None:
         r, src["r"] = per_channel("region_r", o.region_r, Hsel.shape[0], lower=0.0), "given"
     else:
@@ -114,15 +117,18 @@ def default_region(d: DesignRecord) -> Region:
 def gradient_map(d: DesignRecord) -> Tuple[np.ndarray, np.ndarray]:
     """(Gt, Ut) with g = Gt theta and u_t = Ut theta for theta = [xhat; dhat; r].
 
-    g = F'(xhat - xt) - H [ut; ...; ut], [xt; ut] = T [dhat; r].
+    g = F'(xhat - xt) - H [ut; ...; ut] (+ Gs s), [xt; ut] = T [dhat; r]; dhat holds every
+    disturbance state (the rotating ones of unbalance rejection last).
     """
-    nx, nu, nd = d.model.nx, d.model.nu, d.model.nd
+    nx, nu, nd = d.model.nx, d.model.nu, d.aug.nd
     nr = d.targets.Hsel.shape[0]
     T = d.targets.T
     Xt = np.hstack([np.zeros((nx, nx)), T[:nx]])              # xt = Xt theta
     Ut = np.hstack([np.zeros((nu, nx)), T[nx:]])              # ut = Ut theta
     Hu = d.qp.H @ np.kron(np.ones((d.M, 1)), np.eye(nu))
     Gt = d.qp.F.T @ (np.hstack([np.eye(nx), np.zeros((nx, nd + nr))]) - Xt) - Hu @ Ut
+    if d.sync is not None:
+        Gt[:, nx + nd - d.sync.ns:nx + nd] += d.sync.Gs
     return Gt, Ut
 
 

@@ -1,5 +1,5 @@
 /* amb_flywheel_s6_data.c -- constants of controller "amb_flywheel_s6", printed round-trip exact
- * from design.json (digest 43903150e8ae78d1). Matrices are row-major. Do not edit. */
+ * from design.json (digest 5aa52f76b382d22a). Matrices are row-major. Do not edit. */
 #include "amb_flywheel_s6_data.h"
 
 #define LIT(x) ((amb_flywheel_s6_real)(x))

@@ -71,7 +71,10 @@ class PlantModel:
     absolute), ``state_transform`` / ``dist_transform`` (preferred coordinates),
     ``output_scale`` (the outputs' physical size: the alpha rule's scale and the
     measurement range by default), ``controlled`` (names of the controlled outputs;
-    default all), ``input_units`` / ``output_units`` (for messages and the C header).
+    default all), ``input_units`` / ``output_units`` (for messages and the C header),
+    ``synchronous`` (pairs of disturbance channels a rotor's unbalance drives, turning at
+    the spin speed ``w[spin_input]`` [rad/s]; used by ``--set unbalance=true``,
+    :mod:`ofmpc_gen.design.synchronous`).
     """
 
     name: str
@@ -99,6 +102,8 @@ class PlantModel:
     input_limits: Optional[Tuple[np.ndarray, np.ndarray]] = None
     input_units: Optional[Tuple[str, ...]] = None
     output_units: Optional[Tuple[str, ...]] = None
+    synchronous: Optional[Tuple[Tuple[str, str], ...]] = None
+    spin_input: int = 0
 
     @property
     def nx(self) -> int:
