@@ -35,3 +35,26 @@ def test_the_standstill_design_fails_at_speed_and_a_design_per_speed_holds(resul
     assert m["rotor_scheduled_max_peak_dB"] < 9.5 and m["rotor_scheduled_max_radius"] < 1.0
     assert m["ref_standstill_max_peak_dB"] < 9.5 and m["ref_standstill_unstable_rpm"] is None
     assert all(c.holds for c in result.claims)
+
+
+@pytest.fixture(scope="module")
+def runup():
+    return run("rotor-runup", {}, None, quick=True)
+
+
+def test_runup_standstill_touches_down_scheduled_holds_unbalance_rejection_cuts_the_orbit(runup):
+    # issue 14, parts 2-3: measured (full run, 2 s ramp): touchdown at 17,070 rpm; scheduled
+    # top-speed orbit 0.94 um; with unbalance rejection 0.0086 um (110x)
+    m = runup.metrics
+    assert m["standstill_touchdown_rpm"] is not None and m["standstill_touchdown_rpm"] < 25000
+    assert m["scheduled_touchdown_rpm"] is None
+    assert m["scheduled+unbalance_touchdown_rpm"] is None
+    assert m["scheduled_worst_peak_dB"] < 9.5 and m["scheduled+unbalance_worst_peak_dB"] < 9.5
+    assert m["scheduled_switches"] == m["scheduled_cells"] - 1
+    assert m["top_orbit_ratio"] >= 10.0
+    assert all(c.holds for c in runup.claims)
+
+
+def test_runup_plots(runup, tmp_path):
+    paths = runup.plot(str(tmp_path))
+    assert len(paths) == 1 and paths[0].endswith("rotor_runup.png")

@@ -16,9 +16,11 @@ from ofmpc_gen.codegen.abi import SCHEDULE_FLAGS, codes
 from ofmpc_gen.design.record import load_record
 from ofmpc_gen.errors import DesignError
 from ofmpc_gen.schedule import Cell, ScheduleGrid, choose_grid, schedule_index
-from ofmpc_gen.schedule.generate import load_schedule, parse_schedule
-from ofmpc_gen.schedule.reference import ScheduledReference
-from ofmpc_gen.schedule.verify import ScheduledCController, build_scheduled, runup_agreement
+from ofmpc_gen.design.scheduled import load_schedule
+from ofmpc_gen.schedule.generate import parse_schedule
+from ofmpc_gen.design.scheduled import ScheduledReference
+from ofmpc_gen.schedule.verify import runup_agreement
+from ofmpc_gen.toolchain.scheduled import ScheduledCController, build_scheduled
 
 GEN = os.path.join(ROOT, "generated", "amb_flywheel")
 RPM = math.pi / 30.0
@@ -122,9 +124,11 @@ def built(tmp_path_factory):
     return str(out)
 
 
-def test_the_checked_in_schedule_is_the_grid_chosen_today(flywheel_grid):
+def test_the_checked_in_schedule_is_the_grid_chosen_today():
+    from ofmpc_gen.schedule.generate import checked_in_settings
+    st = checked_in_settings("amb_flywheel")
     _, grid, data = load_schedule(GEN)
-    fresh, _ = flywheel_grid
+    fresh, _ = choose_grid(st.plant, st.overrides, st.variable, st.lo, st.hi)
     assert [(c.lo, c.hi, c.at) for c in grid.cells] == [(c.lo, c.hi, c.at) for c in fresh.cells]
     assert len(data["cells"]) == len(grid.cells)
 

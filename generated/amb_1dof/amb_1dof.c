@@ -377,11 +377,7 @@ int amb_1dof_step(amb_1dof_workspace *ws, const real_t y[], const real_t r[], re
     }
 
     /* time update with the input actually commanded (as a deviation from u0) */
-#if CURRENT_FORM
-    time_update(xa_now, ws->z, next);
-#else
     time_update(ws->xa, e, ws->z, next);
-#endif
     for (i = 0; i < NXA; ++i) {
         ws->xa[i] = next[i];
     }

@@ -500,11 +500,7 @@ int amb_cone_m5_step(amb_cone_m5_workspace *ws, const real_t y[], const real_t r
     }
 
     /* time update with the input actually commanded (as a deviation from u0) */
-#if CURRENT_FORM
-    time_update(xa_now, ws->z, next);
-#else
     time_update(ws->xa, e, ws->z, next);
-#endif
     for (i = 0; i < NXA; ++i) {
         ws->xa[i] = next[i];
     }

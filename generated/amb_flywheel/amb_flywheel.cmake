@@ -24,10 +24,7 @@ add_library(amb_flywheel STATIC
     "${AMB_FLYWHEEL_DIR}/amb_flywheel_s4/amb_flywheel_s4_qp.c"
     "${AMB_FLYWHEEL_DIR}/amb_flywheel_s5/amb_flywheel_s5_data.c"
     "${AMB_FLYWHEEL_DIR}/amb_flywheel_s5/amb_flywheel_s5.c"
-    "${AMB_FLYWHEEL_DIR}/amb_flywheel_s5/amb_flywheel_s5_qp.c"
-    "${AMB_FLYWHEEL_DIR}/amb_flywheel_s6/amb_flywheel_s6_data.c"
-    "${AMB_FLYWHEEL_DIR}/amb_flywheel_s6/amb_flywheel_s6.c"
-    "${AMB_FLYWHEEL_DIR}/amb_flywheel_s6/amb_flywheel_s6_qp.c")
+    "${AMB_FLYWHEEL_DIR}/amb_flywheel_s5/amb_flywheel_s5_qp.c")
 target_include_directories(amb_flywheel PUBLIC "${AMB_FLYWHEEL_DIR}")
 set_target_properties(amb_flywheel PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON
                       C_EXTENSIONS OFF)
@@ -41,8 +38,7 @@ if(AMB_FLYWHEEL_USE_FLOAT)
                                AMB_FLYWHEEL_S2_USE_FLOAT
                                AMB_FLYWHEEL_S3_USE_FLOAT
                                AMB_FLYWHEEL_S4_USE_FLOAT
-                               AMB_FLYWHEEL_S5_USE_FLOAT
-                               AMB_FLYWHEEL_S6_USE_FLOAT)
+                               AMB_FLYWHEEL_S5_USE_FLOAT)
 endif()
 include(CheckLibraryExists)
 check_library_exists(m sqrt "" AMB_FLYWHEEL_HAVE_LIBM)

@@ -28,9 +28,6 @@
 #ifndef AMB_FLYWHEEL_S5_USE_FLOAT
 #define AMB_FLYWHEEL_S5_USE_FLOAT
 #endif
-#ifndef AMB_FLYWHEEL_S6_USE_FLOAT
-#define AMB_FLYWHEEL_S6_USE_FLOAT
-#endif
 #define AMB_FLYWHEEL_SYM(f) amb_flywheel_##f##_f32
 #else
 #ifdef AMB_FLYWHEEL_S0_USE_FLOAT
@@ -50,9 +47,6 @@
 #endif
 #ifdef AMB_FLYWHEEL_S5_USE_FLOAT
 #error "amb_flywheel_s5 is float: define AMB_FLYWHEEL_USE_FLOAT for every file"
-#endif
-#ifdef AMB_FLYWHEEL_S6_USE_FLOAT
-#error "amb_flywheel_s6 is float: define AMB_FLYWHEEL_USE_FLOAT for every file"
 #endif
 #define AMB_FLYWHEEL_SYM(f) amb_flywheel_##f##_f64
 #endif

@@ -36,13 +36,14 @@ from ..errors import DesignError
 from ..workers import parallel_map
 from .cert_set import certification_set
 from .instances import problem_from_design
-from .jobs import CERT_ITERATIONS, CERT_STEPS, JobResult, counts_of, run_job
+from .jobs import CERT_ITERATIONS, CERT_STEPS, JobResult, counts_of, cross_check, run_job
 
 CERT_INSTANCES = 10000
 CERT_SEED = 2020
 #: Bump when the certification instances or criteria change (it is part of the digest).
 CERT_SCHEME = ("region v1: envelope_run v2 + region_instances v1 + sample_instances v3 + "
-               "adversarial climb v1, validation on fresh region draws; tolerances 1e-6 / "
+               "adversarial climb v1, each precision cross-checked on the other's search, "
+               "validation on fresh region draws; tolerances 1e-6 / "
                "1e-9 / 1e-3 A; ipm: schedule (k, s) of least work, k <= 20, s <= 10; das: "
                "smallest K with every larger count passing; the certified method of least "
                "cost (float counts)")
@@ -233,6 +234,12 @@ def _run_jobs(names: List[str], problem, cs) -> dict:
     for name in order:
         jobs = [(name, p) for p in PRECISIONS]
         results.update(zip(jobs, parallel_map(run_job, jobs, problem, cs, cap, min_chunk=1)))
+        if all(isinstance(results[j], JobResult) for j in jobs):   # each on the other's finds
+            d, f = (results[(name, p)] for p in PRECISIONS)
+            results[(name, "double")] = cross_check((name, "double"), problem, cs, d,
+                                                    f.search.g, cap)
+            results[(name, "float")] = cross_check((name, "float"), problem, cs, f,
+                                                   d.search.g, cap)
         if all(_why_not(results[j]) is None for j in jobs):
             m = get_method(name)
             cost = m.cost(problem.spec, counts_of(name, results[(name, COST_PRECISION)].cert))

@@ -8,7 +8,11 @@
 2. certify the counts (:func:`.das_schedule.certify_das`,
    :func:`.schedules.certify_schedule`);
 3. validate: run the certified counts on the validation draws, which chose nothing; the
-   statistical statement is about them (:func:`.region.statement`).
+   statistical statement is about them (:func:`.region.statement`);
+4. cross-check (:func:`cross_check`): the counts of one precision must also hold on what
+   the other precision's search found (its climb runs in that precision's arithmetic and
+   can end elsewhere); if they do not, that precision certifies again with those
+   instances added.
 """
 from __future__ import annotations
 
@@ -73,10 +77,42 @@ def counts_of(name: str, cert: Certificate) -> Dict[str, int]:
     return {"iterations": int(cert.iterations)}
 
 
-def _with(problem: QpProblem, cs: CertSet, search: SearchResult) -> Tuple[np.ndarray, list]:
+def _with(problem: QpProblem, cs: CertSet, search: SearchResult,
+          extra: Optional[np.ndarray] = None) -> Tuple[np.ndarray, list]:
     H, G, h = problem.spec.H, problem.spec.G(), problem.spec.h()
-    return (np.vstack([cs.gs, search.g]),
-            list(cs.refs) + [solve_exact(H, g, G, h) for g in search.g])
+    more = search.g if extra is None else np.vstack([search.g, extra])
+    return (np.vstack([cs.gs, more]), list(cs.refs) + [solve_exact(H, g, G, h) for g in more])
+
+
+def cross_check(job: Tuple[str, str], problem: QpProblem, cs: CertSet, first: JobResult,
+                other_g: np.ndarray, cost_cap: Optional[float] = None
+                ) -> Union[JobResult, str]:
+    """Step 4 of the module docstring: ``first`` (this precision's result) kept when its
+    counts meet the tolerances on ``other_g`` (the other precision's search population),
+    else certified and validated again with them added."""
+    name, precision = job
+    H, G, h = problem.spec.H, problem.spec.G(), problem.spec.h()
+    refs = [solve_exact(H, g, G, h) for g in other_g]
+    try:
+        with tempfile.TemporaryDirectory() as wd:
+            solver = build_solver(problem.spec, wd, precision, method=get_method(name),
+                                  tunable=True)
+            solver.set_counts(counts_of(name, first.cert))
+            e = run_instances(solver, problem, other_g, refs)
+            if np.all(e.du0 <= first.cert.tol_du0) and \
+                    np.all(e.viol <= first.cert.tol_violation):
+                return first
+            cert = certify_counts(name, problem, *_with(problem, cs, first.search, other_g),
+                                  precision, solver, cost_cap)
+            if cert.iterations is None:
+                return _failure(cert, cs.unit, cost_cap)
+            val = validate(solver, problem, cs, counts_of(name, cert), cert.tol_du0,
+                           cert.tol_violation)
+            return JobResult(cert=cert, search=first.search, validation=val)
+    except DesignError as exc:
+        return str(exc).splitlines()[0][:300]
+    except BuildError as exc:
+        return f"BuildError: {str(exc).splitlines()[0][:300]}"
 
 
 def validate(solver: CompiledQp, problem: QpProblem, cs: CertSet, counts: Dict[str, int],
@@ -149,4 +185,4 @@ def _failure(cert: Certificate, unit: str, cost_cap: Optional[float] = None) -> 
 
 
 __all__ = ["CERT_ITERATIONS", "CERT_STEPS", "JobResult", "certify_counts", "counts_of",
-           "run_job", "validate"]
+           "cross_check", "run_job", "validate"]

@@ -101,7 +101,8 @@ def _generate_scheduled(args, values) -> int:
                                         "cheapest certified method, double by default: drop "
                                         "--controller, --method and --float")
     from ..progress import line
-    from ..schedule.generate import ScheduleSettings, generate_scheduled, parse_schedule
+    from ..design.scheduled import ScheduleSettings
+    from ..schedule.generate import generate_scheduled, parse_schedule
     var, lo, hi = parse_schedule(args.plant, args.schedule)
     st = ScheduleSettings(args.plant, values, var, lo, hi, model_tol=args.schedule_tol,
                           peak_max_dB=args.schedule_peak)
@@ -154,7 +155,7 @@ def _cmd_build(args) -> int:
         if args.target != "host":
             raise DesignError("--target", "bench --mcu measures a scheduled folder's cells: "
                                           "give DIR/<cell>")
-        from ..schedule.verify import build_scheduled
+        from ..toolchain.scheduled import build_scheduled
         for prec in ("double", "float"):
             print(f"{prec}: {build_scheduled(args.dir, prec, cc=args.cc).static_lib}")
         return 0

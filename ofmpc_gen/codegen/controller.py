@@ -90,22 +90,30 @@ def kernels(design: DesignRecord, pid: bool = False) -> dict:
                      "predicted_output(const real_t *xa, real_t *e)",
                      product_body("e", [(aug.Caug, "xa")]))]
     mats = [aug.Caug, design.targets.T, aug.Aaug, aug.Baug]
+    A0, rot_arg, rot_doc = aug.Aaug, "", ""
+    if design.sync is not None:      # the rotating block turns at ws->rot (set_speed)
+        n, ns = A0.shape[0], design.sync.ns
+        A0 = A0.copy()
+        A0[n - ns:, n - ns:] = 0.0
+        rot_arg, rot_doc = "const real_t *rot, ", "; the unbalance states turn by rot"
     if est.form == "current":
         fns.append(_function("out = xa + Lc e: the current estimate (design.json Lc)",
                              "correct(const real_t *xa, const real_t *e, real_t *out)",
                              product_body("out", [(np.eye(aug.Aaug.shape[0]), "xa"),
                                                   (est.Lc, "e")])))
-        update = _function("next = Aaug xa_now + Baug u (design.json A, Bd, B)",
-                           "time_update(const real_t *xa, const real_t *u, real_t *next)",
-                           product_body("next", [(aug.Aaug, "xa"), (aug.Baug, "u")]))
+        body = product_body("next", [(A0, "xa"), (aug.Baug, "u")])
+        update = (f"next = Aaug xa_now + Baug u (design.json A, Bd, B{rot_doc})",
+                  f"time_update(const real_t *xa, const real_t *u, {rot_arg}real_t *next)")
         mats.append(est.Lc)
     else:
-        update = _function("next = Aaug xa + L e + Baug u (design.json A, Bd, L, B)",
-                           "time_update(const real_t *xa, const real_t *e, const real_t *u, "
-                           "real_t *next)",
-                           product_body("next", [(aug.Aaug, "xa"), (est.L, "e"),
-                                                 (aug.Baug, "u")]))
+        body = product_body("next", [(A0, "xa"), (est.L, "e"), (aug.Baug, "u")])
+        update = (f"next = Aaug xa + L e + Baug u (design.json A, Bd, L, B{rot_doc})",
+                  f"time_update(const real_t *xa, const real_t *e, const real_t *u, "
+                  f"{rot_arg}real_t *next)")
         mats.append(est.L)
+    if design.sync is not None:
+        body += rotation_lines(A0.shape[0] - design.sync.ns, design.sync.ns)
+    update = _function(*update, body)
     fns.append(_function("tu = [xt; ut] = T [dhat; r] (design.json target)",
                          "targets(const real_t *dr, real_t *tu)",
                          product_body("tu", [(design.targets.T, "dr")])))
@@ -132,6 +140,65 @@ def kernels(design: DesignRecord, pid: bool = False) -> dict:
         mats += [qp.F.T, Hu]
     fns.append(update)
     return {"kernels": "\n".join(fns), "macs": nonzeros(*mats)}
+
+
+def rotation_lines(first: int, ns: int) -> List[str]:
+    """next[s] += R(rot) s for each rotating pair, s = xa[first ...]: rot = (cos, sin)."""
+    out = []
+    for j in range(first, first + ns, 2):
+        out += [f"    next[{j}] += rot[0] * xa[{j}] - rot[1] * xa[{j + 1}];",
+                f"    next[{j + 1}] += rot[1] * xa[{j}] + rot[0] * xa[{j + 1}];"]
+    return out
+
+
+def speed_context(design: DesignRecord) -> dict:
+    """The run-time rotation of unbalance rejection: the step's time-update call, the
+    workspace's rotation at init and ``<name>_set_speed`` (empty without it)."""
+    cur = design.est.form == "current"
+    call = "time_update(xa_now, ws->z, {}next);" if cur else \
+        "time_update(ws->xa, e, ws->z, {}next);"
+    if design.sync is None:
+        return {"update_call": call.format(""), "init_rotation": "", "speed_function": "",
+                "sync": 0}
+    from ..design.synchronous import THETA_MAX
+    th = design.sync.omega * design.Ts
+    name = design.name
+    fn = SPEED_FUNCTION.format(name=name, NAME=name.upper(), Ts=c_literal(design.Ts),
+                               theta_max=c_literal(THETA_MAX))
+    return {"update_call": call.format("ws->rot, "), "sync": 1, "speed_function": fn,
+            "init_rotation": f"ws->rot[0] = LIT({c_literal(np.cos(th))});   /* the design "
+                             f"speed, {design.sync.omega:.6g} rad/s */\n    ws->rot[1] = "
+                             f"LIT({c_literal(np.sin(th))});"}
+
+
+#: ``<name>_set_speed``: cos and sin of omega Ts by Horner polynomials of theta / 2 (to
+#: x^15 and x^16, error below 1e-17 for |x| <= pi / 4) and the double angle; no libm.
+SPEED_FUNCTION = """
+int {name}_set_speed({name}_workspace *ws, real_t omega)
+{{
+    real_t x, x2, c, s;
+    int status = 0;
+    if (!(omega == omega) || omega - omega != LIT(0)) {{
+        return -1;                 /* not finite: keep the last rotation */
+    }}
+    x = omega * LIT({Ts});         /* theta = omega Ts, clamped to +-theta_max */
+    if (x > LIT({theta_max}) || x < -LIT({theta_max})) {{
+        x = x > LIT(0) ? LIT({theta_max}) : -LIT({theta_max});
+        status = 1;
+    }}
+    x = LIT(0.5) * x;
+    x2 = x * x;
+    s = x * (LIT(1) - x2 / LIT(6) * (LIT(1) - x2 / LIT(20) * (LIT(1) - x2 / LIT(42)
+            * (LIT(1) - x2 / LIT(72) * (LIT(1) - x2 / LIT(110) * (LIT(1) - x2 / LIT(156)
+            * (LIT(1) - x2 / LIT(210))))))));
+    c = LIT(1) - x2 / LIT(2) * (LIT(1) - x2 / LIT(12) * (LIT(1) - x2 / LIT(30)
+            * (LIT(1) - x2 / LIT(56) * (LIT(1) - x2 / LIT(90) * (LIT(1) - x2 / LIT(132)
+            * (LIT(1) - x2 / LIT(182) * (LIT(1) - x2 / LIT(240))))))));
+    ws->rot[0] = c * c - s * s;    /* cos(2x), sin(2x) */
+    ws->rot[1] = LIT(2) * s * c;
+    return status;
+}}
+"""
 
 
 def y_limit(design: DesignRecord) -> np.ndarray:
@@ -172,7 +239,7 @@ def controller_context(design: DesignRecord, design_json: str, pid: bool = False
         "arrays": data_arrays(design, pid), "has_offsets": 1 if has_offsets(design) else 0,
         "reduced": 1 if design.options.observer == "reduced" or pid else 0,
         "pid": 1 if pid else 0, "tg": "targets_and_pd" if pid else "targets_and_gradient",
-        **kernels(design, pid),
+        **kernels(design, pid), **speed_context(design),
         "fallback": fallback_code(spec_from_record(design), design.name.upper(),
                                   design.info.input_unit(), plan=not pid),
         "y_limit_doc": "design.json y_range" if design.y_range is not None
@@ -183,7 +250,8 @@ def controller_context(design: DesignRecord, design_json: str, pid: bool = False
         "controlled_names": "(" + _names(np.array(design.info.output_names)[
             np.argmax(design.targets.Hsel, axis=1)]) + ")",
         "exports": ["workspace_size", "init", "step", *([] if pid else ["qp_solve"]),
-                    "get_estimate", "get_targets"],
+                    "get_estimate", "get_targets",
+                    *(["set_speed"] if design.sync is not None else [])],
     }
 
 

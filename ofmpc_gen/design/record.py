@@ -149,6 +149,19 @@ class DesignRecord:
         from .synchronous import state_names
         return names + state_names(names, self.sync.pairs)
 
+    def augmented_at(self, omega: float) -> AugmentedModel:
+        """The augmented model with the rotating states turning at ``omega`` [rad/s]
+        instead of the design speed (the estimator's model when the speed is measured,
+        :meth:`ofmpc_gen.design.synchronous.rotation`); the design's own without them."""
+        if self.sync is None:
+            return self.aug
+        from dataclasses import replace
+        from .synchronous import rotation
+        A = self.aug.Aaug.copy()
+        n, ns = A.shape[0], self.sync.ns
+        A[n - ns:, n - ns:] = rotation(omega * self.Ts, ns)
+        return replace(self.aug, Aaug=A)
+
     def gradient(self, dx: np.ndarray, ut: np.ndarray, dhat: np.ndarray) -> np.ndarray:
         """The QP's linear term g = F'(x - xt) - H [ut; ...; ut] (+ Gs s with unbalance
         rejection, s the rotating states at the end of ``dhat``)."""

@@ -83,6 +83,17 @@ class ReferenceController:
         self.v_filt = np.zeros(self.d.model.ny)
         self.r_prev = np.zeros(self.d.targets.Hsel.shape[0])
         self.reference_fault = False
+        self.aug_now = self.d.aug
+
+    def set_speed(self, omega: float) -> None:
+        """The rotating unbalance states turn at the measured ``omega`` [rad/s] from now on
+        (the C's ``<name>_set_speed``; clamped to |omega Ts| <= THETA_MAX, a non-finite
+        value keeps the last); no effect without unbalance rejection."""
+        if self.d.sync is None or not np.isfinite(omega):
+            return
+        from .synchronous import THETA_MAX
+        lim = THETA_MAX / self.d.Ts
+        self.aug_now = self.d.augmented_at(min(max(float(omega), -lim), lim))
 
     def _reference(self, r) -> np.ndarray:
         """The reference as a deviation from the operating point.  None holds the operating
@@ -132,7 +143,7 @@ class ReferenceController:
         nx = d.model.nx
         self.fault = self._measurement_fault(y)
         # a sensor fault: no measurement update, the estimator predicts only
-        meas = d.est.measure(d.aug, self.xa, None if self.fault else y)
+        meas = d.est.measure(self.aug_now, self.xa, None if self.fault else y)
         xa_now = meas.xa_now
         xhat, dhat = xa_now[:nx], xa_now[nx:]
         if not self.offset_free:
@@ -146,7 +157,7 @@ class ReferenceController:
         else:
             xq = xhat
         du, status, z = self._command(xq, dhat, xt, ut)
-        self.xa = d.est.update(d.aug, self.xa, meas, du)
+        self.xa = d.est.update(self.aug_now, self.xa, meas, du)
         self.u_prev = du
         return d.info.u0 + du, StepInfo(xhat=xhat, dhat=dhat, xt=xt, ut=ut,
                                         qp_status=status, z=z)

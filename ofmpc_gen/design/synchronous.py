@@ -26,7 +26,13 @@ with Gs = -H [Gamma (Rs^k - I)]_{k=0..M-1}.  In steady state the synchronous orb
 zero up to the estimator's error: the controller puts the synchronous current in.
 
 The speed the states turn at is the design's (the plant's ``omega``, the linearisation
-point): a scheduled controller gets it per cell (:mod:`ofmpc_gen.schedule`).
+point) unless the measured speed is given each period (``<name>_set_speed`` in C,
+``ReferenceController.set_speed``): then only the rotation Rs follows the speed, while Bs,
+Pi, Gamma, Gs and the estimator gain stay the design's.  That is enough for the orbit: an
+internal model of the right frequency in a stable loop regulates the synchronous output to
+zero whatever the rest of the model's error (measured on the flywheel: a design at 28,125
+rpm run at 30,000 rpm keeps its 170x; with the design speed's rotation it rejects nothing).
+A scheduled controller passes its measured speed to the active cell every period.
 """
 from __future__ import annotations
 
@@ -156,10 +162,21 @@ def rotation_gradient(H: np.ndarray, Gamma: np.ndarray, Rs: np.ndarray, M: int) 
     return -H @ np.vstack(blocks)
 
 
+#: Largest |omega Ts| the generated rotation accepts [rad]; beyond, it is clamped (a quarter
+#: turn per period: 60,000 rpm at 4 kHz).
+THETA_MAX = 0.5 * np.pi
+
+
+def rotation(theta: float, ns: int) -> np.ndarray:
+    """blkdiag of [[cos, -sin], [sin, cos]](theta), ns / 2 blocks."""
+    c, s = float(np.cos(theta)), float(np.sin(theta))
+    return np.kron(np.eye(ns // 2), np.array([[c, -s], [s, c]]))
+
+
 def state_names(dist_names: Sequence[str], pairs) -> Tuple[str, ...]:
     """Names of the rotating states: ``<channel>~`` for each channel of each pair."""
     return tuple(f"{dist_names[c]}~" for p in pairs for c in p)
 
 
-__all__ = ["SynchronousModel", "regulator", "rotating_input", "rotation_gradient",
+__all__ = ["SynchronousModel", "THETA_MAX", "regulator", "rotation", "rotating_input", "rotation_gradient",
            "state_names", "synchronous_pairs"]

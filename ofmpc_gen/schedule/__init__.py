@@ -1,12 +1,14 @@
 """Speed-scheduled OF-MPC (issue 14, part 2): a design per cell of a scheduling variable.
 
-- :mod:`.grid`: the cells, chosen from the data (model error and closed loop per cell);
-- :mod:`.reference`: the Python statement of the scheduled controller (cell selection with
-  hysteresis, the estimate handed over at a switch), what the generated C is checked
-  against;
+- :mod:`ofmpc_gen.design.speed_grid`: the cells, chosen from the data (model error and
+  closed loop per cell) -- a design-stage module, re-exported here;
+- :mod:`ofmpc_gen.design.scheduled`: the Python statement of the scheduled controller
+  (cell selection with hysteresis, the estimate handed over at a switch), what the
+  generated C is checked against;
 - :mod:`.generate`: the scheduled folder (one certified controller per cell and the
-  scheduler ``<name>.c``) and its run-up verification.
+  scheduler ``<name>.c``);
+- :mod:`.verify`: its build and its run-up verification.
 """
-from .grid import Cell, Probe, ScheduleGrid, choose_grid, model_error, schedule_index
+from ..design.speed_grid import Cell, Probe, ScheduleGrid, choose_grid, model_error, schedule_index
 
 __all__ = ["Cell", "Probe", "ScheduleGrid", "choose_grid", "model_error", "schedule_index"]

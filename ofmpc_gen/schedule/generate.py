@@ -14,8 +14,7 @@ import hashlib
 import json
 import math
 import os
-from dataclasses import dataclass
-from typing import Dict, List, Mapping, Optional, Tuple
+from typing import Dict, List, Tuple
 
 from ..codegen.abi import SCHEDULE_FLAGS
 from ..codegen.controller import check_generatable
@@ -28,69 +27,18 @@ from ..design.build import build_design
 from ..design.plants import get_plant
 from ..design.record import DesignRecord
 from ..errors import DesignError
-from .grid import ScheduleGrid, choose_grid, schedule_index
-from .reference import check_cells
+from ..design.speed_grid import ScheduleGrid, choose_grid, schedule_index
+from ..design.scheduled import SCHEDULE_JSON, ScheduleSettings, check_cells
 
-SCHEDULE_JSON = "schedule.json"
 
 #: name -> (plant, --set overrides, variable) of the speed-scheduled controllers kept in
 #: generated/ beside :data:`ofmpc_gen.pipeline.CHECKED_IN` (the range is the plant's
-#: declared one).  The flywheel's cells certify a recovery from 20 % of the gap: at
-#: 13,125 rpm a lift-up from 30-40 % is lost even with the exact QP (docs/scheduling.md);
-#: a lift-up happens at standstill.
+#: declared one): the flywheel with unbalance rejection.  Its cells certify a recovery from
+#: 20 % of the gap: at 13,125 rpm a lift-up from 30-40 % is lost even with the exact QP
+#: (docs/scheduling.md); a lift-up happens at standstill.
 CHECKED_IN_SCHEDULED: Dict[str, Tuple[str, Dict[str, object], str]] = {
-    "amb_flywheel": ("amb_flywheel", {"cert_offset": 0.2}, "omega"),
+    "amb_flywheel": ("amb_flywheel", {"cert_offset": 0.2, "unbalance": True}, "omega"),
 }
-
-
-@dataclass(frozen=True)
-class ScheduleSettings:
-    """What a scheduled folder is generated from (schedule.json ``settings``).
-
-    Attributes
-    ----------
-    plant : str
-        The plant (registry name or path).
-    overrides : dict
-        ``--set`` values (design options and plant parameters), ``name`` included.
-    variable : str
-        The scheduled plant parameter.
-    lo, hi : float
-        Its range.
-    model_tol, peak_max_dB, hysteresis : float
-        The grid's acceptance limits (:func:`~ofmpc_gen.schedule.grid.choose_grid`).
-    """
-    plant: str
-    overrides: Mapping[str, object]
-    variable: str
-    lo: float
-    hi: float
-    model_tol: float = 0.1
-    peak_max_dB: float = 9.5
-    hysteresis: float = 0.02
-
-    @property
-    def name(self) -> str:
-        """The scheduled controller's name (the C prefix of the scheduler)."""
-        return str(self.overrides.get("name") or get_plant(self.plant).name)
-
-    def cell_name(self, i: int) -> str:
-        """Name (and folder) of cell ``i``."""
-        return f"{self.name}_s{i}"
-
-    def to_dict(self) -> dict:
-        """For schedule.json."""
-        return {"plant": self.plant, "overrides": dict(self.overrides),
-                "variable": self.variable, "lo": self.lo, "hi": self.hi,
-                "model_tol": self.model_tol, "peak_max_dB": self.peak_max_dB,
-                "hysteresis": self.hysteresis}
-
-    @classmethod
-    def from_dict(cls, d: Mapping) -> "ScheduleSettings":
-        """Inverse of :meth:`to_dict`."""
-        return cls(str(d["plant"]), dict(d["overrides"]), str(d["variable"]), float(d["lo"]),
-                   float(d["hi"]), float(d["model_tol"]), float(d["peak_max_dB"]),
-                   float(d["hysteresis"]))
 
 
 def parse_schedule(spec_name: str, text: str) -> Tuple[str, float, float]:
@@ -164,7 +112,9 @@ def scheduler_files(settings: ScheduleSettings, grid: ScheduleGrid,
            "y_names": ", ".join(info.output_names), "u_names": ", ".join(info.input_names),
            "r_names": ", ".join(info.output_names[i] for i in
                                 [int(j) for j in first.targets.Hsel.argmax(axis=1)]),
-           "flags": SCHEDULE_FLAGS, "reduced": reduced,
+           "flags": SCHEDULE_FLAGS, "reduced": reduced, "sync": first.sync is not None,
+           "rot_floor": _rows([0.5 * abs(c.at) for c in grid.cells]),
+           "at_neg": ", ".join("1" if c.at < 0 else "0" for c in grid.cells),
            "exports": ("workspace_size", "init", "step", "active_cell", "get_estimate",
                        "get_targets"),
            "pad": " " * (len(name) + 9), "lib_sources": lib_sources,
@@ -274,18 +224,5 @@ def check_scheduled(root: str) -> List[str]:
     return problems
 
 
-def load_schedule(folder: str) -> Tuple[ScheduleSettings, ScheduleGrid, dict]:
-    """(settings, grid, raw data) of a scheduled folder's schedule.json."""
-    path = os.path.join(folder, SCHEDULE_JSON)
-    if not os.path.isfile(path):
-        raise DesignError("DIR", f"{folder!r} has no {SCHEDULE_JSON}; generate it with "
-                                 "--schedule first")
-    with open(path, encoding="utf-8") as fh:
-        data = json.load(fh)
-    return (ScheduleSettings.from_dict(data["settings"]), ScheduleGrid.from_dict(data["grid"]),
-            data)
-
-
-__all__ = ["CHECKED_IN_SCHEDULED", "SCHEDULE_JSON", "ScheduleSettings", "check_scheduled",
-           "checked_in_settings", "generate_scheduled", "load_schedule",
-           "parse_schedule", "render_scheduled", "scheduler_files"]
+__all__ = ["CHECKED_IN_SCHEDULED", "check_scheduled", "checked_in_settings",
+           "generate_scheduled", "parse_schedule", "render_scheduled", "scheduler_files"]

@@ -24,6 +24,8 @@ SCENARIOS: Dict[str, Tuple[str, str]] = {
             'spin-speed ramp to 20 000 rpm with a G2.5 unbalance, design at standstill (sec. 4.7.5)'),
     "rotor-speed": ("rotor",
             'gyroscopic rim rotor (amb_flywheel, Jp/Jd 0.88) to 30 000 rpm: standstill design vs a design per speed, spectral radius, ISO 14839-3 peak, Campbell'),
+    "rotor-runup": ("flywheel",
+            'amb_flywheel run-up to 30 000 rpm with a G2.5 unbalance: standstill design, speed-scheduled OF-MPC, scheduled + unbalance rejection; orbit, ISO zones, cells'),
     "cone-axial-vs-pid": ("pid",
             'axial disturbance-current pulses, OF-MPC (reduced observer) vs decentralised PIDs, coils saturated to [0, i_max] (Fig. 4.11, 4.19-4.21)'),
     "cone-sensitivity": ("sensitivity",

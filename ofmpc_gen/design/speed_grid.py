@@ -1,5 +1,8 @@
 """The speed grid of a scheduled controller, chosen from the data (issue 14, part 2).
 
+The generated scheduled folder is :mod:`ofmpc_gen.schedule`; its Python statement is
+:mod:`.scheduled`.
+
 The scheduling variable is a plant parameter that is also one of the plant's run-time
 inputs w (on the AMB plants the spin speed ``omega``: the model is linearised at it and the
 nonlinear plant takes it as w).  The range [lo, hi] is cut into cells; each cell holds one
@@ -14,8 +17,9 @@ the hysteresis band, the centre and the points halfway to the edges):
    ``|| S^-1 (dAd - dBd K) S ||_2 / || S^-1 (Ad - Bd K - I) S ||_2 <= schedule_tol``,
    in the cell design's region scaling (S = diag of its state box): unit-free, and small
    when the model moves little against the controlled loop's own speed;
-2. the closed loop of the cell's controller with the plant linearised at the probe is
-   stable and its ISO 14839-3 sensitivity peak (largest |S_jj|, 0.1 Hz to Nyquist) stays
+2. the closed loop of the cell's controller with the plant linearised at the probe (and,
+   with unbalance rejection, its rotating states turning at the probe's speed,
+   :meth:`Cell.rotation_speed`) is stable and its ISO 14839-3 sensitivity peak (largest |S_jj|, 0.1 Hz to Nyquist) stays
    below ``schedule_peak_dB`` (default 9.5 dB, zone A).
 
 Cells that fail are halved, from the whole range down, until every cell passes; more than
@@ -24,17 +28,17 @@ Cells that fail are halved, from the whole range down, until every cell passes; 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import Dict, List, Mapping, Optional, Tuple
+from dataclasses import dataclass, field, replace
+from typing import Dict, List, Mapping, Tuple
 
 import numpy as np
 
-from ..design.build import build_design
-from ..design.plants import get_plant
-from ..design.plants.base import PlantSpec
-from ..design.loop import diag_sensitivity, loop, spectral_radius
-from ..design.record import DesignRecord
-from ..design.region import default_region
+from .build import build_design
+from .plants import get_plant
+from .plants.base import PlantSpec
+from .loop import diag_sensitivity, loop, spectral_radius
+from .record import DesignRecord
+from .region import default_region
 from ..errors import DesignError
 
 #: Lowest frequency of the sensitivity peak [Hz] (the rotor-speed scenario's).
@@ -67,6 +71,15 @@ class Cell:
     hi: float
     at: float
     probes: Tuple[Probe, ...] = field(default=(), compare=False)
+
+    def rotation_speed(self, value: float) -> float:
+        """The speed this cell's unbalance states turn at for a measured ``value``: the
+        value, but never slower than half the design speed (at standstill the rotating
+        states would duplicate the constant disturbances and the estimate lose them)."""
+        floor = 0.5 * abs(self.at)
+        if abs(value) >= floor:
+            return float(value)
+        return floor if self.at >= 0.0 else -floor
 
     @property
     def worst_model_error(self) -> float:
@@ -219,7 +232,7 @@ class _Designer:
 
     def __init__(self, plant, overrides: Mapping[str, object], variable: str):
         self.plant, self.overrides, self.variable = plant, dict(overrides), variable
-        self.cache: Dict[float, DesignRecord] = {}
+        self.cache: Dict[object, DesignRecord] = {}
 
     def __call__(self, value: float) -> DesignRecord:
         key = float(value)
@@ -227,9 +240,23 @@ class _Designer:
             self.cache[key] = build_design(self.plant, {**self.overrides, self.variable: key})
         return self.cache[key]
 
+    def plant_at(self, value: float) -> DesignRecord:
+        """A design at ``value`` for its linear model only (the probe's plant): without
+        the unbalance states, which need a nonzero speed and do not change the model."""
+        if not self.overrides.get("unbalance"):
+            return self(value)
+        key = ("plant", float(value))
+        if key not in self.cache:
+            over = {k: v for k, v in self.overrides.items() if k not in ("unbalance", "var_ws")}
+            self.cache[key] = build_design(self.plant, {**over, self.variable: float(value)})
+        return self.cache[key]
 
-def _probe(designer: _Designer, cell_d: DesignRecord, value: float, f: np.ndarray) -> Probe:
-    pd = designer(value)
+
+def _probe(designer: _Designer, cell_d: DesignRecord, value: float, f: np.ndarray,
+           rot_speed: float) -> Probe:
+    pd = designer.plant_at(value)
+    if cell_d.sync is not None:    # the unbalance states turn at the measured speed
+        cell_d = replace(cell_d, aug=cell_d.augmented_at(rot_speed))
     sys = loop(cell_d, model=pd.model)
     r = spectral_radius(sys)
     peak = float(diag_sensitivity(sys, f).max()) if r < 1.0 else math.inf
@@ -240,7 +267,9 @@ def _check_cell(designer, lo, hi, band, f, full_lo, full_hi) -> Cell:
     at = 0.5 * (lo + hi)
     cell_d = designer(at)
     pts = [max(full_lo, lo - band), 0.5 * (lo + at), at, 0.5 * (at + hi), min(full_hi, hi + band)]
-    return Cell(lo, hi, at, tuple(_probe(designer, cell_d, v, f) for v in pts))
+    cell = Cell(lo, hi, at)
+    return Cell(lo, hi, at, tuple(_probe(designer, cell_d, v, f, cell.rotation_speed(v))
+                                  for v in pts))
 
 
 def choose_grid(plant, overrides: Mapping[str, object], variable: str, lo: float, hi: float, *,
@@ -266,7 +295,7 @@ def choose_grid(plant, overrides: Mapping[str, object], variable: str, lo: float
     if not 0.0 <= hysteresis < 0.5:
         raise DesignError("schedule_hysteresis", f"must lie in [0, 0.5), got {hysteresis:g}")
     designer = _Designer(plant, overrides, variable)
-    Ts = designer(lo).Ts
+    Ts = designer.plant_at(lo).Ts
     f = np.logspace(math.log10(F_MIN_HZ), math.log10(0.475 / Ts), N_FREQ)
     pending, done = [(lo, hi)], []
     while pending:

@@ -3,26 +3,99 @@
 One :class:`~ofmpc_gen.design.reference.ReferenceController` per cell.  Each period:
 
 1. the cell is chosen from the measured scheduling variable by
-   :meth:`ScheduleGrid.select <ofmpc_gen.schedule.grid.ScheduleGrid.select>` (hysteresis
+   :meth:`ScheduleGrid.select <ofmpc_gen.design.speed_grid.ScheduleGrid.select>` (hysteresis
    band around the inner edges; a non-finite value keeps the cell, a value beyond the
-   range takes the end cell; both set BAD_SCHEDULE); before the first period no cell is
-   active and the first value picks one (:meth:`~ofmpc_gen.schedule.grid.ScheduleGrid.start_cell`);
+   range takes the end cell; both set the C's BAD_SCHEDULE flag, here ``schedule_fault``); before the first period no cell is
+   active and the first value picks one (:meth:`~ofmpc_gen.design.speed_grid.ScheduleGrid.start_cell`);
 2. at a switch the new cell starts from the old one's estimate, previous input, last
    valid reference and derivative-filter state (every cell has the same coordinates and
    operating point: :func:`check_cells`), so the switch is bumpless in the estimate;
-3. the active cell runs its period as an unscheduled controller would.
+3. with unbalance rejection the active cell's rotating states turn at the measured value
+   (``set_speed``, never slower than half the cell's design speed:
+   :meth:`~ofmpc_gen.design.speed_grid.Cell.rotation_speed`; a non-finite value keeps the last
+   rotation);
+4. the active cell runs its period as an unscheduled controller would.
 """
 from __future__ import annotations
 
-from typing import List, Optional, Sequence
+import json
+import os
+from dataclasses import dataclass
+from typing import List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
-from ..codegen.abi import SCHEDULE_FLAGS
-from ..design.record import DesignRecord
-from ..design.reference import ReferenceController
+from .record import DesignRecord
+from .reference import ReferenceController
 from ..errors import DesignError
-from .grid import ScheduleGrid
+from .plants import get_plant
+from .speed_grid import ScheduleGrid
+
+#: The scheduled folder's description (settings, grid, cells) beside the cell folders.
+SCHEDULE_JSON = "schedule.json"
+
+
+@dataclass(frozen=True)
+class ScheduleSettings:
+    """What a scheduled folder is generated from (schedule.json ``settings``).
+
+    Attributes
+    ----------
+    plant : str
+        The plant (registry name or path).
+    overrides : dict
+        ``--set`` values (design options and plant parameters), ``name`` included.
+    variable : str
+        The scheduled plant parameter.
+    lo, hi : float
+        Its range.
+    model_tol, peak_max_dB, hysteresis : float
+        The grid's acceptance limits (:func:`~ofmpc_gen.schedule.grid.choose_grid`).
+    """
+    plant: str
+    overrides: Mapping[str, object]
+    variable: str
+    lo: float
+    hi: float
+    model_tol: float = 0.1
+    peak_max_dB: float = 9.5
+    hysteresis: float = 0.02
+
+    @property
+    def name(self) -> str:
+        """The scheduled controller's name (the C prefix of the scheduler)."""
+        return str(self.overrides.get("name") or get_plant(self.plant).name)
+
+    def cell_name(self, i: int) -> str:
+        """Name (and folder) of cell ``i``."""
+        return f"{self.name}_s{i}"
+
+    def to_dict(self) -> dict:
+        """For schedule.json."""
+        return {"plant": self.plant, "overrides": dict(self.overrides),
+                "variable": self.variable, "lo": self.lo, "hi": self.hi,
+                "model_tol": self.model_tol, "peak_max_dB": self.peak_max_dB,
+                "hysteresis": self.hysteresis}
+
+    @classmethod
+    def from_dict(cls, d: Mapping) -> "ScheduleSettings":
+        """Inverse of :meth:`to_dict`."""
+        return cls(str(d["plant"]), dict(d["overrides"]), str(d["variable"]), float(d["lo"]),
+                   float(d["hi"]), float(d["model_tol"]), float(d["peak_max_dB"]),
+                   float(d["hysteresis"]))
+
+
+def load_schedule(folder: str) -> Tuple[ScheduleSettings, ScheduleGrid, dict]:
+    """(settings, grid, raw data) of a scheduled folder's schedule.json."""
+    path = os.path.join(folder, SCHEDULE_JSON)
+    if not os.path.isfile(path):
+        raise DesignError("DIR", f"{folder!r} has no {SCHEDULE_JSON}; generate it with "
+                                 "--schedule first")
+    with open(path, encoding="utf-8") as fh:
+        data = json.load(fh)
+    return (ScheduleSettings.from_dict(data["settings"]), ScheduleGrid.from_dict(data["grid"]),
+            data)
+
 
 #: What a cell hands to the next one at a switch (attributes of ReferenceController).
 HANDOVER = ("xa", "u_prev", "r_prev", "y_prev", "v_filt")
@@ -109,7 +182,11 @@ class ScheduledReference:
             raise DesignError("w", "a scheduled controller needs the scheduling variable "
                                    "every period")
         value = float(np.asarray(w, float).reshape(-1)[self.grid.w_index])
-        return self.cells[self.select(value)].step(y, r)
+        k = self.select(value)
+        # unbalance states (if any) turn at the measured speed, floored per cell
+        self.cells[k].set_speed(self.grid.cells[k].rotation_speed(value))
+        return self.cells[k].step(y, r)
 
 
-__all__ = ["HANDOVER", "SCHEDULE_FLAGS", "ScheduledReference", "check_cells"]
+__all__ = ["HANDOVER", "SCHEDULE_JSON", "ScheduleSettings", "ScheduledReference", "check_cells",
+           "load_schedule"]
