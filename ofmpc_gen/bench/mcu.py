@@ -13,6 +13,10 @@ calibration (:func:`ofmpc_gen.toolchain.calibrate.calibrate`) runs once per repo
 
 The y are the Python closed loop's, fed to the C open loop: the C's own path differs
 from it by its rounding only, and the range of the data (lift-up, impacts) is the point.
+
+A speed-scheduled folder (:mod:`.mcu_scheduled`) replays a run-up over its whole range,
+``[y; omega]`` per period into its ``<name>_step`` (every cell and every switch), and
+sets the Cortex-M4F float count against one cell measured alone (``scheduled`` entry).
 """
 from __future__ import annotations
 
@@ -21,12 +25,14 @@ import subprocess
 from typing import Dict, List, Optional, Sequence, Tuple
 
 from ..certify.closed_loop import envelope_run, scenario_gradients
+from ..codegen.manifest import folder_kind
 from ..design.record import load_record
 from ..design.reference import ReferenceController
 from ..toolchain.calibrate import calibrate
 from ..toolchain.emulate import missing_tools, work_dir
 from ..toolchain.mcu import TARGETS, compile_objects
 from ..toolchain.qemu import compare_outputs, host_outputs, measure
+from .mcu_scheduled import COMPARED_BUILD, compare_with_cells, format_comparison, scheduled_inputs
 
 #: (target, precision) of every measured build.
 BUILDS: Tuple[Tuple[str, str], ...] = (("cortex-m4f", "float"), ("cortex-m7", "float"),
@@ -102,6 +108,45 @@ def _row(c, cmp: dict, Ts: float) -> dict:
             "flags": c.flags}
 
 
+def _folder_inputs(ctrl_dir: str, steps: int, functions: Sequence[str]):
+    """(name, Ts, functions, inputs per function, description, scheduled inputs or None)."""
+    kind = folder_kind(ctrl_dir)
+    if kind == "scheduled":                   # step only, [y; omega] of a run-up
+        sched = scheduled_inputs(ctrl_dir, steps)
+        return (sched["name"], sched["Ts"], ["step"], {"step": sched["rows"]},
+                sched["description"], sched)
+    record = load_record(ctrl_dir)
+    if kind == "pid":                         # no QP: step only, fed the PID's own run
+        from ..design.pid import PidController
+        return (record.name, record.Ts, [f for f in functions if f == "step"],
+                {"step": envelope_run(record, PidController(record), steps, 1).y},
+                f"envelope_run(record, PidController(record), {steps}, seed=1): y into step",
+                None)
+    return (record.name, record.Ts, functions, dict(zip(FUNCTIONS, mcu_inputs(ctrl_dir, steps))),
+            f"envelope_run(record, ReferenceController(record), {steps}, seed=1): "
+            "y into step, scenario_gradients g into qp_solve", None)
+
+
+def _measure_rows(ctrl_dir, name, Ts, inputs, functions, builds, wd, cc, log):
+    """Every build and function of one folder: (table rows, counts per (target, prec, fn))."""
+    rows, hosts, counts = [], {}, {}
+    for target, prec in builds:
+        bdir = os.path.join(wd, f"{target}_{prec}")
+        objs = compile_objects(ctrl_dir, target, prec, os.path.join(bdir, "obj"))
+        for fn in functions:
+            c = measure(ctrl_dir, objs, inputs[fn], target=target, precision=prec,
+                        function=fn, work=os.path.join(bdir, fn))
+            if (fn, prec) not in hosts:
+                hosts[fn, prec] = host_outputs(ctrl_dir, inputs[fn], function=fn,
+                                               precision=prec, cc=cc,
+                                               work=os.path.join(wd, f"host_{fn}_{prec}"))
+            rows.append(_row(c, compare_outputs(c, hosts[fn, prec]), Ts))
+            counts[target, prec, fn] = c.counts
+            if log:
+                log(f"{name} {target} {prec} {fn}: median {rows[-1]['median']:.0f}")
+    return rows, counts
+
+
 def bench_folder(ctrl_dir: str, steps: int = DEFAULT_STEPS, *,
                  builds: Sequence[Tuple[str, str]] = BUILDS,
                  functions: Sequence[str] = FUNCTIONS, work: Optional[str] = None,
@@ -111,7 +156,7 @@ def bench_folder(ctrl_dir: str, steps: int = DEFAULT_STEPS, *,
     Parameters
     ----------
     ctrl_dir : str
-        Generated controller folder.
+        Generated controller folder, or a speed-scheduled one (step only, a run-up).
     steps : int
         Closed-loop periods replayed (calls per function).
     builds : sequence of (str, str)
@@ -129,39 +174,37 @@ def bench_folder(ctrl_dir: str, steps: int = DEFAULT_STEPS, *,
     -------
     dict
         ``controller``, ``dir``, ``Ts``, ``steps``, ``inputs`` (what was replayed) and
-        ``rows`` (one per build and function); ``{"skipped": why}`` without the tools.
+        ``rows`` (one per build and function); a scheduled folder also ``scheduled``
+        (:func:`~ofmpc_gen.bench.mcu_scheduled.compare_with_cells` against its cells
+        measured alone, the same periods, Cortex-M4F float); ``{"skipped": why}``
+        without the tools.
     """
     missing = missing_tools(host=cc is None)
     if missing:
         return {"dir": ctrl_dir, "skipped": f"{', '.join(missing)} not found (apt-get install "
                                             "gcc-arm-none-eabi libnewlib-arm-none-eabi "
                                             "qemu-system-arm)"}
-    record = load_record(ctrl_dir)
-    from ..codegen.manifest import folder_kind
-    if folder_kind(ctrl_dir) == "pid":        # no QP: step only, fed the PID's own run
-        from ..design.pid import PidController
-        functions = [f for f in functions if f == "step"]
-        inputs = {"step": envelope_run(record, PidController(record), steps, 1).y}
-    else:
-        inputs = dict(zip(FUNCTIONS, mcu_inputs(ctrl_dir, steps)))
-    rows, hosts = [], {}
+    name, Ts, functions, inputs, desc, sched = _folder_inputs(ctrl_dir, steps, functions)
     with work_dir(work, "ofmpc_mcu_") as wd:
-        for target, prec in builds:
-            bdir = os.path.join(wd, f"{target}_{prec}")
-            objs = compile_objects(ctrl_dir, target, prec, os.path.join(bdir, "obj"))
-            for fn in functions:
-                c = measure(ctrl_dir, objs, inputs[fn], target=target, precision=prec,
-                            function=fn, work=os.path.join(bdir, fn))
-                if (fn, prec) not in hosts:
-                    hosts[fn, prec] = host_outputs(ctrl_dir, inputs[fn], function=fn,
-                                                   precision=prec, cc=cc,
-                                                   work=os.path.join(wd, f"host_{fn}_{prec}"))
-                rows.append(_row(c, compare_outputs(c, hosts[fn, prec]), record.Ts))
-                if log:
-                    log(f"{record.name} {target} {prec} {fn}: median {rows[-1]['median']:.0f}")
-    return {"controller": record.name, "dir": ctrl_dir, "Ts": record.Ts, "steps": steps,
-            "inputs": f"envelope_run(record, ReferenceController(record), {steps}, seed=1): "
-                      "y into step, scenario_gradients g into qp_solve", "rows": rows}
+        rows, counts = _measure_rows(ctrl_dir, name, Ts, inputs, functions, builds, wd, cc, log)
+        case = {"controller": name, "dir": ctrl_dir, "Ts": Ts, "steps": steps,
+                "inputs": desc, "rows": rows}
+        if sched is not None:
+            case["scheduled"] = _against_cells(sched, counts, steps, wd, cc, log)
+    return case
+
+
+def _against_cells(sched: dict, counts: dict, steps: int, wd: str, cc, log) -> dict:
+    """The scheduled M4F float step against every cell measured alone (same periods)."""
+    if (*COMPARED_BUILD, "step") not in counts:
+        return {"skipped": f"no {' '.join(COMPARED_BUILD)} build measured"}
+    cells = [bench_folder(d, steps, builds=[COMPARED_BUILD], functions=["step"], cc=cc,
+                          log=log, work=os.path.join(wd, os.path.basename(d)))
+             for d in sched["cell_dirs"]]
+    skipped = [c["skipped"] for c in cells if "skipped" in c]
+    if skipped:
+        return {"skipped": skipped[0]}
+    return compare_with_cells(counts[(*COMPARED_BUILD, "step")], sched, cells)
 
 
 def mcu_environment() -> dict:
@@ -195,6 +238,8 @@ def mcu_ok(report: dict) -> bool:
     """
     cal = all(c["exact"] for c in report.get("calibration", {}).values())
     rows = [r for case in report.get("cases", []) for r in case.get("rows", [])]
+    rows += [case["scheduled"]["cell_row"] for case in report.get("cases", [])
+             if "cell_row" in case.get("scheduled", {})]
     return cal and all(r["host_identical"] for r in rows)
 
 
@@ -236,6 +281,17 @@ def run_mcu_bench(dirs: Sequence[str], steps: int = DEFAULT_STEPS, *,
 _SHORT = {"cortex-m4f": "M4F", "cortex-m7": "M7"}
 
 
+def _table_line(controller: str, r: dict) -> str:
+    """One line of :func:`format_mcu_table` from a row of :func:`bench_folder`."""
+    h = r["host"]
+    return (f"| {controller} | {_SHORT[r['target']]} {r['precision']} | "
+            f"{r['function'][len(controller) + 1:]} | "
+            f"{r['calls']} | {r['min']:,} | {r['median']:,.0f} | {r['max']:,} | "
+            f"{100 * r['spread']:.2f} % | {h['identical_calls']}/{h['calls']} | "
+            f"{r['mhz_for_Ts']:.0f} | {r['flash_bytes']:,} | {r['ram_bytes']:,} | "
+            f"{r['stack_static_bytes']} / {r['stack_measured_bytes']} |")
+
+
 def format_mcu_table(report: dict) -> str:
     """The text table of a report of :func:`run_mcu_bench`: one row per build and function.
 
@@ -247,7 +303,8 @@ def format_mcu_table(report: dict) -> str:
     Returns
     -------
     str
-        Calibration lines, the table, skipped folders and the column legend.
+        Calibration lines, the table (a scheduled folder's compared cell after it),
+        skipped folders, the scheduled-against-cell lines and the column legend.
     """
     lines = [f"calibration {c['machine']} ({t}): {'exact' if c['exact'] else 'NOT EXACT'} "
              f"on {c['cases']} asm loops up to {c['max_instructions']:,} instructions, "
@@ -261,15 +318,12 @@ def format_mcu_table(report: dict) -> str:
             lines.append(f"| {case.get('controller', case['dir'])} | skipped: "
                          f"{case.get('skipped', case.get('error'))} |")
             continue
-        for r in case["rows"]:
-            h = r["host"]
-            lines.append(
-                f"| {case['controller']} | {_SHORT[r['target']]} {r['precision']} | "
-                f"{r['function'][len(case['controller']) + 1:]} | "
-                f"{r['calls']} | {r['min']:,} | {r['median']:,.0f} | {r['max']:,} | "
-                f"{100 * r['spread']:.2f} % | {h['identical_calls']}/{h['calls']} | "
-                f"{r['mhz_for_Ts']:.0f} | {r['flash_bytes']:,} | {r['ram_bytes']:,} | "
-                f"{r['stack_static_bytes']} / {r['stack_measured_bytes']} |")
+        lines += [_table_line(case["controller"], r) for r in case["rows"]]
+        if "cell_row" in case.get("scheduled", {}):
+            lines.append(_table_line(case["scheduled"]["cell_controller"],
+                                     case["scheduled"]["cell_row"]))
+    lines += [format_comparison(case["controller"], case["scheduled"])
+              for case in report.get("cases", []) if "scheduled" in case]
     lines.append("instructions: exact executed Thumb-2 instructions per call (entry to return, "
                  "memcpy/memset included); spread = (max - min) / median; bits = host: calls "
                  "whose output bits equal the x86-64 build of the same precision; MHz for Ts: "

@@ -36,7 +36,8 @@ def add_parsers(subparsers) -> None:
                         "if a calibration is inexact or an output differs from the host's")
     p.add_argument("--dir", dest="dirs", action="append", metavar="DIR",
                    help="with --mcu: measure only this generated folder on the MCU, no x86 "
-                        "peers (repeatable; e.g. generated/amb_cone)")
+                        "peers (repeatable; e.g. generated/amb_cone; a scheduled folder: its "
+                        "step over a run-up, against its cells alone)")
     p.add_argument("--steps", type=int, default=None,
                    help="closed-loop periods replayed on the MCU (default 300, --quick 20)")
 
@@ -50,8 +51,13 @@ def _check(args) -> None:
     if args.steps is not None and not args.mcu:
         raise DesignError("--steps", "sets the MCU periods: give --mcu as well")
     for d in args.dirs or ():
-        from ..design.record import load_record
-        load_record(d)
+        from ..codegen.manifest import folder_kind
+        if folder_kind(d) == "scheduled":
+            from ..design.scheduled import load_schedule
+            load_schedule(d)
+        else:
+            from ..design.record import load_record
+            load_record(d)
 
 
 def _cmd_mcu_dirs(args) -> int:

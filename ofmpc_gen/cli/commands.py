@@ -225,7 +225,31 @@ def _verify_scheduled(args) -> int:
     return 0 if rep["ok"] else 1
 
 
+def _check_scheduled(args) -> int:
+    from ..design.scheduled import load_schedule
+    from ..toolchain.scheduled import scheduler_static_check
+    from ..toolchain.staticcheck import run_static_checks, summary
+    _, _, data = load_schedule(args.dir)
+    results = {c["name"]: run_static_checks(os.path.join(args.dir, c["name"]))
+               for c in data["cells"]}
+    sched = scheduler_static_check(args.dir)
+    ok = sched["ok"] and all(r["ok"] for r in results.values())
+    if args.json:
+        print(json.dumps({"ok": ok, "scheduler": sched, "cells": results}, indent=1,
+                         sort_keys=True, default=str))
+    else:
+        print(f"scheduler {os.path.basename(sched['source'])}: "
+              f"{'clean' if sched['ok'] else 'FINDINGS'} ({', '.join(sched['tools'])})")
+        print("\n".join(f"  {f}" for f in sched["findings"]))
+        for r in results.values():
+            print(summary(r))
+    return 0 if ok else 1
+
+
 def _cmd_check(args) -> int:
+    from ..codegen.manifest import folder_kind
+    if folder_kind(args.dir) == "scheduled":
+        return _check_scheduled(args)
     from ..toolchain.staticcheck import run_static_checks, summary
     res = run_static_checks(args.dir)
     print(json.dumps(res, indent=1, sort_keys=True, default=str) if args.json else summary(res))
@@ -233,6 +257,10 @@ def _cmd_check(args) -> int:
 
 
 def _cmd_fuzz(args) -> int:
+    from ..codegen.manifest import folder_kind
+    if folder_kind(args.dir) == "scheduled":
+        raise DesignError("DIR", "fuzz one cell of the scheduled folder: fuzz DIR/<cell> (each "
+                                 "is a complete controller)")
     from ..toolchain.fuzz import run_fuzzer, summary
     res = run_fuzzer(args.dir, runs=args.runs, seconds=args.seconds, precision=args.precision)
     print(summary(res))

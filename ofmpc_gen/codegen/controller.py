@@ -229,7 +229,7 @@ def controller_context(design: DesignRecord, design_json: str, pid: bool = False
         "nx": m.nx, "nu": m.nu, "ny": m.ny, "nd": design.aug.nd,
         "nr": design.targets.Hsel.shape[0],
         "gradient_call": ("gradient(dx, ws->ut, ws->g);" if design.sync is None else
-                          f"gradient(dx, ws->ut, xa_now + NX + ND - {design.sync.ns}, ws->g);"
+                          f"gradient(dx, ws->ut, &xa_now[NX + ND - {design.sync.ns}], ws->g);"
                           "   /* the last states of dhat: the rotating ones */"),
         "nxa": design.aug.Aaug.shape[0], "nm": design.M, "nv": design.qp.nv,
         "nc": design.qp.nc, "ncoil": design.limits.A.shape[0],

@@ -13,7 +13,9 @@ The static harness lives in ``templates/firmware/`` (shipped in the wheel):
 Per build only two small files are written: ``bench_cfg.h`` (which function, its
 sizes) and ``bench_in.c`` (the inputs as exact hexadecimal literals of the build's real
 type).  The controller objects come from the folder's manifest
-(:func:`ofmpc_gen.toolchain.mcu.compile_objects`).
+(:func:`ofmpc_gen.toolchain.mcu.compile_objects`); a speed-scheduled folder's are the
+scheduler and every cell (:mod:`.folders`), its step's input row is ``[y; omega]`` and
+omega goes by value in s0 / d0 (``-DBENCH_FP_ARG``).
 """
 from __future__ import annotations
 
@@ -24,10 +26,9 @@ import numpy as np
 
 from ..codegen.abi import symbol
 from ..codegen.env import templates_dir
-from ..design.record import load_record
 from ..errors import DesignError
-from .build import controller_name, library_sources
 from .compile import find_compiler
+from .folders import call_shape, folder_defines, folder_name, folder_sources
 from .footprint import run_tool
 from .mcu import CROSS, TARGETS
 
@@ -84,9 +85,11 @@ def call_rows(ctrl_dir: str, function: str, rows) -> Tuple[np.ndarray, int, int]
     Parameters
     ----------
     ctrl_dir : str
-        Generated controller folder (its design.json gives NY, NU, NV).
+        Generated controller folder (its design.json gives NY, NU, NV), or a scheduled
+        one (:func:`ofmpc_gen.toolchain.folders.call_shape`).
     function : {"step", "qp_solve"}
-        ``step`` takes y[NY] and writes u[NU]; ``qp_solve`` takes g[NV], writes z[NV].
+        ``step`` takes y[NY] (scheduled: [y; omega], NY + 1) and writes u[NU];
+        ``qp_solve`` takes g[NV], writes z[NV].
     rows : array_like, shape (n, NY) or (n, NV)
         One row per call.
 
@@ -96,13 +99,10 @@ def call_rows(ctrl_dir: str, function: str, rows) -> Tuple[np.ndarray, int, int]
     nin, nout : int
         Input and output lengths.
     """
-    rec = load_record(ctrl_dir)
-    if function == "step":
-        nin, nout = rec.model.ny, rec.model.nu
-    elif function == "qp_solve":
-        nin = nout = rec.qp.nv
-    else:
+    if function not in FUNCTIONS:
         raise DesignError("function", f"must be one of {', '.join(FUNCTIONS)}, got {function!r}")
+    shape = call_shape(ctrl_dir, function)
+    nin, nout = shape.nin, shape.nout
     rows = np.asarray(rows, dtype=float)
     rows = rows.reshape(len(rows), -1) if rows.size else rows.reshape(0, nin)
     if len(rows) == 0 or rows.shape[1] != nin:
@@ -136,7 +136,8 @@ def write_inputs(path: str, name: str, rows: np.ndarray, precision: str) -> str:
                         f"{body}}};\nconst int bench_n = {rows.shape[0]};\n")
 
 
-def write_config(path: str, name: str, function: str, nin: int, nout: int) -> str:
+def write_config(path: str, name: str, function: str, nin: int, nout: int,
+                 fp_arg: bool = False) -> str:
     """Write ``bench_cfg.h``: the controller and the function ``ctrl_main.c`` calls.
 
     Parameters
@@ -149,6 +150,9 @@ def write_config(path: str, name: str, function: str, nin: int, nout: int) -> st
         ``<name>_step(ws, y, NULL, u)`` or ``<name>_qp_solve(ws, g, z)``.
     nin, nout : int
         Length of one input row and of the output vector.
+    fp_arg : bool
+        The scheduled step: ``<name>_step(ws, y, NULL, omega, u)`` with omega the row's
+        last entry (BENCH_REG_ARGS and BENCH_FP for the target's registers).
 
     Returns
     -------
@@ -156,11 +160,16 @@ def write_config(path: str, name: str, function: str, nin: int, nout: int) -> st
         ``path``.
     """
     args = "(ws), (in), NULL, (out)" if function == "step" else "(ws), (in), (out)"
+    extra = ""
+    if fp_arg:
+        args = "(ws), (in), NULL, (in)[BENCH_NIN - 1], (out)"
+        extra = ("#define BENCH_REG_ARGS(ws, in, out) (ws), (in), NULL, (out)\n"
+                 "#define BENCH_FP(in) ((in)[BENCH_NIN - 1])\n")
     return _write(path, f'#define BENCH_HDR "{name}.h"\n#define BENCH_WS {name}_workspace\n'
                         f"#define BENCH_REAL {name}_real\n#define BENCH_INIT {name}_init\n"
                         f"#define BENCH_NIN {nin}\n#define BENCH_NOUT {nout}\n"
                         f"#define BENCH_FN {name}_{function}\n"
-                        f"#define BENCH_ARGS(ws, in, out) {args}\n")
+                        f"#define BENCH_ARGS(ws, in, out) {args}\n{extra}")
 
 
 def link_image(work: str, target: str, sources: Sequence[str], objs: Sequence[str] = (),
@@ -235,14 +244,16 @@ def controller_image(ctrl_dir: str, objs: Sequence[str], rows: np.ndarray, *, ta
         The measured function's exported symbol (precision-suffixed, e.g.
         ``amb_cone_step_f32``: :func:`ofmpc_gen.codegen.abi.symbol`).
     """
-    name = controller_name(ctrl_dir)
+    name = folder_name(ctrl_dir)
     rows, nin, nout = call_rows(ctrl_dir, function, rows)
+    fp_arg = call_shape(ctrl_dir, function).fp_arg
     os.makedirs(work, exist_ok=True)
-    write_config(os.path.join(work, "bench_cfg.h"), name, function, nin, nout)
+    write_config(os.path.join(work, "bench_cfg.h"), name, function, nin, nout, fp_arg)
     srcs = [os.path.join(firmware_dir(), "ctrl_main.c"),
             write_inputs(os.path.join(work, "bench_in.c"), name, rows, precision)]
     elf = link_image(work, target, srcs, objs, includes=[ctrl_dir],
-                     defines=[precision_define(name, precision)]
+                     defines=folder_defines(ctrl_dir, precision)
+                     + (["-DBENCH_FP_ARG"] if fp_arg else [])
                      + (["-DBENCH_VERNIER"] if vernier else []))
     return elf, symbol(name, function, precision)
 
@@ -254,7 +265,8 @@ def host_program(ctrl_dir: str, rows: np.ndarray, *, function: str, precision: s
     Parameters
     ----------
     ctrl_dir : str
-        Generated controller folder (its manifest's library sources are compiled in).
+        Generated controller folder (its manifest's library sources are compiled in; of a
+        scheduled folder, the scheduler's and every cell's).
     rows : ndarray, shape (n, m)
         Input rows.
     function, precision : str
@@ -269,17 +281,18 @@ def host_program(ctrl_dir: str, rows: np.ndarray, *, function: str, precision: s
     str
         The executable; it prints one ``R`` record per call.
     """
-    name = controller_name(ctrl_dir)
+    name = folder_name(ctrl_dir)
     rows, nin, nout = call_rows(ctrl_dir, function, rows)
     fw = firmware_dir()
     os.makedirs(work, exist_ok=True)
-    write_config(os.path.join(work, "bench_cfg.h"), name, function, nin, nout)
+    write_config(os.path.join(work, "bench_cfg.h"), name, function, nin, nout,
+                 call_shape(ctrl_dir, function).fp_arg)
     srcs: List[str] = [os.path.join(fw, f) for f in ("ctrl_main.c", "bench.c", "host_emit.c")]
     srcs += [write_inputs(os.path.join(work, "bench_in.c"), name, rows, precision)]
     exe = os.path.join(work, "host_bench")
     run_tool([*find_compiler(cc).split(), *HOST_FLAGS, "-DBENCH_HOST",
-              precision_define(name, precision), f"-I{fw}", f"-I{work}", f"-I{ctrl_dir}",
-              "-o", exe, *srcs, *library_sources(ctrl_dir), "-lm"])
+              *folder_defines(ctrl_dir, precision), f"-I{fw}", f"-I{work}", f"-I{ctrl_dir}",
+              "-o", exe, *srcs, *folder_sources(ctrl_dir), "-lm"])
     return exe
 
 

@@ -23,8 +23,9 @@ from typing import Dict, List, Sequence
 
 from ..codegen.abi import symbol
 from ..errors import DesignError
-from .build import controller_name, library_sources
+from .build import controller_name
 from .compile import BuildError
+from .folders import folder_defines, folder_sources
 from .footprint import imports, run_tool, section_sizes, worst_stack
 
 #: Per target: compiler flags, the precision of ``build --target``, the precisions the
@@ -72,11 +73,12 @@ def compile_objects(out_dir: str, target: str, precision: str, objdir: str,
     Parameters
     ----------
     out_dir : str
-        Generated controller folder.
+        Generated controller folder, or a scheduled one (the scheduler and every cell:
+        :mod:`.folders`).
     target : str
         A key of :data:`TARGETS`.
     precision : {"float", "double"}
-        ``-D<NAME>_USE_FLOAT`` or ``-D<NAME>_USE_DOUBLE``.
+        ``-D<NAME>_USE_FLOAT`` or ``-D<NAME>_USE_DOUBLE`` (scheduled: every cell's too).
     objdir : str
         Where the objects and their ``.su`` / ``.ci`` files go (created).
     extra : list of str
@@ -92,13 +94,12 @@ def compile_objects(out_dir: str, target: str, precision: str, objdir: str,
         raise BuildError([CROSS], "", f"{CROSS} not found (apt-get install gcc-arm-none-eabi "
                                       "libnewlib-arm-none-eabi)")
     out_dir = os.path.abspath(out_dir)
-    name = controller_name(out_dir)
+    defines = folder_defines(out_dir, precision)
     os.makedirs(objdir, exist_ok=True)
     objs = []
-    for src in library_sources(out_dir) + list(extra):
+    for src in folder_sources(out_dir) + list(extra):
         obj = os.path.join(objdir, os.path.basename(src)[:-2] + ".o")
-        run_tool([CROSS, *TARGETS[target]["flags"], *MCU_OPT,
-                  f"-D{name.upper()}_USE_{precision.upper()}", f"-I{out_dir}",
+        run_tool([CROSS, *TARGETS[target]["flags"], *MCU_OPT, *defines, f"-I{out_dir}",
                   "-fstack-usage", "-fcallgraph-info=su", "-c", src, "-o", obj], cwd=objdir)
         objs.append(obj)
     return objs

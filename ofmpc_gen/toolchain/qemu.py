@@ -26,10 +26,10 @@ from typing import Dict, Optional
 
 import numpy as np
 
-from .build import controller_name
 from .emulate import (DEFAULT_SHIFT, EMPTY_COUNT, OVERHEAD, PHASES, QemuError, call_insns,
                       missing_tools, parse_records, run_qemu, words_to_values, work_dir)
 from .firmware import call_rows, controller_image, host_program
+from .folders import folder_name
 from .footprint import image_footprint, section_sizes
 from .mcu import MCU_OPT, TARGETS, check_target, compile_objects
 
@@ -182,7 +182,7 @@ def measure(ctrl_dir: str, objs, rows, *, target: str, precision: str, function:
     res = analyse_output(run_qemu(elf, target, shift, timeout), shift, precision, vernier)
     if len(res["counts"]) != len(rows):
         raise QemuError(["analyse"], "", f"{len(res['counts'])} of {len(rows)} calls reported")
-    name = controller_name(ctrl_dir)
+    name = folder_name(ctrl_dir)
     fp = image_footprint(objs, elf, sym, "bench_ws")
     return CallCounts(controller=name, target=target, machine=str(TARGETS[target]["machine"]),
                       precision=precision, function=f"{name}_{function}", symbol=sym,

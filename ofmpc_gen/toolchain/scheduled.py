@@ -121,4 +121,34 @@ class ScheduledCController:
                                          z=u.astype(float))
 
 
-__all__ = ["ScheduledCController", "build_scheduled", "library_sources", "precision_defines"]
+def scheduler_static_check(folder: str, work: Optional[str] = None) -> dict:
+    """gcc -fanalyzer with the strict flags and clang -Weverything (the exceptions of
+    :data:`~ofmpc_gen.toolchain.staticcheck.CLANG_NO_WARN`) over the scheduler's own
+    source in both precisions; every cell is checked as the folder it is
+    (:func:`~ofmpc_gen.toolchain.staticcheck.run_static_checks`)."""
+    import shutil
+    from .staticcheck import CLANG_NO_WARN, GCC_FLAGS, _compile_diagnostics
+    settings, _, _ = load_schedule(folder)
+    src = os.path.join(folder, f"{settings.name}.c")
+    work = work or os.path.join(folder, "build", "static")
+    os.makedirs(work, exist_ok=True)
+    findings, tools = [], []
+    for prec in ("double", "float"):
+        defs = [f"-D{d}" for d in precision_defines(folder, prec)]
+        cmds = []
+        if shutil.which("gcc"):
+            cmds.append(("gcc", ["gcc", *GCC_FLAGS, *defs, f"-I{folder}", "-c", src, "-o",
+                                 os.path.join(work, f"sched_{prec}.o")]))
+        if shutil.which("clang"):
+            cmds.append(("clang", ["clang", "-std=c99", "-O2", "-Weverything", "-Werror",
+                                   *CLANG_NO_WARN, *defs, f"-I{folder}", "-c", src, "-o",
+                                   os.path.join(work, f"sched_{prec}.clang.o")]))
+        for tool, cmd in cmds:
+            tools.append(tool)
+            findings += _compile_diagnostics(cmd, src, f"{tool}[{prec}]")
+    return {"source": src, "tools": sorted(set(tools)), "findings": findings,
+            "ok": not findings and bool(tools)}
+
+
+__all__ = ["ScheduledCController", "build_scheduled", "library_sources", "precision_defines",
+           "scheduler_static_check"]

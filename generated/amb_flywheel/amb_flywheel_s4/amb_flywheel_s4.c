@@ -405,7 +405,7 @@ static void targets_and_gradient(amb_flywheel_s4_workspace *ws, const real_t xa_
     for (i = 0; i < NX; ++i) {
         dx[i] = xq[i] - ws->xt[i];
     }
-    gradient(dx, ws->ut, xa_now + NX + ND - 4, ws->g);   /* the last states of dhat: the rotating ones */
+    gradient(dx, ws->ut, &xa_now[NX + ND - 4], ws->g);   /* the last states of dhat: the rotating ones */
 }
 
 
