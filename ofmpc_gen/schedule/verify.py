@@ -6,7 +6,8 @@
   ``_qp.c``, its closed loop against the Python reference), then a run-up over the whole
   range on the nonlinear plant, the compiled scheduler against
   :class:`~ofmpc_gen.design.scheduled.ScheduledReference`: the same cell switches at the
-  same periods, the inputs within 1e-6 (double), the states within 1e-9.
+  same periods, the inputs within 1e-6 (double), the states within 1e-9; with unbalance
+  rejection a force turning at the ramped speed acts on every synchronous pair.
 """
 from __future__ import annotations
 
@@ -50,14 +51,43 @@ def runup(design, controller, grid, seconds: float = RUNUP_S, seed: int = 5,
                     stop=lambda t, y, x: bool(np.any(np.abs(y - y0) > 2.0 * scale)))
 
 
+#: The synchronous disturbance of the run-up with unbalance rejection: on each rotating
+#: pair, this fraction of the channel's static reach at the top speed, growing with speed^2.
+UNBALANCE_SHARE = 0.1
+
+
+def synchronous_disturbance(design, grid, seconds: float):
+    """d(t) of the run-up for a design with rotating states (None without them): a force
+    turning at the ramped speed on each of the plant's synchronous pairs
+    (:data:`UNBALANCE_SHARE` of the reach at the top, m e omega^2 like an unbalance)."""
+    if design.sync is None:
+        return None
+    from ..design.region import disturbance_reach
+    reach = UNBALANCE_SHARE * disturbance_reach(design)
+    lo, hi = grid.lo, grid.hi
+
+    def d(t):
+        tt = min(t, seconds)
+        w = lo + (hi - lo) * tt / seconds
+        ph = lo * t + 0.5 * (hi - lo) * tt * tt / seconds + hi * max(t - seconds, 0.0)
+        out = np.zeros(design.model.nd)
+        for i, j in design.sync.pairs:
+            out[i] += reach[i] * (w / hi) ** 2 * np.cos(ph)
+            out[j] += reach[j] * (w / hi) ** 2 * np.sin(ph)
+        return out
+    return d
+
+
 def runup_agreement(folder: str, seconds: float = RUNUP_S) -> dict:
-    """The compiled scheduler against the Python statement over :func:`runup`."""
+    """The compiled scheduler against the Python statement over :func:`runup` (with a
+    turning disturbance when the cells reject unbalance)."""
     settings, grid, data = load_schedule(folder)
     records = [load_record(os.path.join(folder, c["name"])) for c in data["cells"]]
     c_ctrl = ScheduledCController(folder)
     py = ScheduledReference(grid, records)
-    rc = runup(records[0], c_ctrl, grid, seconds)
-    rp = runup(records[0], py, grid, seconds)
+    dist = synchronous_disturbance(records[0], grid, seconds)
+    rc = runup(records[0], c_ctrl, grid, seconds, disturbance=dist)
+    rp = runup(records[0], py, grid, seconds, disturbance=dist)
     n = min(len(rc.t), len(rp.t))
     lim = records[0].limits
     Gu, hu = lim.rows
