@@ -139,6 +139,7 @@ def test_compiled_scheduler_equals_its_python_statement_over_a_runup(built):
     assert rep["cells_visited"] == list(range(len(load_schedule(built)[1].cells)))
     assert rep["switches"] == rep["switches_python"] >= 2
     assert rep["max_du"] <= 1e-6 and rep["not_converged"] == 0
+    assert rep["in_region"] == 1.0      # every period inside the active cell's certified region
 
 
 def test_bad_speed_sets_the_flag_and_keeps_a_defined_cell(built):

@@ -220,7 +220,8 @@ def _verify_scheduled(args) -> int:
     print(f"run-up over the range in {r['seconds']:g} s ({r['steps']} steps), compiled vs Python "
           f"scheduler: cells {r['cells_visited']}, {r['switches']} switches (Python "
           f"{r['switches_python']}), max |du| {r['max_du']:.3g}, max |dx| {r['max_dx']:.3g}, "
-          f"max |y| {r['max_abs_y']:.3g}, NOT_CONVERGED {r['not_converged']}: "
+          f"max |y| {r['max_abs_y']:.3g}, NOT_CONVERGED {r['not_converged']}, periods in the "
+          f"active cell's certified region {100 * r['in_region']:.1f} %: "
           f"{'ok' if r['ok'] else 'FAILED'}")
     return 0 if rep["ok"] else 1
 

@@ -99,12 +99,28 @@ def runup_agreement(folder: str, seconds: float = RUNUP_S) -> dict:
            "max_abs_y": float(np.max(np.abs(rc.y - records[0].info.y0))),
            "limit_margin": float(np.max((rc.u - records[0].info.u0) @ Gu.T - hu)),
            "held": bool(np.isnan(rc.stopped_at) and np.isnan(rp.stopped_at)),
-           "not_converged": int(np.count_nonzero(rc.status & 1))}
+           "not_converged": int(np.count_nonzero(rc.status & 1)),
+           "in_region": _in_region(folder, data, rc, c_ctrl.cells)}
     out["ok"] = bool(out["held"] and n == len(rc.t) == len(rp.t) and out["max_du"] <= 1e-6
                      and out["max_dx"] <= 1e-9 and out["limit_margin"] <= 1e-9
                      and out["switches"] == out["switches_python"]
                      and len(out["cells_visited"]) == len(grid.cells))
     return out
+
+
+def _in_region(folder: str, data: dict, res, cells) -> float:
+    """Share of the run's periods whose estimate (xhat, dhat) lies in the declared region
+    of the cell that ran them (its certificate.json ``region``): where the cell's QP
+    certificate speaks for the answer."""
+    import json
+    boxes = []
+    for c in data["cells"]:
+        with open(os.path.join(folder, c["name"], "certificate.json"), encoding="utf-8") as fh:
+            reg = json.load(fh)["region"]
+        boxes.append(np.concatenate([reg["xhat"], reg["dhat"]]))
+    theta = np.hstack([res.xhat, res.dhat])
+    inside = [bool(np.all(np.abs(th) <= boxes[k] * (1 + 1e-12))) for th, k in zip(theta, cells)]
+    return float(np.mean(inside)) if inside else 0.0
 
 
 def verify_scheduled(folder: str, n: Optional[int] = None, seconds: float = RUNUP_S) -> dict:
