@@ -24,6 +24,9 @@ def plant_table(spec: PlantSpec) -> str:
     dd = ", ".join(f"{k}={v}" for k, v in spec.design_defaults.items()
                    if not isinstance(v, (list, tuple)))
     lines.append(f"  design defaults: {dd}")
+    for var, (lo, hi) in (spec.schedule_ranges or {}).items():
+        lines.append(f"  schedule range: {var} {lo:g} .. {hi:g} {spec.param(var).unit} "
+                     f"(generate --schedule {var})")
     return "\n".join(lines)
 
 
