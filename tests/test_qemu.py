@@ -124,3 +124,28 @@ def test_bad_target_or_precision_is_refused():
         check_target("cortex-m4f", "double")
     with pytest.raises(DesignError, match="target"):
         check_target("cortex-m0", "float")
+
+
+@needs_tools
+def test_scheduled_step_over_a_runup_matches_the_host_and_is_set_against_its_cells(tmp_path):
+    """bench --mcu --dir on the scheduled folder, a short run-up on the M4F only: every cell
+    and every switch, [y; omega] into <name>_step (omega by value in s0), bits = host, and
+    the ratio against the cells measured alone."""
+    from ofmpc_gen.bench.mcu import bench_folder, format_mcu_table, mcu_ok
+    case = bench_folder(os.path.join(GEN, "amb_flywheel"), 12,
+                        builds=[("cortex-m4f", "float")], work=str(tmp_path))
+    (row,) = case["rows"]
+    assert (row["target"], row["precision"], row["function"]) == \
+        ("cortex-m4f", "float", "amb_flywheel_step")
+    assert row["symbol"] == "amb_flywheel_step_f32" and row["calls"] == 12
+    assert row["host_identical"] and row["max_error"] == 0
+    assert row["status_counts"] == {"0": 12}
+    s = case["scheduled"]
+    assert s["cell_controller"] == "amb_flywheel_s5" and s["cell_row"]["host_identical"]
+    assert s["cells_visited"] == list(range(6)) and len(s["switches"]) == 5
+    assert np.isfinite(s["ratio_median"]) and np.isfinite(s["spread"])
+    assert 1.0 < s["ratio_active"]["median"] < 1.15     # the scheduler costs something
+    assert mcu_ok({"calibration": {}, "cases": [case]})
+    text = format_mcu_table({"cases": [case]})
+    assert "| amb_flywheel | M4F float | step | 12 |" in text
+    assert "against amb_flywheel_s5 alone" in text

@@ -13,6 +13,7 @@ struct meas {                   /* offsets fixed: meas.S */
     uint32_t ret;               /* 28 r0 on return */
     uint32_t sp;                /* 32 SP at the blx */
     uint32_t p0, p1;            /* 36 APB timer 0 VALUE before / after */
+    uint32_t fa[2];             /* 44 the real argument in s0 / d0 (-DBENCH_FP_ARG only) */
 };
 
 void meas_call(struct meas *m);

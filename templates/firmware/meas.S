@@ -1,7 +1,9 @@
 /* meas.S -- the measured call and the calibration kernels (Thumb-2, ofmpc_gen.toolchain.qemu).
  *
  * void meas_call(struct meas *m)      (layout: bench.h)
- *   loads r0-r3 = m->a[0..3], then
+ *   loads r0-r3 = m->a[0..3] (with -DBENCH_FP_ARG also d0 = m->fa: a function with one
+ *   real argument besides four pointers, e.g. a scheduler's step(ws, y, r, omega, u); a
+ *   float is in s0, the low half of d0), then
  *       ldr  r8, [APB timer0 VALUE]    p0   (coarse 32-bit timer, only to unwrap SysTick)
  *       ldr  r6, [SYST_CVR]            s0   <- interval start
  *       blx  m->fn
@@ -35,6 +37,9 @@ meas_call:
     ldr     r1, [r4, #8]
     ldr     r2, [r4, #12]
     ldr     r3, [r4, #16]
+#ifdef BENCH_FP_ARG
+    vldr    d0, [r4, #44]                   @ the real argument (s0 / d0)
+#endif
     ldr     r12, [r4, #0]
     ldr     r8, [r7]
     ldr     r6, [r5]
