@@ -182,3 +182,36 @@ def test_the_checked_in_scheduled_folder_is_current_and_a_change_is_found(tmp_pa
     problems = check_scheduled(str(root))
     assert "amb_flywheel/amb_flywheel_s3/amb_flywheel_s3.c" in problems
     assert "amb_flywheel/stray.txt (not generated)" in problems
+
+
+def test_the_cells_run_one_common_count_that_each_certificate_scanned():
+    import json
+    _, grid, data = load_schedule(GEN)
+    counts = {p: {c["counts"][p]["iterations"] for c in data["cells"]}
+              for p in ("double", "float")}
+    assert data["common_counts"] and all(len(v) == 1 for v in counts.values())
+    for c in data["cells"]:
+        with open(os.path.join(GEN, c["name"], "certificate.json")) as fh:
+            cert = json.load(fh)
+        for p in ("double", "float"):
+            e = cert[p]
+            k = e["iterations"]
+            assert e.get("certified_iterations", k) <= k
+            hit = [s for s in e["scan"] if s["iterations"] == k]
+            assert hit and hit[0]["max_du0_A"] <= e["tol_du0_A"]
+
+
+def test_common_counts_leaves_a_count_no_certificate_scanned():
+    import json
+    from ofmpc_gen.certify.certificate import Certification
+    from ofmpc_gen.schedule.generate import common_counts
+    _, _, data = load_schedule(GEN)
+    recs, certs = [], []
+    for c in data["cells"][:2]:
+        recs.append(load_record(os.path.join(GEN, c["name"])))
+        with open(os.path.join(GEN, c["name"], "certificate.json")) as fh:
+            certs.append(Certification(json.load(fh)))
+    bumped = json.loads(json.dumps(certs[0].data))
+    bumped["float"]["iterations"] = bumped["float"]["iterations"] + 50   # beyond every scan
+    out = common_counts([Certification(bumped), certs[1]], recs)
+    assert out[1].data["float"]["iterations"] == certs[1].data["float"]["iterations"]

@@ -153,8 +153,8 @@ def _cmd_build(args) -> int:
     from ..toolchain.build import build_controller
     if folder_kind(args.dir) == "scheduled":
         if args.target != "host":
-            raise DesignError("--target", "bench --mcu measures a scheduled folder's cells: "
-                                          "give DIR/<cell>")
+            raise DesignError("--target", "for a scheduled folder use 'bench --mcu --dir DIR' "
+                                          "(the scheduler and every cell on the Cortex-M)")
         from ..toolchain.scheduled import build_scheduled
         for prec in ("double", "float"):
             print(f"{prec}: {build_scheduled(args.dir, prec, cc=args.cc).static_lib}")

@@ -16,12 +16,13 @@ import math
 import os
 from typing import Dict, List, Tuple
 
+from ..certify.certificate import COST_PRECISION
 from ..codegen.abi import SCHEDULE_FLAGS
 from ..codegen.controller import check_generatable
 from ..codegen.env import render
 from ..codegen.literals import c_literal
 from ..codegen.manifest import files_of, manifest
-from ..codegen.qp import get_method
+from ..codegen.qp import PRECISIONS, get_method, spec_from_record
 from ..codegen.writer import check_out_dir, write_tree
 from ..design.build import build_design
 from ..design.plants import get_plant
@@ -138,26 +139,11 @@ def _cell_certificate(folders: List[str], record: DesignRecord, design_json: str
     return None
 
 
-def render_scheduled(settings: ScheduleSettings, *, recertify: bool = False,
-                     search: Tuple[str, ...] = (), progress=None,
-                     reuse_only: bool = False) -> Tuple[Dict[str, str], dict]:
-    """Every file of the scheduled folder, and schedule.json's content.
-
-    ``search`` are folders whose cell certificates may be reused when current;
-    ``reuse_only`` reports a missing or stale certificate instead of certifying.
-    """
+def _certificates(settings: ScheduleSettings, grid: ScheduleGrid, records, *,
+                  recertify: bool, search: Tuple[str, ...], progress, reuse_only: bool) -> list:
+    """Each cell's certificate: a current one from ``search``, else certified now."""
     from ..certify.certificate import run_certification
-    from ..pipeline import render_all
-    grid, _ = choose_grid(settings.plant, {k: v for k, v in settings.overrides.items()
-                                           if k != "name"}, settings.variable, settings.lo,
-                          settings.hi, model_tol=settings.model_tol,
-                          peak_max_dB=settings.peak_max_dB, hysteresis=settings.hysteresis)
-    records = _cell_records(settings, grid)
-    check_cells(records)
-    for r in records:
-        check_generatable(r)
-    files: Dict[str, str] = {}
-    cells_info = []
+    out = []
     for i, rec in enumerate(records):
         text = rec.to_json()
         cert = None if recertify else _cell_certificate(
@@ -171,16 +157,83 @@ def render_scheduled(settings: ScheduleSettings, *, recertify: bool = False,
             try:
                 cert = run_certification(DesignRecord.from_json(text), text)
             except DesignError as exc:   # name the cell: its speed is part of the cause
+                at = grid.cells[i].at
                 raise DesignError(exc.field, f"cell {rec.name} ({settings.variable} = "
-                                             f"{grid.cells[i].at:g}{_rpm(grid.unit, grid.cells[i].at)}): "
-                                             f"{exc.message}") from None
+                                             f"{at:g}{_rpm(grid.unit, at)}): {exc.message}"
+                                  ) from None
+        out.append(cert)
+    return out
+
+
+#: certificate.json key of a cell's own certified count when the schedule raised it.
+OWN_COUNT = "certified_iterations"
+
+
+def common_counts(certs: list, records: List[DesignRecord]) -> list:
+    """The cells' certificates with every dual active-set cell at the largest count of all
+    cells, per precision, so that every period costs the same whichever cell runs (fixed
+    cost).  A count is raised only where the cell's own certificate scanned it and it met
+    the tolerances there (the das certificate passes every larger count it scans); else,
+    and with mixed methods, the certificates are returned unchanged."""
+    from ..certify.certificate import Certification
+    if any(c.method.name != "das" for c in certs):
+        return certs
+    own = [{p: int(c.data[p].get(OWN_COUNT, c.data[p]["iterations"])) for p in PRECISIONS}
+           for c in certs]
+    top = {p: max(o[p] for o in own) for p in PRECISIONS}
+    out = []
+    for cert, rec, o in zip(certs, records, own):
+        data = json.loads(json.dumps(cert.data))
+        for p in PRECISIONS:
+            entry = data[p]
+            ok = [s for s in entry["scan"] if s["iterations"] == top[p]
+                  and s["max_du0_A"] <= entry["tol_du0_A"]
+                  and s["max_violation_A"] <= entry["tol_violation_A"]]
+            if top[p] != o[p] and not ok:
+                return certs
+            entry["iterations"] = top[p]
+            if top[p] != o[p]:
+                entry[OWN_COUNT] = o[p]
+            else:
+                entry.pop(OWN_COUNT, None)
+        method = get_method("das")
+        data["cost"] = method.cost(spec_from_record(rec),
+                                   {"iterations": data[COST_PRECISION]["iterations"]})
+        out.append(Certification(data))
+    return out
+
+
+def render_scheduled(settings: ScheduleSettings, *, recertify: bool = False,
+                     search: Tuple[str, ...] = (), progress=None,
+                     reuse_only: bool = False) -> Tuple[Dict[str, str], dict]:
+    """Every file of the scheduled folder, and schedule.json's content.
+
+    ``search`` are folders whose cell certificates may be reused when current;
+    ``reuse_only`` reports a missing or stale certificate instead of certifying.
+    """
+    from ..pipeline import render_all
+    grid, _ = choose_grid(settings.plant, {k: v for k, v in settings.overrides.items()
+                                           if k != "name"}, settings.variable, settings.lo,
+                          settings.hi, model_tol=settings.model_tol,
+                          peak_max_dB=settings.peak_max_dB, hysteresis=settings.hysteresis)
+    records = _cell_records(settings, grid)
+    check_cells(records)
+    for r in records:
+        check_generatable(r)
+    certs = common_counts(_certificates(settings, grid, records, recertify=recertify,
+                                        search=search, progress=progress,
+                                        reuse_only=reuse_only), records)
+    files: Dict[str, str] = {}
+    cells_info = []
+    for rec, cert in zip(records, certs):
         for fname, body in render_all(rec, cert).items():
             files[f"{rec.name}/{fname}"] = body
         cells_info.append({"name": rec.name, "method": cert.method.name,
-                           "counts": {p: dict(cert.schedule().of(p)) for p in
-                                      ("double", "float")}})
+                           "counts": {p: dict(cert.schedule().of(p)) for p in PRECISIONS}})
     data = {"kind": "scheduled", "name": settings.name, "settings": settings.to_dict(),
-            "grid": grid.to_dict(), "cells": cells_info}
+            "grid": grid.to_dict(), "cells": cells_info,
+            "common_counts": all(c.method.name == "das" for c in certs) and len(
+                {c.data["float"]["iterations"] for c in certs}) == 1}
     text = json.dumps(data, indent=1, sort_keys=True) + "\n"
     files[SCHEDULE_JSON] = text
     files.update(scheduler_files(settings, grid, records,

@@ -55,7 +55,7 @@ typedef double amb_flywheel_s0_real;
 #ifdef AMB_FLYWHEEL_S0_USE_FLOAT
 #define AMB_FLYWHEEL_S0_QP_ITERATIONS 19
 #else
-#define AMB_FLYWHEEL_S0_QP_ITERATIONS 19
+#define AMB_FLYWHEEL_S0_QP_ITERATIONS 20
 #endif
 #endif
 

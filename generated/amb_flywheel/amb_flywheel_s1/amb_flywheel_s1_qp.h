@@ -55,7 +55,7 @@ typedef double amb_flywheel_s1_real;
 #ifdef AMB_FLYWHEEL_S1_USE_FLOAT
 #define AMB_FLYWHEEL_S1_QP_ITERATIONS 19
 #else
-#define AMB_FLYWHEEL_S1_QP_ITERATIONS 19
+#define AMB_FLYWHEEL_S1_QP_ITERATIONS 20
 #endif
 #endif
 

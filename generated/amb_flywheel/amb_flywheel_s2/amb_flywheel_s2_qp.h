@@ -55,7 +55,7 @@ typedef double amb_flywheel_s2_real;
 #ifdef AMB_FLYWHEEL_S2_USE_FLOAT
 #define AMB_FLYWHEEL_S2_QP_ITERATIONS 19
 #else
-#define AMB_FLYWHEEL_S2_QP_ITERATIONS 19
+#define AMB_FLYWHEEL_S2_QP_ITERATIONS 20
 #endif
 #endif
 

@@ -53,9 +53,9 @@ typedef double amb_flywheel_s4_real;
 /* Certified fixed iteration count (override with -DAMB_FLYWHEEL_S4_QP_ITERATIONS=k). */
 #ifndef AMB_FLYWHEEL_S4_QP_ITERATIONS
 #ifdef AMB_FLYWHEEL_S4_USE_FLOAT
-#define AMB_FLYWHEEL_S4_QP_ITERATIONS 18
-#else
 #define AMB_FLYWHEEL_S4_QP_ITERATIONS 19
+#else
+#define AMB_FLYWHEEL_S4_QP_ITERATIONS 20
 #endif
 #endif
 
