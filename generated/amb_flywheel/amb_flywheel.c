@@ -78,7 +78,9 @@ static int select_cell(int active, real_t v, int *bad)
         copy((w).xa, h.xa, NXA); copy((w).u_prev, h.u_prev, NU); \
         copy((w).r_prev, h.r_prev, NR); } while (0)
 
-/* Start cell `to` from the state of cell `from` (the workspace is a union: copy out first). */
+/* Start cell `to` from the state of cell `from` (the workspace is a union: copy out first).
+ * Only the persistent part moves; the rest of a cell's workspace (targets, QP term and
+ * solution, QP scratch, rotation) is written by its step before it is read, so no init. */
 static void handover(amb_flywheel_workspace *ws, int from, int to)
 {
     handover_t h;
@@ -92,12 +94,12 @@ static void handover(amb_flywheel_workspace *ws, int from, int to)
     default: return;
     }
     switch (to) {
-    case 0: amb_flywheel_s0_init(&ws->ws.c0); LOAD(ws->ws.c0); break;
-    case 1: amb_flywheel_s1_init(&ws->ws.c1); LOAD(ws->ws.c1); break;
-    case 2: amb_flywheel_s2_init(&ws->ws.c2); LOAD(ws->ws.c2); break;
-    case 3: amb_flywheel_s3_init(&ws->ws.c3); LOAD(ws->ws.c3); break;
-    case 4: amb_flywheel_s4_init(&ws->ws.c4); LOAD(ws->ws.c4); break;
-    case 5: amb_flywheel_s5_init(&ws->ws.c5); LOAD(ws->ws.c5); break;
+    case 0: LOAD(ws->ws.c0); break;
+    case 1: LOAD(ws->ws.c1); break;
+    case 2: LOAD(ws->ws.c2); break;
+    case 3: LOAD(ws->ws.c3); break;
+    case 4: LOAD(ws->ws.c4); break;
+    case 5: LOAD(ws->ws.c5); break;
     default: return;
     }
 }
@@ -110,6 +112,7 @@ size_t amb_flywheel_workspace_size(void)
 void amb_flywheel_init(amb_flywheel_workspace *ws)
 {
     ws->cell = -1;
+    amb_flywheel_s0_init(&ws->ws.c0);   /* the first step starts from cell 0's state */
 }
 
 int amb_flywheel_step(amb_flywheel_workspace *ws, const real_t y[], const real_t r[], real_t omega,
@@ -119,9 +122,10 @@ int amb_flywheel_step(amb_flywheel_workspace *ws, const real_t y[], const real_t
     int flags;
     int cell = select_cell(ws->cell, omega, &bad);
     if (cell != ws->cell) {
-        if (ws->cell < 0) {
+        if (ws->cell >= 0) {
+            handover(ws, ws->cell, cell);
+        } else if (cell != 0) {                     /* first step: init made cell 0 ready */
             switch (cell) {
-            case 0: amb_flywheel_s0_init(&ws->ws.c0); break;
             case 1: amb_flywheel_s1_init(&ws->ws.c1); break;
             case 2: amb_flywheel_s2_init(&ws->ws.c2); break;
             case 3: amb_flywheel_s3_init(&ws->ws.c3); break;
@@ -129,8 +133,6 @@ int amb_flywheel_step(amb_flywheel_workspace *ws, const real_t y[], const real_t
             case 5: amb_flywheel_s5_init(&ws->ws.c5); break;
             default: break;
             }
-        } else {
-            handover(ws, ws->cell, cell);
         }
         ws->cell = cell;
     }

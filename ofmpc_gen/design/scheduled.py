@@ -156,6 +156,8 @@ class ScheduledReference:
         return "" if self.active is None else getattr(self.cells[self.active], "fault", "")
 
     def _switch(self, to: int) -> None:
+        # reset() then the hand-over: the C copies only the hand-over (its other fields are
+        # written by the step before they are read), the same arithmetic
         old, new = self.cells[self.active], self.cells[to]
         new.reset()
         for k in HANDOVER:

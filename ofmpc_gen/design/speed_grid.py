@@ -77,7 +77,7 @@ class Cell:
         value, but never slower than half the design speed (at standstill the rotating
         states would duplicate the constant disturbances and the estimate lose them)."""
         floor = 0.5 * abs(self.at)
-        if abs(value) >= floor:
+        if not math.isfinite(value) or abs(value) >= floor:   # non-finite: kept as it is
             return float(value)
         return floor if self.at >= 0.0 else -floor
 
