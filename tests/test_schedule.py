@@ -215,3 +215,22 @@ def test_common_counts_leaves_a_count_no_certificate_scanned():
     bumped["float"]["iterations"] = bumped["float"]["iterations"] + 50   # beyond every scan
     out = common_counts([Certification(bumped), certs[1]], recs)
     assert out[1].data["float"]["iterations"] == certs[1].data["float"]["iterations"]
+
+
+def test_no_field_is_read_before_it_is_written_across_switches(built):
+    # fill the workspace with junk before init: every output must equal the zero-filled
+    # run bit for bit (the scheduler neither inits a cell at a switch nor reads stale data)
+    import ctypes
+    _, grid, _ = load_schedule(built)
+    speeds = [c.at for c in grid.cells] + [grid.cells[2].at, grid.cells[-1].at, 0.0]
+    rng = np.random.default_rng(3)
+    ys = rng.normal(scale=2e-5, size=(len(speeds) * 3, 5))
+    outs = []
+    for junk in (0x00, 0xA5):
+        c = ScheduledCController(built)
+        ctypes.memset(c.ws, junk, ctypes.sizeof(c.ws))
+        c.reset()
+        outs.append(np.array([c.step(y, None, [speeds[k // 3]])[0]
+                              for k, y in enumerate(ys)]))
+        assert len(set(c.cells)) == len(grid.cells)
+    assert np.array_equal(outs[0], outs[1])
