@@ -177,6 +177,14 @@ def _failure(cert: Certificate, unit: str, cost_cap: Optional[float] = None) -> 
                 f"instructions ({cert.precision}); not tried further")
     last = cert.scan[-1].iterations
     best = min(s.max_du0 for s in cert.scan)
+    if cert.max_work is not None and cert.max_work >= last:   # das: the count never settles
+        return (f"an instance still changes its working set after {last} iterations "
+                f"({cert.precision}): the fixed count cannot be chosen (largest |du0| there "
+                f"{cert.scan[-1].max_du0:.3g} {unit}, tolerance {cert.tol_du0:g})")
+    if best <= cert.tol_du0:
+        worst_v = min(s.max_violation for s in cert.scan)
+        return (f"no count up to {last} iterations keeps the constraint violation within "
+                f"{cert.tol_violation:g} {unit} ({cert.precision}); smallest {worst_v:.3g}")
     cheaper = (f" below the cost of the cheaper certified method ({cost_cap:.0f})"
                if cost_cap is not None else "")
     return (f"no count up to {last} iterations{cheaper} meets |du0| <= {cert.tol_du0:g} "

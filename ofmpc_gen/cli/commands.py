@@ -115,7 +115,8 @@ def _generate_scheduled(args, values) -> int:
 def schedule_summary(label: str, data: dict) -> str:
     """Lines for a scheduled folder: its cells, their checks and QP methods."""
     g = data["grid"]
-    lines = [f"{label}: {len(g['cells'])} cells of {g['variable']} [{g['unit']}], hysteresis "
+    n = len(g["cells"])
+    lines = [f"{label}: {n} cell{'' if n == 1 else 's'} of {g['variable']} [{g['unit']}], hysteresis "
              f"{g['hysteresis']:.4g}, model error <= {g['model_tol']:g}, peak < "
              f"{g['peak_max_dB']:g} dB"]
     for c, info in zip(g["cells"], data["cells"]):
