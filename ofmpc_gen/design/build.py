@@ -184,15 +184,7 @@ def build_design(plant: "str | PlantSpec", overrides: Optional[Mapping[str, Any]
         sync, sel = _synchronous(model, sel, qp, aug, rot, float(pm.w0[pm.spin_input]))
     K = first_move_gain(qp)
     check_stabilising(model, K, o)
-    pd, dfilt = None, None
-    if has_pd_structure(model):
-        tau = DEFAULT_TAU_INV if o.pid_tau_inv is None else o.pid_tau_inv
-        dfilt = derivative_filter(tau, model.ny, model.Ts)
-        pd = pd_gains(K, model, -np.log(dfilt.a) / model.Ts)
-    elif o.observer == "reduced":
-        raise DesignError("observer", "the reduced observer needs states [y; dy/dt] with "
-                                      "y the measured positions (C = [I 0]) and one input per "
-                                      "output; use observer=full")
+    pd, dfilt = _pd_read_off(model, K, o)
     ref = plant if isinstance(plant, str) else spec.name
     record = DesignRecord(name=o.name, info=PlantInfo.of(pm, ref, y0), options=o,
                           overrides=dict(overrides or {}), model=model, f0=lin.f0, aug=aug,
@@ -201,6 +193,20 @@ def build_design(plant: "str | PlantSpec", overrides: Optional[Mapping[str, Any]
                           y_range=y_range, sync=sync, live_plant=pm)
     default_region(record)     # region_x / region_d / region_r checked now, not at generate
     return record
+
+
+def _pd_read_off(model: DiscreteModel, K: np.ndarray, o: DesignOptions):
+    """(PD gains, derivative filter) where the states are [y; dy/dt], else (None, None);
+    DesignError for the reduced observer without that structure."""
+    if has_pd_structure(model):
+        tau = DEFAULT_TAU_INV if o.pid_tau_inv is None else o.pid_tau_inv
+        dfilt = derivative_filter(tau, model.ny, model.Ts)
+        return pd_gains(K, model, -np.log(dfilt.a) / model.Ts), dfilt
+    if o.observer == "reduced":
+        raise DesignError("observer", "the reduced observer needs states [y; dy/dt] with "
+                                      "y the measured positions (C = [I 0]) and one input per "
+                                      "output; use observer=full")
+    return None, None
 
 
 def _rotating(pm: PlantModel, lin, o: DesignOptions):
