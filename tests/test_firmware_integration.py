@@ -124,3 +124,64 @@ def test_cmake_snippet_builds_a_float_firmware_target(tmp_path):
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
         assert r.returncode == 0, r.stdout + r.stderr
     assert subprocess.run([str(b / "app")], timeout=60).returncode == 0
+
+
+SCHED_MAIN = r"""
+#include "amb_flywheel.h"
+int main(void) {
+    static amb_flywheel_workspace ws;
+    amb_flywheel_real y[AMB_FLYWHEEL_NY] = {0}, u[AMB_FLYWHEEL_NU];
+    int k, flags = 0;
+    amb_flywheel_init(&ws);
+    for (k = 0; k < 40; ++k) {   /* a ramp over the whole range: every cell */
+        amb_flywheel_real w = (amb_flywheel_real)(AMB_FLYWHEEL_HI * k / 39.0);
+        flags |= amb_flywheel_step(&ws, y, 0, w, u);
+    }
+    return (amb_flywheel_active_cell(&ws) == AMB_FLYWHEEL_NCELL - 1 && !(flags & 1)) ? 0 : 3;
+}
+"""
+
+
+def test_the_scheduled_folder_builds_with_its_makefile_cross_and_links_from_cpp(tmp_path):
+    fly = _copy("amb_flywheel", tmp_path)
+    r = _make(fly, "CROSS=arm-none-eabi-", "ARCH=" + " ".join(M4F), "float")
+    if shutil.which("arm-none-eabi-gcc") is not None:
+        assert r.returncode == 0, r.stderr
+        assert (fly / "libamb_flywheel_float.a").is_file()
+    _make(fly, "clean")
+    r = _make(fly, "float")                      # host float library, strict flags
+    assert r.returncode == 0, r.stderr
+    for compiler, src, std in (("gcc", "main.c", "-std=c99"), ("g++", "main.cpp", "-std=c++11")):
+        if shutil.which(compiler) is None:
+            continue
+        (tmp_path / src).write_text(SCHED_MAIN)
+        exe = str(tmp_path / ("sched_" + compiler))
+        r = subprocess.run([compiler, std, "-Wall", "-Werror", "-DAMB_FLYWHEEL_USE_FLOAT",
+                            f"-I{fly}", str(tmp_path / src), "-o", exe,
+                            str(fly / "libamb_flywheel_float.a"), "-lm"],
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, r.stderr
+        assert subprocess.run([exe], timeout=60).returncode == 0
+    # a double caller against the float library does not link (the symbols carry the precision)
+    (tmp_path / "d.c").write_text(SCHED_MAIN)
+    r = subprocess.run(["gcc", "-std=c99", f"-I{fly}", str(tmp_path / "d.c"), "-o",
+                        str(tmp_path / "d"), str(fly / "libamb_flywheel_float.a"), "-lm"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode != 0 and "amb_flywheel_step_f64" in r.stderr
+
+
+def test_the_scheduled_cmake_snippet_builds_a_float_target(tmp_path):
+    if shutil.which("cmake") is None:
+        pytest.skip("cmake not installed")
+    fly = _copy("amb_flywheel", tmp_path)
+    (tmp_path / "main.c").write_text(SCHED_MAIN)
+    (tmp_path / "CMakeLists.txt").write_text(
+        "cmake_minimum_required(VERSION 3.13)\nproject(app C)\nset(AMB_FLYWHEEL_USE_FLOAT ON)\n"
+        f"include({fly}/amb_flywheel.cmake)\nadd_executable(app main.c)\n"
+        "target_link_libraries(app PRIVATE amb_flywheel)\n")
+    b = tmp_path / "build"
+    for cmd in (["cmake", "-S", str(tmp_path), "-B", str(b), "-DCMAKE_BUILD_TYPE=Release"],
+                ["cmake", "--build", str(b)]):
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stdout + r.stderr
+    assert subprocess.run([str(b / "app")], timeout=60).returncode == 0
