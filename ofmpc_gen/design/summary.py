@@ -43,7 +43,9 @@ def design_summary(d: DesignRecord) -> str:
     lines = [
         f"controller {d.name!r} for plant {d.info.name}",
         f"  Ts = {d.Ts:g} s, N = {d.N}, M = {d.M}, nx = {m.nx}, nu = {m.nu}, "
-        f"nd = {m.nd}, ny = {m.ny}",
+        f"nd = {m.nd}, ny = {m.ny}" + ("" if d.sync is None else
+                                       f" (+ {d.sync.ns} unbalance states turning at "
+                                       f"{d.sync.omega:.6g} rad/s)"),
         f"  states: {', '.join(m.state_names)}",
         f"  open-loop spectral radius {max(abs(np.linalg.eigvals(m.A))):.6f}, "
         f"closed loop (A - BK) {d.closed_loop_radius:.6f}",
