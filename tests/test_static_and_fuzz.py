@@ -197,3 +197,17 @@ def test_qp_solve_with_huge_finite_gradient_stays_finite(cone_c, precision):
     i = np.asarray(d.coil.i0)[:, None] + np.asarray(d.coil.Ku) @ z.reshape(-1, c.nu).T
     tol = 1e-5 if precision == "float" else 1e-12
     assert np.all(i <= d.coil.i_max + tol) and np.all(i >= d.coil.i_min - tol), i
+
+
+def test_the_scheduler_of_a_scheduled_folder_is_clean(tmp_path):
+    import shutil
+    from ofmpc_gen.toolchain.scheduled import scheduler_static_check
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc not installed")
+    src = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                       "generated", "amb_flywheel")
+    fly = tmp_path / "amb_flywheel"
+    shutil.copytree(src, fly, ignore=shutil.ignore_patterns("build"))
+    res = scheduler_static_check(str(fly))
+    assert res["ok"], res["findings"]
+    assert "gcc" in res["tools"]

@@ -243,6 +243,9 @@ def _check_scheduled(args) -> int:
         print(f"scheduler {os.path.basename(sched['source'])}: "
               f"{'clean' if sched['ok'] else 'FINDINGS'} ({', '.join(sched['tools'])})")
         print("\n".join(f"  {f}" for f in sched["findings"]))
+        if sched["deviations"]:
+            print("  MISRA deviations (docs/static-analysis.md): " + ", ".join(
+                f"{r} x{n}" for r, n in sorted(sched["deviations"].items())))
         for r in results.values():
             print(summary(r))
     return 0 if ok else 1

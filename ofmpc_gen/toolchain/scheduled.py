@@ -122,17 +122,18 @@ class ScheduledCController:
 
 
 def scheduler_static_check(folder: str, work: Optional[str] = None) -> dict:
-    """gcc -fanalyzer with the strict flags and clang -Weverything (the exceptions of
-    :data:`~ofmpc_gen.toolchain.staticcheck.CLANG_NO_WARN`) over the scheduler's own
-    source in both precisions; every cell is checked as the folder it is
+    """gcc -fanalyzer with the strict flags, clang -Weverything (the exceptions of
+    :data:`~ofmpc_gen.toolchain.staticcheck.CLANG_NO_WARN`) and cppcheck with MISRA (the
+    documented deviations counted) over the scheduler's own source in both precisions; every cell is checked as the folder it is
     (:func:`~ofmpc_gen.toolchain.staticcheck.run_static_checks`)."""
     import shutil
-    from .staticcheck import CLANG_NO_WARN, GCC_FLAGS, _compile_diagnostics
+    from .staticcheck import (CLANG_NO_WARN, GCC_FLAGS, _compile_diagnostics,
+                              cppcheck_check, misra_available)
     settings, _, _ = load_schedule(folder)
     src = os.path.join(folder, f"{settings.name}.c")
     work = work or os.path.join(folder, "build", "static")
     os.makedirs(work, exist_ok=True)
-    findings, tools = [], []
+    findings, tools, deviations = [], [], {}
     for prec in ("double", "float"):
         defs = [f"-D{d}" for d in precision_defines(folder, prec)]
         cmds = []
@@ -146,8 +147,17 @@ def scheduler_static_check(folder: str, work: Optional[str] = None) -> dict:
         for tool, cmd in cmds:
             tools.append(tool)
             findings += _compile_diagnostics(cmd, src, f"{tool}[{prec}]")
+        if shutil.which("cppcheck"):
+            tools.append("cppcheck")
+            cwork = os.path.join(work, f"cppcheck-{prec}")
+            os.makedirs(cwork, exist_ok=True)
+            res = cppcheck_check(folder, prec, cwork, sources=[src], defines=defs,
+                                 misra=misra_available(shutil.which("cppcheck")))
+            findings += res["findings"]
+            for rule, n in res["deviations"].items():
+                deviations[rule] = deviations.get(rule, 0) + n
     return {"source": src, "tools": sorted(set(tools)), "findings": findings,
-            "ok": not findings and bool(tools)}
+            "deviations": deviations, "ok": not findings and bool(tools)}
 
 
 __all__ = ["ScheduledCController", "build_scheduled", "library_sources", "precision_defines",

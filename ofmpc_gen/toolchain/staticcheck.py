@@ -70,7 +70,10 @@ MISRA_DEVIATIONS: Dict[str, Tuple[str, Optional[str]]] = {
              "controller, its problem data generated)", r'#include "\w+_qp_\w+\.inc"'),
     "19.2": ("QP solver (das): a union reads the IEEE bit pattern of a real as an integer "
              "key (the branch-free argmax / argmin of the iteration); C99 6.5.2.3 defines "
-             "the reinterpretation, and no memcpy call is made", r"\bunion\b|\bdas_bits\b"),
+             "the reinterpretation, and no memcpy call is made. Scheduler of a speed-"
+             "scheduled folder: the workspace is a union of the cells' workspaces, each "
+             "written and read through its own member while its cell is active (RAM of one "
+             "cell)", r"\bunion\b|\bdas_bits\b|\} ws;"),
     "20.5": ("QP solver (das): <name>_qp.c includes the static algorithm once per phase of "
              "the iteration schedule with NS (slots) defined, and #undef's NS and the part "
              "selector in between; the iteration part #undef's its per-size names",
@@ -247,15 +250,20 @@ _CPPCHECK_TEMPLATE = "{file}:{line}:{column}|{severity}|{id}|{message}"
 
 
 def cppcheck_check(out_dir: str, precision: str, work: str, cppcheck: str = "cppcheck",
-                   misra: bool = True) -> dict:
+                   misra: bool = True, sources: Optional[List[str]] = None,
+                   defines: Optional[List[str]] = None) -> dict:
     """cppcheck (and its MISRA addon) over the library in ``precision``; deviations counted,
-    findings listed."""
-    name, srcs, _ = library_files(out_dir)
-    flag = f"{name.upper()}_USE_FLOAT"
+    findings listed.  ``sources`` and ``defines`` (the precision's -D/-U flags) replace
+    the folder's library and its precision macro (a scheduled folder's scheduler)."""
+    if sources is None:
+        name, srcs, _ = library_files(out_dir)
+        flag = f"{name.upper()}_USE_FLOAT"
+        defines = [f"-D{flag}" if precision == "float" else f"-U{flag}"]
+    else:
+        srcs, defines = list(sources), list(defines or [])
     cmd = [cppcheck, "--std=c99", "--enable=all", "--inconclusive", "--quiet",
            f"--template={_CPPCHECK_TEMPLATE}", f"-I{out_dir}",
-           f"--cppcheck-build-dir={work}", "--platform=unix64",
-           f"-D{flag}" if precision == "float" else f"-U{flag}",
+           f"--cppcheck-build-dir={work}", "--platform=unix64", *defines,
            *[f"--suppress={s}" for s in CPPCHECK_SUPPRESS]]
     if misra:
         cmd.append("--addon=misra")
