@@ -312,13 +312,14 @@ def choose_grid(plant, overrides: Mapping[str, object], variable: str, lo: float
         pending[:0] = [(a, m), (m, b)]
     done.sort(key=lambda c: c.lo)
     band = hysteresis * min(c.hi - c.lo for c in done)
-    if band != hysteresis * (done[0].hi - done[0].lo):   # recheck with the common band
-        done = [_check_cell(designer, c.lo, c.hi, band, f, lo, hi) for c in done]
-        bad = [c for c in done if not (c.worst_model_error <= model_tol
-                                       and c.worst_peak_dB < peak_max_dB)]
-        if bad:
-            raise DesignError("--schedule", _refusal(bad[0], variable, model_tol, peak_max_dB,
-                                                     max_cells))
+    # the common band: a cell checked with a wider one is checked again with it
+    done = [c if hysteresis * (c.hi - c.lo) == band else
+            _check_cell(designer, c.lo, c.hi, band, f, lo, hi) for c in done]
+    bad = [c for c in done if not (c.worst_model_error <= model_tol
+                                   and c.worst_peak_dB < peak_max_dB)]
+    if bad:
+        raise DesignError("--schedule", _refusal(bad[0], variable, model_tol, peak_max_dB,
+                                                 max_cells))
     unit = spec.param(variable).unit
     grid = ScheduleGrid(variable, w_index, unit, tuple(done), band, float(model_tol),
                         float(peak_max_dB))

@@ -79,24 +79,30 @@ class CController:
 
     def __init__(self, out_dir: str, precision: str = "double"):
         rec = load_record(out_dir)
-        self.name = rec.name
+        self._bind(rec, rec.name, out_dir, precision)
+
+    def _bind(self, rec, name: str, out_dir: str, precision: str) -> None:
+        """Load ``out_dir/build/<precision>/lib<name>.so`` and bind the API of ``name``
+        with the sizes of the design ``rec``."""
+        self.name = name
         self.nx, self.nu = rec.model.nx, rec.model.nu
         self.ny, self.nxa = rec.model.ny, rec.aug.Aaug.shape[0]
         self.nr = rec.targets.Hsel.shape[0]
-        path = os.path.join(out_dir, "build", precision, f"lib{self.name}.so")
+        path = os.path.join(out_dir, "build", precision, f"lib{name}.so")
         if not os.path.isfile(path):
             raise DesignError("DIR", f"{path!r} not found: run 'cli.py build {out_dir}' first")
         self.lib = load_library(path)
-        self.dtype = _real(precision)[1]
+        real, self.dtype = _real(precision)
         ptr = np.ctypeslib.ndpointer(dtype=self.dtype, flags="C_CONTIGUOUS")
-        fn = lambda f: getattr(self.lib, symbol(self.name, f, precision))  # noqa: E731
+        fn = lambda f: getattr(self.lib, symbol(name, f, precision))  # noqa: E731
+        self._fn = fn
         size = fn("workspace_size")
         size.restype = ctypes.c_size_t
         self.ws = ctypes.create_string_buffer(int(size()))
         self._init = fn("init")
         self._init.argtypes = [ctypes.c_void_p]
         self._step = fn("step")
-        self._step.argtypes = [ctypes.c_void_p, ptr, ctypes.c_void_p, ptr]
+        self._step.argtypes = self._step_argtypes(ptr, real)
         self._step.restype = ctypes.c_int
         self._est = fn("get_estimate")
         self._est.argtypes = [ctypes.c_void_p, ptr]
@@ -104,6 +110,15 @@ class CController:
         self._tgt.argtypes = [ctypes.c_void_p, ptr, ptr]
         self.statuses = []
         self.reset()
+
+    @staticmethod
+    def _step_argtypes(ptr, real) -> list:
+        """ctypes arguments of ``<name>_step(ws, y, r, u)``."""
+        return [ctypes.c_void_p, ptr, ctypes.c_void_p, ptr]
+
+    def _call_step(self, y, rp, u, w) -> int:
+        """``<name>_step``; ``w`` (run-time inputs) is not an argument here."""
+        return int(self._step(self._wsp(), y, rp, u))
 
     def _wsp(self):
         return ctypes.cast(self.ws, ctypes.c_void_p)
@@ -113,7 +128,7 @@ class CController:
         self._init(self._wsp())
         self.statuses = []
 
-    def step(self, y, r=None):
+    def step(self, y, r=None, w=None):
         """One control period of the compiled controller; returns (u, StepInfo)."""
         # the estimate the controller uses this period is the one held before the step
         xa = np.zeros(self.nxa, dtype=self.dtype)
@@ -125,7 +140,7 @@ class CController:
         else:
             rr = np.ascontiguousarray(np.asarray(r, dtype=self.dtype).reshape(self.nr))
             rp = rr.ctypes.data_as(ctypes.c_void_p)
-        status = int(self._step(self._wsp(), yy, rp, u))
+        status = self._call_step(yy, rp, u, w)
         self.statuses.append(status)
         xt = np.zeros(self.nx, dtype=self.dtype)
         ut = np.zeros(self.nu, dtype=self.dtype)

@@ -13,15 +13,14 @@ from typing import Optional
 
 import numpy as np
 
-from ..codegen.abi import symbol
 from ..codegen.manifest import files_of, manifest
 from ..codegen.qp import get_method
 from ..design.record import load_record
-from ..design.reference import StepInfo
 from ..design.scheduled import load_schedule
 from ..errors import DesignError
+from .binding import CController
 from .build import ALLOWED_IMPORTS, undefined_symbols
-from .compile import BuildError, compile_library, load_library
+from .compile import BuildError, compile_library
 
 
 def library_sources(folder: str) -> list:
@@ -57,68 +56,37 @@ def build_scheduled(folder: str, precision: str = "double", cc: Optional[str] = 
     return lib
 
 
-class ScheduledCController:
-    """The compiled scheduler (:func:`build_scheduled` first) as a simulator controller."""
+class ScheduledCController(CController):
+    """The compiled scheduler (:func:`build_scheduled` first) as a simulator controller:
+    :class:`~ofmpc_gen.toolchain.binding.CController` with the measured scheduling
+    variable passed to ``<name>_step`` and the active cell recorded (``cells``)."""
 
     takes_schedule = True
 
     def __init__(self, folder: str, precision: str = "double"):
-        settings, grid, data = load_schedule(folder)
-        self.grid = grid
+        settings, self.grid, data = load_schedule(folder)
         rec = load_record(os.path.join(folder, data["cells"][0]["name"]))
-        self.name = settings.name
-        self.nx, self.nu, self.ny = rec.model.nx, rec.model.nu, rec.model.ny
-        self.nxa, self.nr = rec.aug.Aaug.shape[0], rec.targets.Hsel.shape[0]
-        path = os.path.join(folder, "build", precision, f"lib{self.name}.so")
-        if not os.path.isfile(path):
-            raise DesignError("DIR", f"{path!r} not found: run 'cli.py build {folder}' first")
-        self.lib = load_library(path)
-        real = ctypes.c_double if precision == "double" else ctypes.c_float
-        self.dtype = np.float64 if precision == "double" else np.float32
-        ptr = np.ctypeslib.ndpointer(dtype=self.dtype, flags="C_CONTIGUOUS")
-        fn = lambda f: getattr(self.lib, symbol(self.name, f, precision))  # noqa: E731
-        size = fn("workspace_size")
-        size.restype = ctypes.c_size_t
-        self.ws = ctypes.create_string_buffer(int(size()))
-        self._init, self._step = fn("init"), fn("step")
-        self._init.argtypes = [ctypes.c_void_p]
-        self._step.argtypes = [ctypes.c_void_p, ptr, ctypes.c_void_p, real, ptr]
-        self._step.restype = ctypes.c_int
-        self._cell = fn("active_cell")
+        self.cells: list = []
+        self._bind(rec, settings.name, folder, precision)
+        self._cell = self._fn("active_cell")
         self._cell.argtypes = [ctypes.c_void_p]
         self._cell.restype = ctypes.c_int
-        self._est, self._tgt = fn("get_estimate"), fn("get_targets")
-        self._est.argtypes = [ctypes.c_void_p, ptr]
-        self._tgt.argtypes = [ctypes.c_void_p, ptr, ptr]
-        self.reset()
 
-    def _wsp(self):
-        return ctypes.cast(self.ws, ctypes.c_void_p)
+    @staticmethod
+    def _step_argtypes(ptr, real) -> list:
+        """ctypes arguments of ``<name>_step(ws, y, r, w, u)``."""
+        return [ctypes.c_void_p, ptr, ctypes.c_void_p, real, ptr]
+
+    def _call_step(self, y, rp, u, w) -> int:
+        value = float(np.asarray(w, float).reshape(-1)[self.grid.w_index])
+        status = int(self._step(self._wsp(), y, rp, value, u))
+        self.cells.append(int(self._cell(self._wsp())))
+        return status
 
     def reset(self) -> None:
-        """``<name>_init``."""
-        self._init(self._wsp())
-        self.statuses, self.cells = [], []
-
-    def step(self, y, r=None, w=None):
-        """One period of the compiled scheduler; returns (u, StepInfo)."""
-        xa = np.zeros(self.nxa, dtype=self.dtype)
-        self._est(self._wsp(), xa)
-        yy = np.ascontiguousarray(np.asarray(y, dtype=self.dtype).reshape(self.ny))
-        rp = None
-        if r is not None:
-            rr = np.ascontiguousarray(np.asarray(r, dtype=self.dtype).reshape(self.nr))
-            rp = rr.ctypes.data_as(ctypes.c_void_p)
-        value = float(np.asarray(w, float).reshape(-1)[self.grid.w_index])
-        u = np.zeros(self.nu, dtype=self.dtype)
-        self.statuses.append(int(self._step(self._wsp(), yy, rp, value, u)))
-        self.cells.append(int(self._cell(self._wsp())))
-        xt, ut = np.zeros(self.nx, dtype=self.dtype), np.zeros(self.nu, dtype=self.dtype)
-        self._tgt(self._wsp(), xt, ut)
-        return u.astype(float), StepInfo(xhat=xa[:self.nx].astype(float),
-                                         dhat=xa[self.nx:].astype(float), xt=xt.astype(float),
-                                         ut=ut.astype(float), qp_status=str(self.statuses[-1]),
-                                         z=u.astype(float))
+        """``<name>_init``: no cell active."""
+        super().reset()
+        self.cells = []
 
 
 def scheduler_static_check(folder: str, work: Optional[str] = None) -> dict:

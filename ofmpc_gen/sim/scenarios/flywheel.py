@@ -51,16 +51,21 @@ def _profile(ramp: float, w_max: float):
     return omega, phase
 
 
+def _amplitude(t: np.ndarray, y: np.ndarray, phase) -> float:
+    """The largest synchronous amplitude over the columns of ``y`` (mean removed) [m]: the
+    DFT line at the rotor's phase."""
+    ph = np.exp(-1j * np.array([phase(tk) for tk in t]))
+    yy = y - y.mean(axis=0)
+    return float(max(2 * abs(np.mean(yy[:, c] * ph)) for c in range(y.shape[1])))
+
+
 def _orbit(res, phase, window: float, Ts: float):
     """(window centre speeds [rad/s], synchronous amplitude [m]) of x1, y1, x2, y2."""
     n = max(int(round(window / Ts)), 8)
-    ph = np.exp(-1j * np.array([phase(t) for t in res.t]))
-    y = res.y_true[:, 1:5] - res.y_true[0, 1:5] * 0.0
     w, amp = [], []
     for k in range(0, len(res.t) - n + 1, n):
         sl = slice(k, k + n)
-        yy = y[sl] - y[sl].mean(axis=0)
-        amp.append(float(max(2 * abs(np.mean(yy[:, c] * ph[sl])) for c in range(4))))
+        amp.append(_amplitude(res.t[sl], res.y_true[sl, 1:5], phase))
         w.append(float(np.mean(res.w[sl, 0])))
     return np.array(w), np.array(amp)
 
@@ -68,9 +73,7 @@ def _orbit(res, phase, window: float, Ts: float):
 def _top_orbit(res, phase, seconds: float) -> float:
     """The synchronous amplitude over the last ``seconds`` of the run (constant speed) [um]."""
     keep = res.t >= res.t[-1] - seconds
-    ph = np.exp(-1j * np.array([phase(t) for t in res.t[keep]]))
-    y = res.y_true[keep, 1:5]
-    return float(max(2 * abs(np.mean((y[:, c] - y[:, c].mean()) * ph)) for c in range(4))) * UM
+    return _amplitude(res.t[keep], res.y_true[keep, 1:5], phase) * UM
 
 
 def _controllers(plant, ov, w_max, c_dir, cert_offset):
