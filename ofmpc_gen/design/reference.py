@@ -83,7 +83,7 @@ class ReferenceController:
         self.v_filt = np.zeros(self.d.model.ny)
         self.r_prev = np.zeros(self.d.targets.Hsel.shape[0])
         self.reference_fault = False
-        self.aug_now = self.d.aug
+        self.aug_now, self._omega = self.d.aug, None
 
     def set_speed(self, omega: float) -> None:
         """The rotating unbalance states turn at the measured ``omega`` [rad/s] from now on
@@ -93,7 +93,9 @@ class ReferenceController:
             return
         from .synchronous import THETA_MAX
         lim = THETA_MAX / self.d.Ts
-        self.aug_now = self.d.augmented_at(min(max(float(omega), -lim), lim))
+        omega = min(max(float(omega), -lim), lim)
+        if omega != getattr(self, "_omega", None):   # a constant speed builds it once
+            self.aug_now, self._omega = self.d.augmented_at(omega), omega
 
     def _reference(self, r) -> np.ndarray:
         """The reference as a deviation from the operating point.  None holds the operating
