@@ -33,13 +33,16 @@ from ..codegen.qp.ipm.context import DEFAULT_POLISH_STEPS
 from ..design.record import DesignRecord
 from ..codegen.qp.das.model import NV_MAX
 from ..errors import DesignError
-from ..workers import parallel_map
 from .cert_set import certification_set
 from .instances import problem_from_design
-from .jobs import CERT_ITERATIONS, CERT_STEPS, JobResult, counts_of, cross_check, run_job
+from .targets import certify_targets, targets_current
+from .jobs import (CERT_ITERATIONS, CERT_STEPS, COST_PRECISION, job_summary, run_jobs,
+                   why_not)
 
 CERT_INSTANCES = 10000
 CERT_SEED = 2020
+#: The target QP's draws (target=constrained) use CERT_SEED plus this.
+TARGET_SEED_OFFSET = 100
 #: Bump when the certification instances or criteria change (it is part of the digest).
 CERT_SCHEME = ("region v1: envelope_run v2 + region_instances v1 + sample_instances v3 + "
                "adversarial climb v1, each precision cross-checked on the other's search, "
@@ -50,8 +53,6 @@ CERT_SCHEME = ("region v1: envelope_run v2 + region_instances v1 + sample_instan
 #: What the exact reference is (recorded in certificate.json).
 REFERENCE = ("DAQP active set (else Clarabel), equality QP on it, KKT-checked "
              "(ofmpc_gen.design.exact_qp)")
-#: The counts whose cost decides between methods: the Cortex-M4F (float) build.
-COST_PRECISION = "float"
 #: What the recorded costs are.
 COST_UNIT = "estimated Cortex-M4F instructions per float solve (QpMethod.cost)"
 
@@ -116,35 +117,6 @@ def certificate_digest(record: DesignRecord, design_json: str, method: QpMethod)
     return h.hexdigest()
 
 
-def _summary(res: JobResult) -> dict:
-    """A certified method's entry of one precision (its counts first)."""
-    cert = res.cert
-    c = cert.certified
-    out = {"iterations": c.iterations, "tol_du0_A": cert.tol_du0,
-           "tol_violation_A": cert.tol_violation, "max_du0_A": c.max_du0, "max_dz_A": c.max_dz,
-           "max_violation_A": c.max_violation, "n_not_ok_status": c.n_not_ok,
-           "instances": cert.n, "search": res.search.to_dict(),
-           "validation": res.validation,
-           "scan": [{"iterations": s.iterations, "max_du0_A": s.max_du0,
-                     "max_violation_A": s.max_violation} for s in cert.scan]}
-    if cert.max_work is not None:
-        out["max_work_iterations"] = cert.max_work
-    else:
-        out.update(polish_steps=cert.polish_steps, n_polished=c.n_polished)
-    return out
-
-
-def _why_not(res) -> Optional[str]:
-    """Why a job's result does not certify (None if it does)."""
-    if isinstance(res, str):
-        return res
-    v = res.validation
-    if v["failures"]:
-        return (f"{res.cert.precision}: {v['failures']} of {v['draws']} validation draws beyond "
-                f"tolerance at the certified counts (worst {v['max_du0_A']:.3g})")
-    return None
-
-
 def applicable_methods(spec: QpSolverSpec) -> Dict[str, Optional[str]]:
     """Every method by name: None if it applies to ``spec``, else why not."""
     out: Dict[str, Optional[str]] = {}
@@ -176,6 +148,8 @@ def certificate_current(record: DesignRecord, design_json: str, data: dict) -> b
     try:
         method = get_method(data.get("method", "ipm"))
         if data.get("input_digest") != certificate_digest(record, design_json, method):
+            return False
+        if not targets_current(record, data):
             return False
         if "method_request" in data:     # generate --method: the one asked for, certified
             return data["method_request"] == [method.name]
@@ -220,33 +194,6 @@ def choice_text(data: dict) -> str:
     return "; ".join(parts)
 
 
-#: Methods certified first: their cost caps the scan of the later ones.
-CERT_ORDER = ("das", "ipm")
-
-
-def _run_jobs(names: List[str], problem, cs) -> dict:
-    """Every (method, precision) job: the methods of :data:`CERT_ORDER` one after the other
-    (both precisions in parallel), each later one capped at the cost of the cheapest
-    method certified before it."""
-    order = [n for n in CERT_ORDER if n in names] + [n for n in names if n not in CERT_ORDER]
-    results: dict = {}
-    cap: Optional[float] = None
-    for name in order:
-        jobs = [(name, p) for p in PRECISIONS]
-        results.update(zip(jobs, parallel_map(run_job, jobs, problem, cs, cap, min_chunk=1)))
-        if all(isinstance(results[j], JobResult) for j in jobs):   # each on the other's finds
-            d, f = (results[(name, p)] for p in PRECISIONS)
-            results[(name, "double")] = cross_check((name, "double"), problem, cs, d,
-                                                    f.search.g, cap)
-            results[(name, "float")] = cross_check((name, "float"), problem, cs, f,
-                                                   d.search.g, cap)
-        if all(_why_not(results[j]) is None for j in jobs):
-            m = get_method(name)
-            cost = m.cost(problem.spec, counts_of(name, results[(name, COST_PRECISION)].cert))
-            cap = cost if cap is None else min(cap, cost)
-    return results
-
-
 def run_certification(record: DesignRecord, design_json: Optional[str] = None,
                       n: int = CERT_INSTANCES, seed: int = CERT_SEED,
                       only: Optional[List[str]] = None) -> Certification:
@@ -270,7 +217,7 @@ def run_certification(record: DesignRecord, design_json: Optional[str] = None,
     active = float(np.mean([np.any(G @ r.z - h > -1e-9) for r in cs.refs]))
     why = {k: v for k, v in applicable_methods(spec).items() if only is None or k in only}
     names = [k for k, v in why.items() if v is None]
-    results = _run_jobs(names, problem, cs)
+    results = run_jobs(names, problem, cs)
     entries: Dict[str, dict] = {}
     costs: Dict[str, float] = {}
     for name in why:
@@ -280,11 +227,11 @@ def run_certification(record: DesignRecord, design_json: Optional[str] = None,
             entry.update(certified=False, why=why[name])
         else:
             entry["solver_digest"] = m.digest(spec)
-            bad = [w for w in (_why_not(results[(name, p)]) for p in PRECISIONS) if w]
+            bad = [w for w in (why_not(results[(name, p)]) for p in PRECISIONS) if w]
             if bad:
                 entry.update(certified=False, why="; ".join(bad))
             else:
-                entry.update({p: _summary(results[(name, p)]) for p in PRECISIONS})
+                entry.update({p: job_summary(results[(name, p)]) for p in PRECISIONS})
                 costs[name] = m.cost(spec, {c: int(entry[COST_PRECISION][c]) for c in m.counts})
                 entry.update(certified=True, cost=costs[name])
         entries[name] = entry
@@ -307,6 +254,9 @@ def run_certification(record: DesignRecord, design_json: Optional[str] = None,
            "alternatives": entries}
     if only is not None:
         out["method_request"] = sorted(only)
+    targets = certify_targets(record, seed + TARGET_SEED_OFFSET)
+    if targets is not None:
+        out["targets"] = targets
     return Certification(out)
 
 

@@ -18,15 +18,16 @@ from __future__ import annotations
 
 import tempfile
 from dataclasses import dataclass
-from typing import Dict, Optional, Tuple, Union
+from typing import Dict, List, Optional, Tuple, Union
 
 import numpy as np
 
-from ..codegen.qp import get_method
+from ..codegen.qp import PRECISIONS, get_method
 from ..design.exact_qp import solve_exact
 from ..errors import DesignError
 from ..toolchain.binding import CompiledQp, build_solver
 from ..toolchain.compile import BuildError
+from ..workers import parallel_map
 from .cert_set import CertSet
 from .compare import run_instances
 from .das_schedule import certify_das
@@ -192,5 +193,64 @@ def _failure(cert: Certificate, unit: str, cost_cap: Optional[float] = None) -> 
             f"{unit}")
 
 
-__all__ = ["CERT_ITERATIONS", "CERT_STEPS", "JobResult", "certify_counts", "counts_of",
-           "cross_check", "run_job", "validate"]
+#: The counts whose cost decides between methods: the Cortex-M4F (float) build.
+COST_PRECISION = "float"
+def job_summary(res: JobResult) -> dict:
+    """A certified method's entry of one precision (its counts first)."""
+    cert = res.cert
+    c = cert.certified
+    out = {"iterations": c.iterations, "tol_du0_A": cert.tol_du0,
+           "tol_violation_A": cert.tol_violation, "max_du0_A": c.max_du0, "max_dz_A": c.max_dz,
+           "max_violation_A": c.max_violation, "n_not_ok_status": c.n_not_ok,
+           "instances": cert.n, "search": res.search.to_dict(),
+           "validation": res.validation,
+           "scan": [{"iterations": s.iterations, "max_du0_A": s.max_du0,
+                     "max_violation_A": s.max_violation} for s in cert.scan]}
+    if cert.max_work is not None:
+        out["max_work_iterations"] = cert.max_work
+    else:
+        out.update(polish_steps=cert.polish_steps, n_polished=c.n_polished)
+    return out
+
+
+def why_not(res) -> Optional[str]:
+    """Why a job's result does not certify (None if it does)."""
+    if isinstance(res, str):
+        return res
+    v = res.validation
+    if v["failures"]:
+        return (f"{res.cert.precision}: {v['failures']} of {v['draws']} validation draws beyond "
+                f"tolerance at the certified counts (worst {v['max_du0_A']:.3g})")
+    return None
+
+
+#: Methods certified first: their cost caps the scan of the later ones.
+CERT_ORDER = ("das", "ipm")
+
+
+def run_jobs(names: List[str], problem, cs) -> dict:
+    """Every (method, precision) job: the methods of :data:`CERT_ORDER` one after the other
+    (both precisions in parallel), each later one capped at the cost of the cheapest
+    method certified before it."""
+    order = [n for n in CERT_ORDER if n in names] + [n for n in names if n not in CERT_ORDER]
+    results: dict = {}
+    cap: Optional[float] = None
+    for name in order:
+        jobs = [(name, p) for p in PRECISIONS]
+        results.update(zip(jobs, parallel_map(run_job, jobs, problem, cs, cap, min_chunk=1)))
+        if all(isinstance(results[j], JobResult) for j in jobs):   # each on the other's finds
+            d, f = (results[(name, p)] for p in PRECISIONS)
+            results[(name, "double")] = cross_check((name, "double"), problem, cs, d,
+                                                    f.search.g, cap)
+            results[(name, "float")] = cross_check((name, "float"), problem, cs, f,
+                                                   d.search.g, cap)
+        if all(why_not(results[j]) is None for j in jobs):
+            m = get_method(name)
+            cost = m.cost(problem.spec, counts_of(name, results[(name, COST_PRECISION)].cert))
+            cap = cost if cap is None else min(cap, cost)
+    return results
+
+
+__all__ = ["CERT_ITERATIONS", "CERT_ORDER", "CERT_STEPS", "COST_PRECISION", "JobResult",
+           "certify_counts", "counts_of", "cross_check", "job_summary", "run_job", "run_jobs",
+           "validate", "why_not"]

@@ -70,8 +70,15 @@ def region_instances(record: DesignRecord, n: int, seed: int,
                      region: Optional[Region] = None) -> RegionInstances:
     """``n`` draws over the region (module docstring), reproducible from ``seed``."""
     region = region or default_region(record)
+    return draw_instances(gradient_map(record)[0], region, record.qp.H, record.qp.G,
+                          record.qp.h, n, seed)
+
+
+def draw_instances(Gt: np.ndarray, region: Region, H: np.ndarray, G: np.ndarray,
+                   h: np.ndarray, n: int, seed: int) -> RegionInstances:
+    """``n`` draws of theta over ``region`` for the QP (H, G, h) with g = Gt theta (module
+    docstring), reproducible from ``seed``."""
     w = region.half_widths
-    Gt, _ = gradient_map(record)
     rng = np.random.default_rng(seed)
     counts = np.floor(np.array(MIX) * n).astype(int)
     counts[0] += n - counts.sum()
@@ -81,7 +88,6 @@ def region_instances(record: DesignRecord, n: int, seed: int,
     on = rng.random(face.shape) < 0.3
     face = np.where(on, np.sign(face), face) * w
     ends = rng.uniform(-1.0, 1.0, (counts[3], 2, w.size)) * w
-    H, G, h = record.qp.H, record.qp.G, record.qp.h
     bnd = np.array(parallel_map(_boundary, list(ends), Gt, H, G, h, min_chunk=50)) \
         if counts[3] else np.zeros((0, w.size))
     theta = np.vstack([uni, vert, face, bnd.reshape(-1, w.size)])
