@@ -15,7 +15,7 @@ def cone():
 
 def test_constrained_target_equals_exact_when_reachable(cone):
     d = np.array([1.0, -5.0, -5.0, 0.01, 0.0])
-    xt, ut = constrained_target(cone.model, cone.aug, cone.targets, cone.limits, d, np.zeros(5))
+    xt, ut = constrained_target(cone.target_qp, cone.targets, d, np.zeros(5))
     xe, ue = cone.targets(d, np.zeros(5))
     np.testing.assert_array_equal(ut, ue)
     np.testing.assert_array_equal(xt, xe)
@@ -26,7 +26,7 @@ def test_constrained_target_keeps_coils_inside_limits_beyond_reach(cone):
     xe, ue = cone.targets(d, np.zeros(5))
     Gu, hu = cone.limits.rows
     assert np.max(Gu @ ue - hu) > 0.1          # the exact target violates the limits
-    xt, ut = constrained_target(cone.model, cone.aug, cone.targets, cone.limits, d, np.zeros(5))
+    xt, ut = constrained_target(cone.target_qp, cone.targets, d, np.zeros(5))
     assert np.max(Gu @ ut - hu) <= 1e-8
     m = cone.model
     np.testing.assert_allclose(m.A @ xt + m.B @ ut + m.Bd @ d, xt, atol=1e-9)

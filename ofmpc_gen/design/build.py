@@ -192,6 +192,8 @@ def build_design(plant: "str | PlantSpec", overrides: Optional[Mapping[str, Any]
                           dfilter=dfilt, coil=pm.coil, limits=limits, y_scale=y_scale,
                           y_range=y_range, sync=sync, live_plant=pm)
     default_region(record)     # region_x / region_d / region_r checked now, not at generate
+    if o.target == "constrained":
+        record.target_qp        # an integrator or missing limits refused now
     return record
 
 

@@ -90,6 +90,10 @@ class DesignOptions:
                                                    "(default 2500)", "1/s", group="estimator")
     target: TargetMode = _opt("exact", "'exact' (eq. 2.11) or 'constrained' (small QP keeping "
                                        "u_t inside the coil limits)", group="constraints")
+    target_share: float = _opt(1.0, "target=constrained: share of every input limit the "
+                                    "steady-state targets may use, in (0, 1]; the rest is "
+                                    "left for regulation (an unstable plant needs some)",
+                               group="constraints")
     y_min: Optional[PerChannel] = _opt(None, "lower output (air-gap) constraint on the "
                                              "predictions, adds QP rows", "m",
                                        group="constraints")
@@ -148,6 +152,8 @@ class DesignOptions:
         object.__setattr__(self, "M", M)
         object.__setattr__(self, "rho", finite_scalar("rho", self.rho, lower=0.0))
         _check_alpha(self.alpha)
+        object.__setattr__(self, "target_share", finite_scalar(
+            "target_share", self.target_share, lower=0.0, lower_open=True, upper=1.0))
         for key in ("cert_offset", "cert_pulse"):
             object.__setattr__(self, key, finite_scalar(key, getattr(self, key), lower=0.0,
                                                         upper=10.0))

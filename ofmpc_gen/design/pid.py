@@ -29,6 +29,9 @@ def require_pd(design: DesignRecord) -> None:
         raise DesignError("controller", "the PID read-off needs states [y; dy/dt] with y the "
                                         "measured positions (C = [I 0]) and one input per "
                                         "output; use --controller mpc")
+    if design.options.target != "exact":
+        raise DesignError("target", "the PID read-off is generated with exact targets (no "
+                                    "target QP); use target=exact, or --controller mpc")
 
 
 def shrink_into_limits(design: DesignRecord, du: np.ndarray, eps: float) -> np.ndarray:

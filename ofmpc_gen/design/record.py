@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import os
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any, Mapping, Optional, Tuple
 
 import numpy as np
@@ -24,7 +25,7 @@ from .linear import DiscreteModel
 from .options import DesignOptions
 from .plants.base import CoilMap, PlantModel
 from .synchronous import SynchronousModel
-from .targets import TargetSelector
+from .targets import TargetQp, TargetSelector, target_qp
 
 #: Version of the design.json layout (bump when a key changes meaning).
 FORMAT = 3
@@ -161,6 +162,13 @@ class DesignRecord:
         n, ns = A.shape[0], self.sync.ns
         A[n - ns:, n - ns:] = rotation(omega * self.Ts, ns)
         return replace(self.aug, Aaug=A)
+
+    @cached_property
+    def target_qp(self) -> TargetQp:
+        """The constrained target selector's QP (``target=constrained``, :class:`TargetQp`);
+        DesignError when the plant has an integrator or no input limits."""
+        return target_qp(self.model, self.targets, self.limits, self.R, self.y_scale,
+                         self.options.target_share)
 
     def gradient(self, dx: np.ndarray, ut: np.ndarray, dhat: np.ndarray) -> np.ndarray:
         """The QP's linear term g = F'(x - xt) - H [ut; ...; ut] (+ Gs s with unbalance

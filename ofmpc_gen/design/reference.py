@@ -151,7 +151,7 @@ class ReferenceController:
         if not self.offset_free:
             xt, ut = np.zeros(nx), np.zeros(d.model.nu)
         elif d.options.target == "constrained" and d.limits is not None:
-            xt, ut = constrained_target(d.model, d.aug, d.targets, d.limits, dhat, r)
+            xt, ut = constrained_target(d.target_qp, d.targets, dhat, r)
         else:
             xt, ut = d.targets(dhat, r)
         if self.uses_filtered_state:

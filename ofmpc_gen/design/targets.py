@@ -3,10 +3,10 @@
 [[A - I, B], [H C, 0]] [xt; ut] = [-Bd d; r - H Cd d]
 
 so [xt; ut] = T [d; r] with the constant matrix ``T`` (the ``target`` key of
-design.json).  The constrained variant solves a small QP that keeps u_t inside
-the input limits and, when the reference is out of the
-actuator's reach, minimises the steady-state tracking error instead (the
-approach of the seed's reference [53]).
+design.json).  The constrained variant (:class:`TargetQp`) solves a small QP in u_t that keeps it
+inside the input limits and, when the reference is out of the actuator's reach,
+minimises the steady-state tracking error instead (the approach of the seed's
+reference [53]).
 """
 from __future__ import annotations
 
@@ -17,6 +17,7 @@ import numpy as np
 
 from .augment import AugmentedModel
 from ..errors import DesignError
+from .exact_qp import solve_exact
 from .linear import DiscreteModel
 from .limits import InputLimits
 
@@ -107,37 +108,104 @@ def target_selector(model: DiscreteModel, aug: AugmentedModel,
     return TargetSelector(T=T, Hsel=Hsel, nx=nx, nu=nu)
 
 
-def constrained_target(model: DiscreteModel, aug: AugmentedModel, sel: TargetSelector,
-                       limits: InputLimits, d: np.ndarray, r: np.ndarray, reg: float = 1e-9):
-    """Targets whose inputs respect the limits.
+#: Weight of the input effort in the constrained target QP, relative to the tracking term
+#: (largest eigenvalues): a tie-break that keeps the QP strictly convex when fewer outputs
+#: are controlled than there are inputs, far below anything a target would feel.
+TARGET_REG = 1e-6
+#: A - I with a condition number above this has a pole at z = 1 (an integrator).
+INTEGRATOR_COND = 1e10
+#: The exact target counts as inside the limits up to this [input units].
+INSIDE_TOL = 1e-12
 
-    min ||Hsel (C xt + Cd d) - r||^2 / s_y^2 + reg ||ut||^2
-    s.t. (A - I) xt + B ut = -Bd d,  input limits on ut.
-    Returns the exact targets when they already satisfy the limits.
+
+@dataclass(frozen=True, eq=False)
+class TargetQp:
+    """The constrained target selector (``target=constrained``) as a QP in ut alone.
+
+    The steady state (A - I) xt + B ut = -Bd d gives xt = xt_e + Xu (ut - ut_e) around the
+    exact targets (xt_e, ut_e) of :class:`TargetSelector` (A - I is invertible), so the
+    tracking error Hsel (C xt + Cd d) - r of eq. (2.11) is Gm (ut - ut_e), Gm = Hsel C Xu,
+    and the selector is
+
+        min 1/2 ut' H ut + g' ut   s.t.  the input limits on ut,
+        H = Gm' W^2 Gm + rho R,    g = -Gm' W^2 Gm ut_e,   W = 1 / y_scale (controlled),
+
+    rho = TARGET_REG lambda_max(Gm' W^2 Gm) / lambda_max(R).  When ut_e is inside the limits
+    it is the answer (exact, offset-free); otherwise the QP's minimiser, with xt moved
+    along Xu.  The C solves the same QP every period with its own certified das solver.
+
+    Attributes
+    ----------
+    H : (nu, nu) array
+        Hessian of the target QP.
+    Hg : (nu, nu) array
+        g = -Hg ut_e (the tracking part of H).
+    Xu : (nx, nu) array
+        xt per unit ut at fixed d: -(A - I)^-1 B.
+    limits : InputLimits
+        The rows the targets keep: the design's input rows (the MPC's, per move), their
+        bounds scaled by ``target_share``.
     """
+
+    H: np.ndarray
+    Hg: np.ndarray
+    Xu: np.ndarray
+    limits: InputLimits
+
+    def gradient(self, ut_exact: np.ndarray) -> np.ndarray:
+        """The QP's linear term for the exact target input ``ut_exact``."""
+        return -self.Hg @ np.asarray(ut_exact, float)
+
+    def inside(self, ut: np.ndarray) -> bool:
+        """Whether ``ut`` meets every input limit (up to :data:`INSIDE_TOL`)."""
+        Gu, hu = self.limits.rows
+        return bool(np.all(Gu @ ut <= hu + INSIDE_TOL))
+
+    def select(self, xt: np.ndarray, ut: np.ndarray, solve) -> tuple:
+        """(xt, ut) from the exact targets: themselves when inside the limits, else the QP's
+        minimiser ``solve(g)`` with xt moved along Xu."""
+        if self.inside(ut):
+            return xt, ut
+        uc = np.asarray(solve(self.gradient(ut)), float)
+        return xt + self.Xu @ (uc - ut), uc
+
+
+def target_qp(model: DiscreteModel, sel: TargetSelector, limits: InputLimits,
+              R: np.ndarray, y_scale: np.ndarray, share: float = 1.0) -> TargetQp:
+    """The :class:`TargetQp` of a design; its limits are ``share`` (``target_share``) of
+    the design's, so that the regulator keeps the rest.
+
+    Raises
+    ------
+    DesignError
+        Naming ``target`` when A - I is singular (an integrator: xt is not fixed by ut) or
+        the limits are missing.
+    """
+    if limits is None:
+        raise DesignError("target", "target=constrained needs input limits (a coil map, or "
+                                    "u_min and u_max); use target=exact")
+    nx = model.nx
+    AmI = model.A - np.eye(nx)
+    if not np.linalg.cond(AmI) < INTEGRATOR_COND:
+        raise DesignError("target", "target=constrained needs A - I invertible, but the "
+                                    "plant has a pole at z = 1 (an integrator: the steady "
+                                    "state does not fix xt from ut); use target=exact")
+    Xu = -np.linalg.solve(AmI, model.B)
+    Gm = sel.Hsel @ model.C @ Xu
+    w = 1.0 / (sel.Hsel @ np.asarray(y_scale, float) * np.ones(model.ny))
+    Hg = Gm.T @ np.diag(w ** 2) @ Gm
+    Hg = 0.5 * (Hg + Hg.T)
+    R = np.asarray(R, float)
+    rho = TARGET_REG * float(np.linalg.eigvalsh(Hg)[-1]) / float(np.linalg.eigvalsh(R)[-1])
+    H = Hg + rho * 0.5 * (R + R.T)
+    lo = None if limits.lo is None else share * limits.lo
+    return TargetQp(H=H, Hg=Hg, Xu=Xu, limits=InputLimits(A=limits.A, up=share * limits.up,
+                                                           lo=lo))
+
+
+def constrained_target(tq: TargetQp, sel: TargetSelector, d: np.ndarray, r: np.ndarray):
+    """Targets whose inputs respect the limits (:class:`TargetQp`): the exact ones when
+    they do, else the target QP's exact minimiser (the reference the C is verified on)."""
     xt, ut = sel(d, r)
-    Gu, hu = limits.rows
-    if np.all(Gu @ ut <= hu + 1e-12):
-        return xt, ut
-    import clarabel
-    from scipy import sparse
-    nx, nu = model.nx, model.nu
-    HC = sel.Hsel @ model.C
-    scale = max(1.0, float(np.max(np.abs(HC))))
-    Px = 2.0 * HC.T @ HC / scale ** 2
-    P = np.block([[Px, np.zeros((nx, nu))], [np.zeros((nu, nx)), 2 * reg * np.eye(nu)]])
-    resid0 = sel.Hsel @ aug.Cd @ d - r
-    q = np.concatenate([2.0 * HC.T @ resid0 / scale ** 2, np.zeros(nu)])
-    Aeq = np.hstack([model.A - np.eye(nx), model.B])
-    Ain = np.hstack([np.zeros((Gu.shape[0], nx)), Gu])
-    A = sparse.csc_matrix(np.vstack([Aeq, Ain]))
-    b = np.concatenate([-aug.Bd @ d, hu])
-    cones = [clarabel.ZeroConeT(nx), clarabel.NonnegativeConeT(Gu.shape[0])]
-    st = clarabel.DefaultSettings()
-    st.verbose = False
-    st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = 1e-12
-    sol = clarabel.DefaultSolver(sparse.csc_matrix(np.triu(P)), q, A, b, cones, st).solve()
-    z = np.array(sol.x)
-    if str(sol.status) not in ("Solved", "AlmostSolved") or not np.all(np.isfinite(z)):
-        raise DesignError("target", f"constrained target QP failed ({sol.status})")
-    return z[:nx], z[nx:]
+    Gu, hu = tq.limits.rows
+    return tq.select(xt, ut, lambda g: solve_exact(tq.H, g, Gu, hu).z)
