@@ -9,6 +9,7 @@ DC_MOTOR = os.path.join(ROOT, "tests", "plants", "dc_motor.py")
 MAGLEV = os.path.join(ROOT, "tests", "plants", "maglev.py")
 CARTPOLE = os.path.join(ROOT, "tests", "plants", "cartpole.py")
 SERVO = os.path.join(ROOT, "tests", "plants", "servo2.py")
+THERMAL = os.path.join(ROOT, "tests", "plants", "thermal2.py")
 
 from hypothesis import settings  # noqa: E402
 

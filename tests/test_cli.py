@@ -113,6 +113,10 @@ BAD = [
     (["design", "amb_cone", "--set", "y_range=oops"], "y_range"),
     (["design", "amb_cone", "--set", "cert_offset=-1"], "cert_offset"),
     (["design", "amb_1dof", "--set", "i0=3"], "i0"),
+    (["design", SERVO, "--set", "target=constrained"], "target"),
+    (["design", "amb_cone", "--set", "target=constrained", "--set", "target_share=0"],
+     "target_share"),
+    (["design", "amb_cone", "--set", "target_share=1.5"], "target_share"),
     (["simulate", "no_such_plant_or_scenario"], "SCENARIO"),
     (["plants", "missing/plant.py"], "plant"),
 ]

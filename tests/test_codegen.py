@@ -155,8 +155,8 @@ def test_bad_measurement_is_flagged_and_output_stays_feasible(built):
     assert c.statuses[-1] & 4
 
 
-@pytest.mark.parametrize("sets, field", [({"target": "constrained"}, "target"),
-                                         ({"du_max": 0.5}, "du_max")])
+@pytest.mark.parametrize("sets, field", [({"du_max": 0.5}, "du_max"),
+                                         ({"y_max": 1e-4}, "y_max")])
 def test_unsupported_options_are_refused(sets, field):
     with pytest.raises(DesignError) as exc:
         check_generatable(build_design("amb_cone", sets))

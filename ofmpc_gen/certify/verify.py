@@ -21,7 +21,8 @@ from typing import Optional
 import numpy as np
 
 from ..codegen.manifest import folder_kind
-from ..design.record import load_record
+from ..codegen.qp import PRECISIONS, get_method
+from ..design.record import DesignRecord, load_record
 from ..design.reference import ReferenceController
 from ..errors import DesignError
 from ..toolchain.binding import CController, CompiledQp
@@ -32,6 +33,7 @@ from .cert_set import certification_set
 from .closed_loop import envelope_run
 from .compare import compare
 from .instances import exact_solutions, problem_from_design
+from .targets import saturation_reference, saturation_run, target_problem, target_set
 
 
 def load_certificate(out_dir: str) -> Certification:
@@ -60,10 +62,12 @@ def closed_loop_agreement(design, out_dir: str, steps: int = 1200, seed: int = 4
     return out
 
 
-def shipped_solver(out_dir: str, spec, precision: str, work: str, method=None) -> CompiledQp:
+def shipped_solver(out_dir: str, spec, precision: str, work: str, method=None,
+                   owner: Optional[str] = None) -> CompiledQp:
     """The folder's own QP sources compiled as they ship (header defaults: the certified
-    schedule and kernels), not a fresh rendering."""
-    up = spec.name.upper()
+    schedule and kernels), not a fresh rendering; ``owner``: the controller whose precision
+    macro the solver takes (the target QP's, ``<name>_tq``)."""
+    up = (owner or spec.name).upper()
     srcs = [p for p in library_sources(out_dir) if os.path.basename(p).startswith(f"{spec.name}_qp")]
     res = compile_library(srcs, os.path.join(work, precision), f"{spec.name}_qp_{precision}",
                           defines=[f"{up}_USE_FLOAT" if precision == "float" else f"{up}_USE_DOUBLE"])
@@ -90,13 +94,51 @@ def verify_pid(out_dir: str) -> dict:
     return report
 
 
+def verify_targets(design: DesignRecord, out_dir: str, entry: dict) -> dict:
+    """``verify`` of the target QP: the folder's own ``<name>_tq_qp.c`` on the certificate's
+    draws and searched worst instances against the exact reference, both precisions; then
+    the compiled controller against the Python one in :func:`saturation_run`."""
+    problem = target_problem(design)
+    cs = target_set(design, int(entry["seed"]))
+    found = [np.asarray(entry[p]["search"]["worst_g"], float) for p in PRECISIONS]
+    gs = np.vstack([cs.gs, cs.validation_g, np.array(found)])
+    refs = exact_solutions(problem, gs)
+    out: dict = {"instances": len(gs)}
+    with tempfile.TemporaryDirectory() as wd:
+        for prec in PRECISIONS:
+            k = int(entry[prec]["iterations"])
+            c = compare(shipped_solver(out_dir, problem.spec, prec, wd, get_method("das"),
+                                       owner=design.name), problem, gs, refs, iterations=k)
+            tol = float(entry[prec]["tol_du0_A"])
+            out[prec] = {"iterations": k, "max_du0": c.max_du0, "tol_du0": tol,
+                         "max_violation": c.max_violation,
+                         "ok": bool(c.max_du0 <= tol and c.max_violation <= 1e-9)}
+    rc = saturation_run(design, CController(out_dir))
+    rp = saturation_run(design, ReferenceController(design))
+    n = min(len(rc.u), len(rp.u))
+    ref, tq = saturation_reference(design), design.target_qp
+    saturated = int(sum(not tq.inside(design.targets(dh, ref(t))[1])
+                        for dh, t in zip(rp.dhat[:n], rp.t[:n])))
+    out["saturation_run"] = {"steps": n, "stopped": bool(np.isfinite(rp.stopped_at)),
+                             "stopped_c": bool(np.isfinite(rc.stopped_at)),
+                             "max_du": float(np.max(np.abs(rc.u[:n] - rp.u[:n]))),
+                             "max_dx": float(np.max(np.abs(rc.x[:n] - rp.x[:n]))),
+                             "periods_saturated": saturated}
+    sr = out["saturation_run"]
+    sr["ok"] = bool(sr["max_du"] <= 1e-6 and sr["max_dx"] <= 1e-9
+                    and sr["stopped"] == sr["stopped_c"])
+    out["ok"] = bool(out["double"]["ok"] and out["float"]["ok"] and sr["ok"])
+    return out
+
+
 def verify(out_dir: str, *, n: Optional[int] = None) -> dict:
     """Rebuild and re-check ``out_dir``; returns the report (``report["ok"]``)."""
     if folder_kind(out_dir) == "pid":
         return verify_pid(out_dir)
     design = load_record(out_dir)
     cert = load_certificate(out_dir)
-    report = {"controller": design.name, "method": cert.method.name, "builds": {}}
+    report = {"controller": design.name, "method": cert.method.name, "builds": {},
+              "unit": design.info.input_unit()}
     for prec in ("double", "float"):
         b = build_controller(out_dir, prec)
         report["builds"][prec] = {"imports": b.imports, "library": b.library.static_lib}
@@ -122,4 +164,7 @@ def verify(out_dir: str, *, n: Optional[int] = None) -> dict:
     cl = report["closed_loop"]
     cl["ok"] = _closed_loop_ok(cl)
     report["ok"] = all(report[p]["ok"] for p in ("double", "float")) and cl["ok"]
+    if "targets" in cert.data:
+        report["targets"] = verify_targets(design, out_dir, cert.data["targets"])
+        report["ok"] = report["ok"] and report["targets"]["ok"]
     return report

@@ -147,6 +147,13 @@ def _print_certificate(label: str, c: dict) -> None:
               f"adversarial worst ({s['double']['score']}) {s['double']['worst']:.3g} / "
               f"{s['float']['worst']:.3g}")
     print(f"  {choice_text(c)}")
+    t = c.get("targets")
+    if t:
+        print(f"  target QP (target=constrained): {t['instances']} instances "
+              f"({100 * t['active_fraction']:.0f} % active); " + "; ".join(
+                  f"{p}: {schedule_text(t[p])}, max |du| {t[p]['max_du0_A']:.3g} {unit}, "
+                  f"validation {t[p]['validation']['failures']} of "
+                  f"{t[p]['validation']['draws']} beyond tolerance" for p in ("double", "float")))
 
 
 def _cmd_build(args) -> int:
@@ -187,21 +194,37 @@ def _cmd_verify(args) -> int:
     if args.json:
         print(json.dumps(rep, sort_keys=True, indent=1))
     else:
+        unit = rep.get("unit", "A")
         for prec in ("double", "float") if rep.get("kind") != "pid" else ():
             r = rep[prec]
             counts = f"{r['iterations']} iterations" + (
                 f" + {r['polish_steps']} polish steps" if r.get("polish_steps") is not None else "")
             print(f"{prec}: {rep['method']} {counts} (the folder's own "
                   f"{rep['controller']}_qp.c) on {r['instances']} instances, max |du0| "
-                  f"{r['max_du0_A']:.3g} A (tol {r['tol_du0_A']:g}), max violation "
-                  f"{r['max_violation_A']:.3g} A: {'ok' if r['ok'] else 'FAILED'}")
+                  f"{r['max_du0_A']:.3g} {unit} (tol {r['tol_du0_A']:g}), max violation "
+                  f"{r['max_violation_A']:.3g} {unit}: {'ok' if r['ok'] else 'FAILED'}")
         cl = rep["closed_loop"]
         limits = (f"coils in [{cl['coil_min_A']:.4f}, {cl['coil_max_A']:.4f}] A" if "coil_min_A" in cl
                   else f"limit margin {cl['limit_margin']:.3g} (<= 0: inside)")
         print(f"closed loop vs Python reference ({cl['steps']} steps): max |du| "
               f"{cl['max_du_A']:.3g}, max |dx| {cl['max_dx']:.3g}, {limits}: "
               f"{'ok' if cl['ok'] else 'FAILED'}")
+        if "targets" in rep:
+            print(_targets_line(rep["targets"], rep["controller"], rep.get("unit", "A")))
     return 0 if rep["ok"] else 1
+
+
+def _targets_line(t: dict, name: str, unit: str) -> str:
+    """verify's lines on the target QP (target=constrained)."""
+    qp = ", ".join(f"{p} {t[p]['iterations']} iterations max |du| {t[p]['max_du0']:.3g} "
+                   f"{unit} (tol {t[p]['tol_du0']:g})" for p in ("double", "float"))
+    s = t["saturation_run"]
+    return (f"target QP (the folder's own {name}_tq_qp.c) on {t['instances']} instances: {qp}: "
+            f"{'ok' if t['double']['ok'] and t['float']['ok'] else 'FAILED'}\n"
+            f"saturation run vs Python reference ({s['steps']} steps, {s['periods_saturated']} "
+            f"with the exact targets outside the limits{', left the range in both' if s['stopped'] else ''}): "
+            f"max |du| {s['max_du']:.3g}, max |dx| {s['max_dx']:.3g}: "
+            f"{'ok' if s['ok'] else 'FAILED'}")
 
 
 def _verify_scheduled(args) -> int:

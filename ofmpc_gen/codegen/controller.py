@@ -30,10 +30,8 @@ def check_generatable(design: DesignRecord) -> None:
     if design.limits is None:
         raise DesignError("u_max", "the C generator needs input limits: a coil map, or u_min "
                                    "and u_max")
-    for key, ok in (("target", "exact"),):
-        if getattr(o, key) != ok:
-            raise DesignError(key, f"the C generator supports {key}={ok} only (the Python "
-                                   "reference controller supports the others)")
+    if o.target == "constrained":
+        design.target_qp          # refuses an integrator or missing limits
     for key in ("y_min", "y_max", "du_max"):
         if getattr(o, key) is not None:
             raise DesignError(key, "state and rate constraints are not in the generated QP yet")
@@ -249,10 +247,21 @@ def controller_context(design: DesignRecord, design_json: str, pid: bool = False
         "output_units": _units(design.info.output_units),
         "controlled_names": "(" + _names(np.array(design.info.output_names)[
             np.argmax(design.targets.Hsel, axis=1)]) + ")",
+        **_target_context(design, pid),
         "exports": ["workspace_size", "init", "step", *([] if pid else ["qp_solve"]),
                     "get_estimate", "get_targets",
                     *(["set_speed"] if design.sync is not None else [])],
     }
+
+
+def _target_context(design: DesignRecord, pid: bool) -> dict:
+    """The constrained targets' kernels and solver names (``ctarget`` 0 without them)."""
+    from .targets import has_target_qp, target_kernels, target_prefix
+    if pid or not has_target_qp(design):
+        return {"ctarget": 0}
+    pre = target_prefix(design.name)
+    return {"ctarget": 1, "tq": pre, "TQ": pre.upper(), "tq_entry": f"{pre}_qp_das_solve",
+            "target_kernels": target_kernels(design)}
 
 
 def _units(units) -> str:

@@ -80,7 +80,8 @@ def folder_manifest(folder: str) -> Tuple[str, List[GeneratedFile]]:
     certificate.json (which names the QP method)."""
     from .qp import get_method
     from ..design.record import load_record
-    name = load_record(folder).name
+    record = load_record(folder)
+    name = record.name
     method = "ipm"
     cert = os.path.join(folder, "certificate.json")
     if os.path.isfile(cert):
@@ -88,7 +89,11 @@ def folder_manifest(folder: str) -> Tuple[str, List[GeneratedFile]]:
             method = json.load(fh).get("method", method)
     if method == "none":                 # the PID read-off: no QP files
         return name, manifest(name, ())
-    return name, manifest(name, tuple(sorted(get_method(method).files(name))))
+    files = get_method(method).files(name)
+    if record.options.target == "constrained":
+        from .targets import target_files
+        files = (*files, *target_files(name))
+    return name, manifest(name, tuple(sorted(files)))
 
 
 def folder_kind(folder: str) -> str:

@@ -15,7 +15,8 @@ from .controller import check_generatable, controller_context, region_doc
 from .env import render
 from .manifest import files_of, manifest
 from .plant import plant_sources
-from .qp import QpMethod, Schedule, spec_from_record
+from .qp import QpMethod, Schedule, get_method, spec_from_record
+from .targets import has_target_qp, render_target_solver, target_schedule
 
 #: Steps of the generated example program, and how often it prints.
 EXAMPLE_STEPS, EXAMPLE_EVERY = 2000, 200
@@ -65,6 +66,7 @@ def render_folder(design_json: str, method: Optional[QpMethod], schedule: Option
         qp_files: Dict[str, str] = {}
     else:
         qp_files = method.render(spec_from_record(record), schedule, digest=digest[:16])
+        qp_files.update(_target_files(record, certificate_json, digest))
     plant_files, pctx = plant_sources(record)
     entries = manifest(record.name, tuple(sorted(qp_files)))
     ctx = {**controller_context(record, design_json, pid), **pctx, **_example_context(record),
@@ -87,6 +89,16 @@ def render_folder(design_json: str, method: Optional[QpMethod], schedule: Option
     missing = {e.name for e in entries} - set(out)
     assert not missing, f"manifest entries not rendered: {sorted(missing)}"
     return out
+
+
+def _target_files(record: DesignRecord, certificate_json: str, digest: str) -> Dict[str, str]:
+    """The target solver's files (``target=constrained``) at the certificate's counts; its
+    default counts when the certificate has none (uncertified renders)."""
+    if not has_target_qp(record):
+        return {}
+    sched = target_schedule(json.loads(certificate_json)) if certificate_json else None
+    return render_target_solver(record, sched or get_method("das").default_schedule(),
+                                digest[:16])
 
 
 def render_solver(spec, method: QpMethod, schedule: Optional[Schedule] = None, *,

@@ -22,7 +22,6 @@ import tempfile
 from typing import Dict, List, Optional, Sequence, Tuple
 
 from .compile import STRICT_FLAGS
-from .build import controller_name
 from ..codegen.manifest import files_of, folder_manifest
 
 PRECISIONS = ("double", "float")
@@ -259,6 +258,17 @@ def cppcheck_check(out_dir: str, precision: str, work: str, cppcheck: str = "cpp
         name, srcs, _ = library_files(out_dir)
         flag = f"{name.upper()}_USE_FLOAT"
         defines = [f"-D{flag}" if precision == "float" else f"-U{flag}"]
+        tq = [p for p in srcs if os.path.basename(p).startswith(f"{name}_tq_qp")]
+        if tq:        # two das solvers: cppcheck's whole-program pass would mix their
+            for part in ("main", "tq"):
+                os.makedirs(os.path.join(work, part), exist_ok=True)
+            tflag = f"{name.upper()}_TQ_USE_FLOAT"   # the bridge's, set like the folder's
+            tdef = [f"-D{tflag}" if precision == "float" else f"-U{tflag}"]
+            parts = [cppcheck_check(out_dir, precision, os.path.join(work, part), cppcheck,
+                                    misra, group, defines + extra)   # file-local names
+                     for part, group, extra in (("main", [p for p in srcs if p not in tq], []),
+                                                ("tq", tq, tdef))]
+            return _merged(parts)
     else:
         srcs, defines = list(sources), list(defines or [])
     cmd = [cppcheck, "--std=c99", "--enable=all", "--inconclusive", "--quiet",
@@ -291,6 +301,18 @@ def cppcheck_check(out_dir: str, precision: str, work: str, cppcheck: str = "cpp
         findings.append(f"cppcheck[{precision}]: exit {rc}: {out.strip()[:500]}")
     return {"findings": findings, "deviations": deviations, "accepted": accepted,
             "commands": [cmd]}
+
+
+def _merged(parts: List[dict]) -> dict:
+    """One :func:`cppcheck_check` result of several runs (findings, counts, commands)."""
+    out: dict = {"findings": [], "deviations": {}, "accepted": {}, "commands": []}
+    for r in parts:
+        out["findings"] += r["findings"]
+        out["commands"] += r["commands"]
+        for key in ("deviations", "accepted"):
+            for k, n in r[key].items():
+                out[key][k] = out[key].get(k, 0) + n
+    return out
 
 
 def _worst(stacks: Dict[str, Dict[str, dict]]) -> Dict[str, dict]:
