@@ -32,6 +32,22 @@ def test_certificates_meet_their_tolerances():
         assert c["float"]["max_du0_A"] <= c["float"]["tol_du0_A"]
 
 
+def test_every_checked_in_qp_is_validated_without_silent_errors_or_many_false_alarms():
+    """Each certificate's fresh region draws (every cell of the scheduled folder too): no
+    answer wrong with status OK, and false alarms within the held-out check's 0.1 %."""
+    root = checked_in_root()
+    paths = [os.path.join(d, "certificate.json") for d, _, files in os.walk(root)
+             if "certificate.json" in files]
+    assert len(paths) >= 9
+    for path in paths:
+        with open(path) as fh:
+            c = json.load(fh)
+        for p in ("double", "float"):
+            v = c[p]["validation"]
+            assert v["failures"] == 0 and v["wrong_with_ok"] == 0, (path, p, v)
+            assert v["false_alarms"] <= 0.001 * v["draws"], (path, p, v)
+
+
 def test_a_folder_rerenders_from_its_design_json_alone():
     """design.json is the boundary: the folder's own design.json and certificate.json give
     back every file, byte for byte, without the plant or the design code's settings."""

@@ -428,9 +428,11 @@ static int das_finish(QP_WORK *restrict st, const real_t *restrict g, real_t *re
         t = (hi * t > UP[c]) ? th : t;
         t = (lo * t > -LO[c]) ? tl : t;
     }
-    /* the instance's tolerances, capped at the certified accuracy (TOLPC, TOLDC) */
+    /* primal: the instance's tolerance capped at the certified accuracy (TOLPC); dual: a
+     * negative multiplier matters by the move of z it stands for, so TOLDC alone (the
+     * instance's told is far smaller on a float degenerate vertex: false alarms) */
     tpc = (st->tolp < TOLPC) ? st->tolp : TOLPC;
-    tdc = (st->told < TOLDC) ? st->told : TOLDC;
+    tdc = TOLDC;
     status = ((viol <= LIT(2) * tpc) & (lmin >= LIT(-2) * tdc) & !st->infeas)
              ? QP_OK : QP_NOT_CONVERGED;
     DAS_UNROLL

@@ -379,7 +379,7 @@ class DasReference:
             t = np.where(hi * t > self.up[c], th, t)
             t = np.where(lo_ * t > -self.lo[c], tl, t)
         tpc = np.where(tolp < self.TOLPC, tolp, self.TOLPC)
-        tdc = np.where(told < self.TOLDC, told, self.TOLDC)
+        tdc = np.full(ni, self.TOLDC, dt)
         ok = (viol <= dt(2.0) * tpc) & (lmin >= dt(-2.0) * tdc) & ~infeas
         status = np.where(ok, OK, NOT_CONVERGED)
         z = t[:, None] * z

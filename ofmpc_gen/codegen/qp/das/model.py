@@ -36,10 +36,12 @@ TOL = {
               "kv": 1.0e1, "acc": 1.0e-3},
 }
 #: ``acc`` is the first-move accuracy a status OK stands for (the certificate's tolerance,
-#: input units).  The tolerances tolp, told grow with the instance (no false alarms on
-#: large but harmless g); the status caps them where a violation or a negative multiplier
-#: of that size could move z by ACC_SHARE * acc, so that on huge g (far outside any
-#: region) a wrong answer is flagged instead of returned as OK.
+#: input units).  The tolerances tolp, told of the iterations grow with the instance (no
+#: false alarms on large but harmless g); the status caps tolp where a violation of that
+#: size could move z by ACC_SHARE * acc (so that on huge g, far outside any region, a
+#: wrong answer is flagged instead of returned as OK) and tests the multipliers against
+#: that cap alone (TOLDC: a negative multiplier matters by the move of z it stands for;
+#: the instance's told, far smaller, flagged 0.175 % of a float cell's correct answers).
 ACC_SHARE = 0.25
 #: A float build refines in double (the stationarity residual H z + g + A' l, the few
 #: operations float cannot afford) when cond(H) eps_float max|b| exceeds this share of the
@@ -117,7 +119,7 @@ class Precision:
     tolv: float
     eps: float
     tolpc: float       # status cap of tolp: row violation worth ACC_SHARE * acc
-    toldc: float       # status cap of told: multiplier worth ACC_SHARE * acc
+    toldc: float       # status threshold of the multipliers: worth ACC_SHARE * acc
 
 
 @dataclass(frozen=True, eq=False)
