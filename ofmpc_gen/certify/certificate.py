@@ -23,7 +23,7 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import dataclass
-from typing import Dict, List, Mapping, Optional
+from typing import Dict, List, Mapping, Optional, Tuple
 
 import numpy as np
 
@@ -194,6 +194,30 @@ def choice_text(data: dict) -> str:
     return "; ".join(parts)
 
 
+def _method_entries(spec: QpSolverSpec, why: Dict[str, Optional[str]], results: dict
+                    ) -> Tuple[Dict[str, dict], Dict[str, float]]:
+    """certificate.json's entry of every method (certified counts, or why not) and the
+    cost of each certified one."""
+    entries: Dict[str, dict] = {}
+    costs: Dict[str, float] = {}
+    for name in why:
+        m = get_method(name)
+        entry: dict = {}
+        if why[name] is not None:
+            entry.update(certified=False, why=why[name])
+        else:
+            entry["solver_digest"] = m.digest(spec)
+            bad = [w for w in (why_not(results[(name, p)]) for p in PRECISIONS) if w]
+            if bad:
+                entry.update(certified=False, why="; ".join(bad))
+            else:
+                entry.update({p: job_summary(results[(name, p)]) for p in PRECISIONS})
+                costs[name] = m.cost(spec, {c: int(entry[COST_PRECISION][c]) for c in m.counts})
+                entry.update(certified=True, cost=costs[name])
+        entries[name] = entry
+    return entries, costs
+
+
 def run_certification(record: DesignRecord, design_json: Optional[str] = None,
                       n: int = CERT_INSTANCES, seed: int = CERT_SEED,
                       only: Optional[List[str]] = None) -> Certification:
@@ -217,24 +241,7 @@ def run_certification(record: DesignRecord, design_json: Optional[str] = None,
     active = float(np.mean([np.any(G @ r.z - h > -1e-9) for r in cs.refs]))
     why = {k: v for k, v in applicable_methods(spec).items() if only is None or k in only}
     names = [k for k, v in why.items() if v is None]
-    results = run_jobs(names, problem, cs)
-    entries: Dict[str, dict] = {}
-    costs: Dict[str, float] = {}
-    for name in why:
-        m = get_method(name)
-        entry: dict = {}
-        if why[name] is not None:
-            entry.update(certified=False, why=why[name])
-        else:
-            entry["solver_digest"] = m.digest(spec)
-            bad = [w for w in (why_not(results[(name, p)]) for p in PRECISIONS) if w]
-            if bad:
-                entry.update(certified=False, why="; ".join(bad))
-            else:
-                entry.update({p: job_summary(results[(name, p)]) for p in PRECISIONS})
-                costs[name] = m.cost(spec, {c: int(entry[COST_PRECISION][c]) for c in m.counts})
-                entry.update(certified=True, cost=costs[name])
-        entries[name] = entry
+    entries, costs = _method_entries(spec, why, run_jobs(names, problem, cs))
     if not costs:
         raise DesignError("certificate", "no QP method certifies: " + "; ".join(
             f"{k}: {e['why']}" for k, e in entries.items()) + f" (remedies: fewer moves M "

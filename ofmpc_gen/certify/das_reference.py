@@ -21,6 +21,7 @@ from ..codegen.qp.das.context import packed_index
 from ..codegen.qp.das.model import HUGE, DasModel, build_model
 from ..codegen.qp.spec import QpSolverSpec
 from ..errors import DesignError
+from .das_iteration import DasIteration, IterState, pk_index
 
 #: Status values (those of ofmpc_gen.codegen.abi.QP_STATUS).
 OK, NOT_CONVERGED, BAD_INPUT = 0, 1, 2
@@ -50,11 +51,7 @@ class DasResult:
     rows: np.ndarray
 
 
-def _pk(i, j):
-    return i * (i + 1) // 2 + j
-
-
-class DasReference:
+class DasReference(DasIteration):
     """The solver of one QP in one precision with K iterations.
 
     Parameters
@@ -153,11 +150,11 @@ class DasReference:
 
     def _symv(self, B, x, v, ns):
         for i in range(ns):
-            acc = B[:, _pk(i, i)] * x[:, i]
+            acc = B[:, pk_index(i, i)] * x[:, i]
             for jj in range(i):
-                acc = B[:, _pk(i, jj)] * x[:, jj] + acc
+                acc = B[:, pk_index(i, jj)] * x[:, jj] + acc
             for jj in range(i + 1, ns):
-                acc = B[:, _pk(jj, i)] * x[:, jj] + acc
+                acc = B[:, pk_index(jj, i)] * x[:, jj] + acc
             v[:, i] = acc
 
     # -- the solver ---------------------------------------------------------------
@@ -167,7 +164,7 @@ class DasReference:
         G = np.atleast_2d(np.asarray(gs, float)).astype(dt)
         ni = G.shape[0]
         ar = np.arange(ni)
-        one, zero = dt(1.0), dt(0.0)
+        zero = dt(0.0)
         with np.errstate(invalid="ignore", over="ignore"):
             gfin = np.all((G - G) == 0, axis=1)
             gg = np.where(gfin[:, None], G, zero)
@@ -179,144 +176,19 @@ class DasReference:
             told = self.TOLD0 + self.TOLD1 * zs
             rup = y - self.up[:M]
             rlo = self.lo[:M] - y
-        B = np.zeros((ni, self.NPK), dt)
-        sg, lam, lams, dl, x, v, col, nu2 = (np.zeros((ni, N + 1), dt) for _ in range(8))
-        lc = np.zeros((ni, M + 1), dt)
-        thr = np.tile(self.thr0, (ni, 1))
-        cid = np.full((ni, N + 1), M, int)
-        fs = np.tile(np.arange(N - 1, -2, -1), (ni, 1))
-        nfree = np.full(ni, N, int)
-        lmin = np.zeros(ni, dt)
-        infeas = np.zeros(ni, bool)
-        nwork = np.zeros(ni, int)
-        modes = np.zeros((ni, self.K), int)
-        rows = np.zeros((ni, self.K), int)
-        khuge = self._key(np.array([self.HUGE]))[0]
-        ktol = self._key(np.array([self.TOLV]))[0]
+        st = IterState.start(self, ar, zu, tolp, told, rup, rlo)
         it = 0
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             for ns, end in self.model.phases:
                 stop = self.K if end == 0 else min(end, self.K)
                 while it < stop:
-                    # (1) primal, selection
-                    j, best, side, z = self._primal(lc, zu, thr)
-                    sj = np.where(side >= zero, one, -one)
-                    remm = lmin < -told
-                    addm = (~remm) & (best > tolp)
-                    # (2) x, v = B x
-                    xs = addm.astype(dt) * sj
-                    Srow = self.S[j]
-                    for s in range(ns):
-                        x[:, s] = (xs * sg[:, s]) * Srow[ar, cid[:, s]]
-                    self._symv(B, x, v, ns)
-                    # (3) ratio test
-                    num = np.where(remm[:, None], lam, lams)
-                    den = np.where(remm[:, None], dl, v)
-                    xv = np.zeros(ni, dt)
-                    xl = np.zeros(ni, dt)
-                    q = np.zeros((ni, ns), dt)
-                    for s in range(ns):
-                        q[:, s] = num[:, s] / den[:, s]
-                        xv = x[:, s] * v[:, s] + xv
-                        xl = x[:, s] * lams[:, s] + xl
-                    kb = np.full(ni, khuge, self.it)
-                    k = np.full(ni, N, int)
-                    for s in range(ns):
-                        kr = self._key(q[:, s])
-                        kd = self._key(den[:, s])
-                        kr = np.where(kr < 0, 0, kr)
-                        kr = np.where(kd > ktol, kr, khuge)
-                        bt = kr < kb
-                        kb = np.where(bt, kr, kb)
-                        k = np.where(bt, s, k)
-                    alpha = self._fval(kb)
-                    gam = self.Sd[j] - xv
-                    sing = addm & ((gam <= self.TOLS * self.Sd[j]) | (nfree == 0))
-                    isadd = addm & ~sing
-                    isexc = sing & (k < N)
-                    isrem = remm & (k < N) & (nfree < N)
-                    infeas |= sing & (k == N)
-                    ischg = isrem | isexc
-                    isin = isadd | isexc
-                    kk = np.where(ischg, k, N)
-                    # (4) the leaving slot's column
-                    ix = self.idx[kk]
-                    for s in range(ns):
-                        col[:, s] = B[ar, ix[:, s]]
-                    bkk = B[ar, _pk(kk, kk)]
-                    vk = v[ar, kk]
-                    lk = lams[ar, kk]
-                    # (5) scalars with 0/1 masks
-                    fch, fex, fin_, frem = (a.astype(dt) for a in (ischg, isexc, isin, isrem))
-                    fsp = (sj > zero).astype(dt)
-                    bsafe = fch * bkk + (one - fch)
-                    c1 = -fch / bsafe
-                    om = fex * vk / bsafe
-                    gam2 = gam + vk * om
-                    xl2 = xl - lk * om
-                    gsafe = fin_ * gam2 + (one - fin_)
-                    c2 = fin_ / gsafe
-                    rj = fsp * rup[ar, j] + (one - fsp) * rlo[ar, j]
-                    tau1 = c1 * lk
-                    tau2 = c2 * (xl2 - rj)
-                    a1 = fin_ + frem * alpha
-                    a2 = fex * alpha
-                    lrs = fex * alpha
-                    top = fs[ar, nfree - (nfree > 0)]
-                    rs = np.where(isadd, top, np.where(isexc, kk, N))
-                    rz = np.where(isrem, kk, N)
-                    oldc = cid[ar, kk]
-                    # (6) bookkeeping
-                    lc[ar, oldc] = zero
-                    thr[ar, oldc] = self.thr0[oldc]
-                    thr[ar, np.where(isin, j, M)] = self.HUGE
-                    sg[ar, rs] = sj
-                    cid[ar, rs] = np.where(rs < N, j, M)
-                    sg[ar, rz] = zero
-                    cid[ar, rz] = M
-                    fs[ar, nfree] = rz
-                    nfree = nfree + isrem.astype(int) - isadd.astype(int)
-                    nwork += (ischg | isin).astype(int)
-                    # (7) vectors
-                    lmin = np.zeros(ni, dt)
-                    for s in range(ns):
-                        vs, cs, ls, l0 = v[:, s].copy(), col[:, s].copy(), lams[:, s].copy(), \
-                            lam[:, s].copy()
-                        n2 = vs - om * cs
-                        l1 = l0 + a1 * (ls - l0) - a2 * vs
-                        ls1 = tau2 * n2 + (tau1 * cs + ls)
-                        nu2[:, s] = n2
-                        lam[:, s] = l1
-                        lams[:, s] = ls1
-                        dl[:, s] = l1 - ls1
-                        lc[ar, cid[:, s]] = sg[:, s] * ls1
-                        lmin = np.where(ls1 < lmin, ls1, lmin)
-                    ls1 = lams[ar, rs] - tau2
-                    lams[ar, rs] = ls1
-                    lc[ar, cid[ar, rs]] = sg[ar, rs] * ls1
-                    lmin = np.where(ls1 < lmin, ls1, lmin)
-                    lc[:, M] = zero
-                    lam[ar, rs] = lrs
-                    lam[ar, rz] = zero
-                    lams[ar, rz] = zero
-                    dl[ar, rs] = lrs - lams[ar, rs]
-                    dl[ar, rz] = zero
-                    nu2[ar, rs] = -one
-                    for i in range(ns):
-                        ai = c1 * col[:, i]
-                        ci = c2 * nu2[:, i]
-                        for jj in range(i + 1):
-                            B[:, _pk(i, jj)] = ai * col[:, jj] + (ci * nu2[:, jj] + B[:, _pk(i, jj)])
-                    qq = -c2 * isexc.astype(dt)
-                    for s in range(ns):
-                        B[ar, ix[:, s]] = qq * nu2[:, s]
-                    modes[:, it] = np.where(isadd, 0, np.where(isrem, 1, np.where(isexc, 2, 3)))
-                    rows[:, it] = np.where(isadd, j, k)
+                    self._iteration(st, ns, it)
                     it += 1
-            z = self._finish(G, zu, lc, thr, B, sg, lams, x, v, cid, ar, fin, tolp, told, infeas,
-                             gg)
+            z = self._finish(G, zu, st.lc, st.thr, st.B, st.sg, st.lams, st.x, st.v, st.cid, ar,
+                             fin, tolp, told, st.infeas, gg)
         status = np.where(~gfin, BAD_INPUT, z[1])
-        return DasResult(z=z[0].astype(float), status=status, work=nwork, modes=modes, rows=rows)
+        return DasResult(z=z[0].astype(float), status=status, work=st.nwork, modes=st.modes,
+                         rows=st.rows)
 
     def _wide_refine(self, z, gg, lc):
         """das_wide_refine: z - H^-1 rd, rd = H z + g + A' lc accumulated in float64 in

@@ -32,9 +32,12 @@ def check_generatable(design: DesignRecord) -> None:
                                    "and u_max")
     if o.target == "constrained":
         design.target_qp          # refuses an integrator or missing limits
-    for key in ("y_min", "y_max", "du_max"):
+    for key, what in (("y_min", "output"), ("y_max", "output"), ("du_max", "rate")):
         if getattr(o, key) is not None:
-            raise DesignError(key, "state and rate constraints are not in the generated QP yet")
+            raise DesignError(key, f"{what} constraints are not generated in C (their QP bounds "
+                                   "move with the estimate and the last input; the generated "
+                                   "solvers take fixed bounds): design and simulate with "
+                                   f"them in Python, or drop {key} to generate")
     if not design.closed_loop_radius < 1.0:
         raise DesignError("check_stability", f"the unconstrained loop is not stable (spectral "
                                              f"radius {design.closed_loop_radius:.6g}): such a "

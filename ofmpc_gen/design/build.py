@@ -133,6 +133,12 @@ def _spec(plant: "str | PlantSpec") -> PlantSpec:
     return plant if isinstance(plant, PlantSpec) else get_plant(plant)
 
 
+#: Why ``formulation=delta_u`` is not built here.
+DELTA_U_ELSEWHERE = ("'delta_u' (seed section 2.6) is designed from Python only "
+                     "(ofmpc_gen.design.deltau.build_delta_u_design) and has no C; the CLI "
+                     "designs and generates 'ofmpc'")
+
+
 def build_design(plant: "str | PlantSpec", overrides: Optional[Mapping[str, Any]] = None
                  ) -> DesignRecord:
     """Run the whole design pipeline for ``plant`` with ``--set``-style overrides.
@@ -158,8 +164,7 @@ def build_design(plant: "str | PlantSpec", overrides: Optional[Mapping[str, Any]
     ro = resolve(spec, overrides)
     o = ro.options
     if o.formulation != "ofmpc":
-        raise DesignError("formulation", "use ofmpc_gen.design.deltau.build_delta_u_design "
-                                         "for 'delta_u'")
+        raise DesignError("formulation", DELTA_U_ELSEWHERE)
     pm = spec.instantiate(ro.plant_overrides)
     lin = linearise(pm)
     model = discretise(lin, o.Ts)
@@ -191,10 +196,17 @@ def build_design(plant: "str | PlantSpec", overrides: Optional[Mapping[str, Any]
                           est=est, targets=sel, Q=Q, R=R, P=P, qp=qp, K=K, pd=pd,
                           dfilter=dfilt, coil=pm.coil, limits=limits, y_scale=y_scale,
                           y_range=y_range, sync=sync, live_plant=pm)
-    default_region(record)     # region_x / region_d / region_r checked now, not at generate
-    if o.target == "constrained":
-        record.target_qp        # an integrator or missing limits refused now
+    _check_late(record)
     return record
+
+
+def _check_late(record: DesignRecord) -> None:
+    """What needs the whole record, checked at design time rather than at generate: the
+    declared region (region_x / region_d / region_r) and, with target=constrained, the
+    target QP (an integrator or missing limits is refused)."""
+    default_region(record)
+    if record.options.target == "constrained":
+        record.target_qp
 
 
 def _pd_read_off(model: DiscreteModel, K: np.ndarray, o: DesignOptions):
