@@ -223,7 +223,6 @@ def test_extreme_g_gives_a_feasible_finite_output(cone, cone_solvers, scale):
 
 def test_too_few_iterations_are_flagged_and_feasible(cone, cone_instances, workdir):
     gs, refs = cone_instances
-    G, h = cone.spec.G(), cone.spec.h()
     for prec, tol in (("double", 1e-6), ("float", 1e-3)):
         s = build_solver(cone.spec, os.path.join(workdir, "short"), prec, method=DAS,
                          counts={"iterations": 3})

@@ -12,7 +12,7 @@ from ofmpc_gen.sim.scenarios import run
 
 
 def test_the_flywheel_is_the_cone_with_a_gyroscopic_rotor():
-    fly, cone = get_plant("amb_flywheel"), get_plant("amb_cone")
+    fly = get_plant("amb_flywheel")
     p = {q.name: q.default for q in fly.params}
     assert 0.8 <= p["Jp"] / p["Jd"] <= 1.0
     assert abs(p["m"] - 0.755) < 0.01                       # the bearings carry the same weight

@@ -11,7 +11,6 @@ over the front.  Ties go to the lower id.
 from __future__ import annotations
 
 import math
-import os
 from typing import List, Optional, Sequence, Tuple
 
 from .metrics import BY_NAME

@@ -10,14 +10,13 @@ finding is a crash file in ``dir/build/fuzz-<precision>/artifacts/``.
 """
 from __future__ import annotations
 
-import json
 import os
 import re
 import shutil
 import subprocess
 import tempfile
 import time
-from typing import Dict, List, Optional
+from typing import Dict, Optional
 
 import numpy as np
 

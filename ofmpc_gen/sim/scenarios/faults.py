@@ -15,9 +15,9 @@ from __future__ import annotations
 import numpy as np
 
 from ...errors import DesignError
-from .result import Claim, ScenarioResult
-from .common import design, figure, positive, progress, savefig
-from .faults_loop import UM, Bench, fault_plant, impact
+from .result import ScenarioResult
+from .common import positive
+from .faults_loop import Bench, fault_plant, impact
 
 CHANNELS = ("z", "x1", "y1", "x2", "y2")
 SENSOR = {"channel": "x1", "pre_s": 1.0, "after_s": 0.2, "noise_um": 5.0, "seed": 5,
