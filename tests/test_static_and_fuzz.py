@@ -211,3 +211,10 @@ def test_the_scheduler_of_a_scheduled_folder_is_clean(tmp_path):
     res = scheduler_static_check(str(fly))
     assert res["ok"], res["findings"]
     assert "gcc" in res["tools"]
+
+
+def test_every_check_sets_the_precision_both_ways():
+    """A --float folder defaults to float: the double passes must say -D<NAME>_USE_DOUBLE."""
+    from ofmpc_gen.toolchain.staticcheck import _defines
+    assert _defines("amb_cone", "double") == ["-DAMB_CONE_USE_DOUBLE"]
+    assert _defines("amb_cone", "float") == ["-DAMB_CONE_USE_FLOAT"]

@@ -130,7 +130,7 @@ def build_fuzzer(out_dir: str, precision: str = "double", *, cc: Optional[str] =
         if not os.path.exists(path):
             with open(path, "wb") as fh:
                 fh.write(data)
-    defines = [f"-D{name.upper()}_USE_FLOAT"] if precision == "float" else []
+    defines = [f"-D{name.upper()}_USE_{precision.upper()}"]   # explicit: --float folders
     defines.append(f"-DQP_G_CLAMP={1 if qp_g_clamp else 0}")
     srcs = library_sources(os.path.abspath(out_dir))
     exe = os.path.join(fdir, "fuzz_step")

@@ -1,6 +1,6 @@
 """Static checks of a generated controller library (``<name>.c, _data.c, _qp.c`` and headers).
 
-``run_static_checks(dir)`` runs, in both precisions (``-D<NAME>_USE_FLOAT`` or not):
+``run_static_checks(dir)`` runs, in both precisions (``-D<NAME>_USE_FLOAT`` / ``_DOUBLE``):
 
 - gcc ``-fanalyzer`` with the strict warning set, ``-Wvla`` and ``-Werror``; ``-fstack-usage``
   and ``-fcallgraph-info=su`` give the stack of every function and the worst call chain
@@ -9,15 +9,15 @@
 - cppcheck (all checks, and its MISRA C:2012 addon where it runs); MISRA rules listed in
   :data:`MISRA_DEVIATIONS` are counted as documented deviations, any other is a finding.
 
-A tool that is not installed is reported under ``skipped``, not as a finding.  Every
-reason is repeated in docs/static-analysis.md.
-"""
+A tool that is not installed is reported under ``skipped``, not as a finding (every
+reason is repeated in docs/static-analysis.md)."""
 from __future__ import annotations
 
 import os
 import re
 import shutil
 import subprocess
+from collections import Counter
 import tempfile
 from typing import Dict, List, Optional, Sequence, Tuple
 
@@ -126,7 +126,9 @@ def library_files(out_dir: str) -> Tuple[str, List[str], List[str]]:
 
 
 def _defines(name: str, precision: str) -> List[str]:
-    return [f"-D{name.upper()}_USE_FLOAT"] if precision == "float" else []
+    """The precision macro, explicit both ways (a folder generated with --float defaults to
+    float: its double pass needs -D<NAME>_USE_DOUBLE)."""
+    return [f"-D{name.upper()}_USE_{precision.upper()}"]
 
 
 def _run(cmd: Sequence[str], cwd: Optional[str] = None) -> Tuple[int, str]:
@@ -257,7 +259,8 @@ def cppcheck_check(out_dir: str, precision: str, work: str, cppcheck: str = "cpp
     if sources is None:
         name, srcs, _ = library_files(out_dir)
         flag = f"{name.upper()}_USE_FLOAT"
-        defines = [f"-D{flag}" if precision == "float" else f"-U{flag}"]
+        defines = [f"-U{flag}"] if precision == "double" else []
+        defines += _defines(name, precision)
         tq = [p for p in srcs if os.path.basename(p).startswith(f"{name}_tq_qp")]
         if tq:        # two das solvers: cppcheck's whole-program pass would mix their
             for part in ("main", "tq"):
@@ -305,14 +308,11 @@ def cppcheck_check(out_dir: str, precision: str, work: str, cppcheck: str = "cpp
 
 def _merged(parts: List[dict]) -> dict:
     """One :func:`cppcheck_check` result of several runs (findings, counts, commands)."""
-    out: dict = {"findings": [], "deviations": {}, "accepted": {}, "commands": []}
+    out: dict = {"findings": [], "deviations": Counter(), "accepted": Counter(), "commands": []}
     for r in parts:
-        out["findings"] += r["findings"]
-        out["commands"] += r["commands"]
-        for key in ("deviations", "accepted"):
-            for k, n in r[key].items():
-                out[key][k] = out[key].get(k, 0) + n
-    return out
+        for key in out:
+            out[key] += r[key]
+    return {k: dict(v) if isinstance(v, Counter) else v for k, v in out.items()}
 
 
 def _worst(stacks: Dict[str, Dict[str, dict]]) -> Dict[str, dict]:
