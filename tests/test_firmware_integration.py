@@ -185,3 +185,26 @@ def test_the_scheduled_cmake_snippet_builds_a_float_target(tmp_path):
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
         assert r.returncode == 0, r.stdout + r.stderr
     assert subprocess.run([str(b / "app")], timeout=60).returncode == 0
+
+
+@pytest.mark.skipif(ARM is None, reason="arm-none-eabi-gcc not installed")
+def test_a_scheduled_folder_generated_with_float_builds_float_by_default(tmp_path):
+    """generate --schedule --float: plain 'make' for the M4F is float in the scheduler and
+    every cell (no soft-double #error, _f32 symbols); the toolchain's double build, with the
+    macros explicit, is double."""
+    from ofmpc_gen.design.scheduled import ScheduleSettings
+    from ofmpc_gen.schedule.generate import generate_scheduled, parse_schedule
+    from ofmpc_gen.toolchain.scheduled import build_scheduled
+    out = tmp_path / "cone_sf"
+    var, lo, hi = parse_schedule("amb_cone", "omega")
+    generate_scheduled(ScheduleSettings("amb_cone", {"name": "cone_sf", "M": 1}, var, lo, hi,
+                                        default_float=True), str(out))
+    r = _make(out, "CROSS=arm-none-eabi-", "ARCH=" + " ".join(M4F))
+    assert r.returncode == 0, r.stderr
+    syms = subprocess.run(["arm-none-eabi-nm", "-g", "--defined-only", str(out / "libcone_sf.a")],
+                          capture_output=True, text=True).stdout
+    assert "cone_sf_step_f32" in syms and "cone_sf_s0_step_f32" in syms and "_f64" not in syms
+    lib = build_scheduled(str(out), "double")
+    nm = subprocess.run(["nm", "-D", "--defined-only", lib.shared_lib], capture_output=True,
+                        text=True).stdout
+    assert "cone_sf_step_f64" in nm and "_f32" not in nm

@@ -9,6 +9,11 @@
 #ifndef AMB_FLYWHEEL_CONFIG_H
 #define AMB_FLYWHEEL_CONFIG_H
 
+#define AMB_FLYWHEEL_DEFAULT_FLOAT 0
+#if AMB_FLYWHEEL_DEFAULT_FLOAT && !defined(AMB_FLYWHEEL_USE_DOUBLE) && !defined(AMB_FLYWHEEL_USE_FLOAT)
+#define AMB_FLYWHEEL_USE_FLOAT
+#endif
+
 #ifdef AMB_FLYWHEEL_USE_FLOAT
 #ifndef AMB_FLYWHEEL_S0_USE_FLOAT
 #define AMB_FLYWHEEL_S0_USE_FLOAT
@@ -33,20 +38,38 @@
 #ifdef AMB_FLYWHEEL_S0_USE_FLOAT
 #error "amb_flywheel_s0 is float: define AMB_FLYWHEEL_USE_FLOAT for every file"
 #endif
+#ifndef AMB_FLYWHEEL_S0_USE_DOUBLE
+#define AMB_FLYWHEEL_S0_USE_DOUBLE
+#endif
 #ifdef AMB_FLYWHEEL_S1_USE_FLOAT
 #error "amb_flywheel_s1 is float: define AMB_FLYWHEEL_USE_FLOAT for every file"
+#endif
+#ifndef AMB_FLYWHEEL_S1_USE_DOUBLE
+#define AMB_FLYWHEEL_S1_USE_DOUBLE
 #endif
 #ifdef AMB_FLYWHEEL_S2_USE_FLOAT
 #error "amb_flywheel_s2 is float: define AMB_FLYWHEEL_USE_FLOAT for every file"
 #endif
+#ifndef AMB_FLYWHEEL_S2_USE_DOUBLE
+#define AMB_FLYWHEEL_S2_USE_DOUBLE
+#endif
 #ifdef AMB_FLYWHEEL_S3_USE_FLOAT
 #error "amb_flywheel_s3 is float: define AMB_FLYWHEEL_USE_FLOAT for every file"
+#endif
+#ifndef AMB_FLYWHEEL_S3_USE_DOUBLE
+#define AMB_FLYWHEEL_S3_USE_DOUBLE
 #endif
 #ifdef AMB_FLYWHEEL_S4_USE_FLOAT
 #error "amb_flywheel_s4 is float: define AMB_FLYWHEEL_USE_FLOAT for every file"
 #endif
+#ifndef AMB_FLYWHEEL_S4_USE_DOUBLE
+#define AMB_FLYWHEEL_S4_USE_DOUBLE
+#endif
 #ifdef AMB_FLYWHEEL_S5_USE_FLOAT
 #error "amb_flywheel_s5 is float: define AMB_FLYWHEEL_USE_FLOAT for every file"
+#endif
+#ifndef AMB_FLYWHEEL_S5_USE_DOUBLE
+#define AMB_FLYWHEEL_S5_USE_DOUBLE
 #endif
 #define AMB_FLYWHEEL_SYM(f) amb_flywheel_##f##_f64
 #endif

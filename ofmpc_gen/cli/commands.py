@@ -96,16 +96,16 @@ def _cmd_generate(args) -> int:
 
 
 def _generate_scheduled(args, values) -> int:
-    if args.controller != "mpc" or args.method != "auto" or args.default_float:
+    if args.controller != "mpc" or args.method != "auto":
         raise DesignError("--schedule", "a scheduled controller is the OF-MPC with each cell's "
-                                        "cheapest certified method, double by default: drop "
-                                        "--controller, --method and --float")
+                                        "cheapest certified method: drop --controller and "
+                                        "--method")
     from ..progress import line
     from ..design.scheduled import ScheduleSettings
     from ..schedule.generate import generate_scheduled, parse_schedule
     var, lo, hi = parse_schedule(args.plant, args.schedule)
     st = ScheduleSettings(args.plant, values, var, lo, hi, model_tol=args.schedule_tol,
-                          peak_max_dB=args.schedule_peak)
+                          peak_max_dB=args.schedule_peak, default_float=args.default_float)
     _, data = generate_scheduled(st, args.out, recertify=args.recertify,
                                  progress=lambda m: line("generate", m, sys.stderr))
     print(schedule_summary(args.out, data))

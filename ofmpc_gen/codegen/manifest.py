@@ -78,7 +78,6 @@ def files_of(entries: List[GeneratedFile], role: str, compiled: bool = None) -> 
 def folder_manifest(folder: str) -> Tuple[str, List[GeneratedFile]]:
     """(controller name, manifest) of a generated folder, from its design.json and
     certificate.json (which names the QP method)."""
-    from .qp import get_method
     from ..design.record import load_record
     record = load_record(folder)
     name = record.name
@@ -89,11 +88,18 @@ def folder_manifest(folder: str) -> Tuple[str, List[GeneratedFile]]:
             method = json.load(fh).get("method", method)
     if method == "none":                 # the PID read-off: no QP files
         return name, manifest(name, ())
-    files = get_method(method).files(name)
+    return name, manifest(name, qp_files(record, method))
+
+
+def qp_files(record, method: str) -> Tuple[str, ...]:
+    """The QP files of ``record``'s folder with QP method ``method``: the method's, and the
+    target QP's with target=constrained (:mod:`.targets`)."""
+    from .qp import get_method
+    files = get_method(method).files(record.name)
     if record.options.target == "constrained":
         from .targets import target_files
-        files = (*files, *target_files(name))
-    return name, manifest(name, tuple(sorted(files)))
+        files = (*files, *target_files(record.name))
+    return tuple(sorted(files))
 
 
 def folder_kind(folder: str) -> str:
@@ -110,4 +116,5 @@ def folder_kind(folder: str) -> str:
     return "mpc"
 
 
-__all__ = ["GeneratedFile", "ROLES", "files_of", "folder_kind", "folder_manifest", "manifest"]
+__all__ = ["GeneratedFile", "ROLES", "files_of", "folder_kind", "folder_manifest", "manifest",
+           "qp_files"]

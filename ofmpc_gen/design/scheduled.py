@@ -51,6 +51,8 @@ class ScheduleSettings:
         Its range.
     model_tol, peak_max_dB, hysteresis : float
         The grid's acceptance limits (:func:`~ofmpc_gen.schedule.grid.choose_grid`).
+    default_float : bool
+        Float is the headers' default precision (``generate --float``), every cell's too.
     """
     plant: str
     overrides: Mapping[str, object]
@@ -60,6 +62,7 @@ class ScheduleSettings:
     model_tol: float = 0.1
     peak_max_dB: float = 9.5
     hysteresis: float = 0.02
+    default_float: bool = False
 
     @property
     def name(self) -> str:
@@ -75,14 +78,14 @@ class ScheduleSettings:
         return {"plant": self.plant, "overrides": dict(self.overrides),
                 "variable": self.variable, "lo": self.lo, "hi": self.hi,
                 "model_tol": self.model_tol, "peak_max_dB": self.peak_max_dB,
-                "hysteresis": self.hysteresis}
+                "hysteresis": self.hysteresis, "default_float": self.default_float}
 
     @classmethod
     def from_dict(cls, d: Mapping) -> "ScheduleSettings":
         """Inverse of :meth:`to_dict`."""
         return cls(str(d["plant"]), dict(d["overrides"]), str(d["variable"]), float(d["lo"]),
                    float(d["hi"]), float(d["model_tol"]), float(d["peak_max_dB"]),
-                   float(d["hysteresis"]))
+                   float(d["hysteresis"]), bool(d.get("default_float", False)))
 
 
 def load_schedule(folder: str) -> Tuple[ScheduleSettings, ScheduleGrid, dict]:

@@ -21,7 +21,7 @@ from ..codegen.abi import SCHEDULE_FLAGS
 from ..codegen.controller import check_generatable
 from ..codegen.env import render
 from ..codegen.literals import c_literal
-from ..codegen.manifest import files_of, manifest
+from ..codegen.manifest import files_of, manifest, qp_files
 from ..codegen.qp import PRECISIONS, get_method, spec_from_record
 from ..codegen.writer import check_out_dir, write_tree
 from ..design.build import build_design
@@ -91,7 +91,7 @@ def scheduler_files(settings: ScheduleSettings, grid: ScheduleGrid,
     digest = hashlib.sha256(schedule_json.encode()).hexdigest()[:16]
     lib_sources = [f"{name}.c"]
     for rec, meth in zip(records, cell_methods):
-        entries = manifest(rec.name, tuple(sorted(get_method(meth).files(rec.name))))
+        entries = manifest(rec.name, qp_files(rec, meth))
         lib_sources += [f"{rec.name}/{f}" for f in files_of(entries, "library", compiled=True)]
     reduced = first.options.observer == "reduced"
     info = first.info
@@ -100,6 +100,7 @@ def scheduler_files(settings: ScheduleSettings, grid: ScheduleGrid,
              for r, c in zip(records, grid.cells)]
     units = lambda us: (sorted(set(us))[0] if len(set(us)) == 1 else ", ".join(us)) or "-"  # noqa: E731
     ctx = {"name": name, "NAME": name.upper(), "plant": first.info.name,
+           "default_float": 1 if settings.default_float else 0,
            "digest": digest, "Ts": _num(first.Ts), "rate_hz": f"{1.0 / first.Ts:g}",
            "variable": settings.variable, "unit": grid.unit, "cells": cells,
            "NCELL": len(cells), "NAME_CELL0": cells[0]["NAME"],
@@ -226,7 +227,7 @@ def render_scheduled(settings: ScheduleSettings, *, recertify: bool = False,
     files: Dict[str, str] = {}
     cells_info = []
     for rec, cert in zip(records, certs):
-        for fname, body in render_all(rec, cert).items():
+        for fname, body in render_all(rec, cert, settings.default_float).items():
             files[f"{rec.name}/{fname}"] = body
         cells_info.append({"name": rec.name, "method": cert.method.name,
                            "counts": {p: dict(cert.schedule().of(p)) for p in PRECISIONS}})
