@@ -66,15 +66,18 @@ static real_t next_value(reader *rd, real_t scale)
     return v;
 }
 
-static void check_currents(const real_t *u, int k)
+/* The rows on the move du of u[] (absolute: du = u - u0, whose rounding the tolerance
+ * covers through |Ku u0|; else u[] is the move itself, e.g. z). */
+static void check_currents(const real_t *u, int k, int absolute)
 {
     int j, c;
     for (j = 0; j < NCOIL; ++j) {
         double i = I0[j], mag = (I0[j] < 0 ? -I0[j] : I0[j]) + I_MAX[j];
         for (c = 0; c < NU; ++c) {
-            double t = KU[j][c] * (double)u[c];
+            double u0 = absolute ? (double)U0_(c) : 0.0;
+            double t = KU[j][c] * ((double)u[c] - u0), t0 = KU[j][c] * u0;
             i += t;
-            mag += t < 0 ? -t : t;
+            mag += (t < 0 ? -t : t) + (t0 < 0 ? -t0 : t0);
         }
         if (i > I_MAX[j] + TOL_ULPS * R_EPS * mag) fail("coil current above i_max", k * NCOIL + j);
         if (HAS_LOWER && i < I_MIN[j] - TOL_ULPS * R_EPS * mag) fail("coil current below i_min", k * NCOIL + j);
@@ -97,10 +100,12 @@ static int expected_input_flags(const real_t *y, const real_t *r)
         if (!finite(y[i])) flags = S_BAD_MEASUREMENT;
     }
     for (i = 0; y != NULL && i < NY && flags == 0; ++i) {
-        if (y[i] > Y_LIMIT[i] || y[i] < -Y_LIMIT[i]) flags = S_OUT_OF_RANGE;
+        real_t v = y[i] - Y0_(i);
+        if (v > Y_LIMIT[i] || v < -Y_LIMIT[i]) flags = S_OUT_OF_RANGE;
     }
-    for (i = 0; r != NULL && i < NR; ++i) {   /* non-finite or beyond the range (NR == NY) */
-        if (!finite(r[i]) || r[i] > Y_LIMIT[i % NY] || r[i] < -Y_LIMIT[i % NY]) {
+    for (i = 0; r != NULL && i < NR; ++i) {   /* non-finite or beyond the reference range */
+        real_t v = r[i] - R0_(i);
+        if (!finite(r[i]) || v > R_LIMIT[i] || v < -R_LIMIT[i]) {
             flags |= S_BAD_REFERENCE;
         }
     }
@@ -133,9 +138,9 @@ static void do_step(WS_T *ws, const real_t *y, const real_t *r)
     if ((status & ~STATUS_ALL) != 0) fail("unknown status bits", status);
     if ((status & ~S_NOT_CONVERGED) != expected_input_flags(y, r)) fail("status does not match the inputs", status);
     check_all_finite(u, NU, "u not finite");
-    check_currents(u, 0);
+    check_currents(u, 0, 1);
     for (i = 0; i < NU; ++i) {
-        if (ws->u_prev[i] != u[i]) fail("fed-back input differs from the command", i);
+        if (U0_(i) + ws->u_prev[i] != u[i]) fail("fed-back input differs from the command", i);
     }
     FN_GET_ESTIMATE(ws, xa);
     check_all_finite(xa, NXA, "estimate not finite");
@@ -152,15 +157,15 @@ static void do_qp(WS_T *ws, const real_t *g)
     if (status < S_QP_OK || status > S_QP_BAD_INPUT) fail("unknown QP status", status);
     if ((status == S_QP_BAD_INPUT) != bad) fail("QP BAD_INPUT does not match g", status);
     check_all_finite(z, NV, "z not finite");
-    for (k = 0; k < NM; ++k) check_currents(&z[k * NU], k);
+    for (k = 0; k < NM; ++k) check_currents(&z[k * NU], k, 0);
 }
 
 static void recover(WS_T *ws)
 {
     real_t y[NY], r[NR];
     int k;
-    memset(y, 0, sizeof y);
-    memset(r, 0, sizeof r);
+    for (k = 0; k < NY; ++k) y[k] = Y0_(k);   /* the operating point */
+    for (k = 0; k < NR; ++k) r[k] = R0_(k);
     for (k = 0; k < RECOVERY; ++k) do_step(ws, y, r);
     check_all_finite(ws->xa, NXA, "workspace xa");
     check_all_finite(ws->u_prev, NU, "workspace u_prev");
@@ -185,8 +190,8 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     while (rd.n > 0) {
         uint8_t op = next_byte(&rd);
         if (op % 8u <= 4u) {
-            for (i = 0; i < NY; ++i) y[i] = next_value(&rd, Y_LIMIT[i]);
-            for (i = 0; i < NR; ++i) r[i] = next_value(&rd, Y_LIMIT[i % NY]);
+            for (i = 0; i < NY; ++i) y[i] = Y0_(i) + next_value(&rd, Y_LIMIT[i]);
+            for (i = 0; i < NR; ++i) r[i] = R0_(i) + next_value(&rd, R_LIMIT[i]);
             do_step(&ws, (op & 16u) ? NULL : y, (op & 8u) ? NULL : r);
         } else if (op % 8u <= 6u) {
             for (i = 0; i < NV; ++i) {

@@ -218,3 +218,17 @@ def test_every_check_sets_the_precision_both_ways():
     from ofmpc_gen.toolchain.staticcheck import _defines
     assert _defines("amb_cone", "double") == ["-DAMB_CONE_USE_DOUBLE"]
     assert _defines("amb_cone", "float") == ["-DAMB_CONE_USE_FLOAT"]
+
+
+@pytest.mark.parametrize("precision", ["double", "float"])
+def test_fuzzing_a_plant_with_an_operating_point_and_constrained_targets(fuzz_ok, tmp_path,
+                                                                          precision):
+    """thermal2: y0, r0, u0 not zero (values drawn around them, the output checked as
+    u0 + du), and the target QP in the step; uncertified counts suffice for the properties."""
+    from conftest import THERMAL
+    d = build_design(THERMAL)
+    out = str(tmp_path / "thermal2")
+    write_tree(out, render_all(d, fixed_schedule(d, 8, method="das")))
+    r = fuzz.run_fuzzer(out, FUZZ_RUNS, FUZZ_SECONDS, precision)
+    assert r["returncode"] == 0 and not r["crashes"], fuzz.summary(r) + r["log_tail"]
+    assert r["executions"] >= 100, r

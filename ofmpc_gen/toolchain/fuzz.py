@@ -39,20 +39,21 @@ MAX_LEN = 256
 
 
 def fuzz_context(design) -> dict:
-    """Render context of the harness: names, and the input rows it checks every u against:
-    the coil limits i_min <= i0 + Ku u <= i_max of a bearing, or generally the design's
-    limit rows, lo <= A u <= hi in absolute inputs."""
+    """Render context of the harness: names, whether the operating point is not zero, and
+    the input rows it checks every move du = u - u0 against: the coil limits
+    i_min <= i0 + Ku du <= i_max of a bearing, or generally the design's limit rows,
+    -lo <= A du <= up."""
+    from ..codegen.controller import has_offsets
     coil, lim = design.coil, design.limits
     if coil is not None and lim.u_min is None:
         A, i0 = coil.Ku, coil.i0
         hi = np.full(A.shape[0], coil.i_max)
         lo = None if coil.i_min is None else np.full(A.shape[0], float(coil.i_min))
     else:
-        A, i0 = lim.A, np.zeros(lim.A.shape[0])
-        at_u0 = lim.A @ design.info.u0
-        hi = at_u0 + lim.up
-        lo = None if lim.lo is None else at_u0 - lim.lo
+        A, i0, hi = lim.A, np.zeros(lim.A.shape[0]), lim.up
+        lo = None if lim.lo is None else -lim.lo
     return {"name": design.name, "NAME": design.name.upper(),
+            "has_offsets": 1 if has_offsets(design) else 0,
             "has_lower": 0 if lo is None else 1,
             "Ku": [[c_literal(float(v)) for v in row] for row in A],
             "i0": [c_literal(v) for v in i0], "i_max": [c_literal(v) for v in hi],
