@@ -333,6 +333,14 @@ def region_doc(record, certificate: dict) -> List[str]:
                      f"its accuracy is not")
         lines.append("certified: the status NOT_CONVERGED says when the solver cannot vouch "
                      "for it.")
+    t = certificate.get("targets")
+    if t:
+        tv = {p: t[p]["validation"] for p in ("double", "float")}
+        lines.append(f"Target QP (target=constrained, {record.name}_tq_qp.h): certified over the "
+                     f"same dhat and r boxes,")
+        lines.append(f"{t['double']['iterations']} / {t['float']['iterations']} iterations "
+                     f"(double / float); {tv['double']['failures']} / {tv['float']['failures']} "
+                     f"of {tv['double']['draws']} fresh draws beyond tolerance.")
     return lines
 
 
