@@ -326,3 +326,18 @@ def test_batch_loop_equals_one_call_per_instance(cone, cone_solvers, cone_instan
         z, st, pol = s.solve_many(gs)
         z1, st1, pol1 = _run(s, gs)
         assert np.array_equal(z, z1) and np.array_equal(st, st1) and np.array_equal(pol, pol1)
+
+
+@pytest.mark.parametrize("precision", ["double", "float"])
+def test_the_compact_build_returns_the_same_bits(cone, cone_solvers, cone_instances, workdir,
+                                                 precision):
+    """-D<NAME>_QP_COMPACT keeps the loops rolled: the same operations in the same order, so
+    z, status and info are bit for bit those of the certified (unrolled) build."""
+    gs = cone_instances[0]
+    compact = build_solver(cone.spec, os.path.join(workdir, "compact"), precision, method=DAS,
+                           tunable=True, defines=[f"{cone.spec.name.upper()}_QP_COMPACT"])
+    compact.set_counts({"iterations": K_CONE})
+    z0, s0, w0 = _run(cone_solvers[precision], gs)
+    z1, s1, w1 = _run(compact, gs)
+    assert np.array_equal(z0.view(np.uint64), z1.view(np.uint64))
+    assert np.array_equal(s0, s1) and np.array_equal(w0, w1)

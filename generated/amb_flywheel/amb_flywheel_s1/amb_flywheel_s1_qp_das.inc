@@ -78,8 +78,10 @@
 #define DAS_OPAQUE_R(x) ((void)0)
 #endif
 
-/* full unrolling of the fixed-size loops (all trip counts are compile-time constants) */
-#if defined(__GNUC__) && !defined(__clang__)
+/* full unrolling of the fixed-size loops (all trip counts are compile-time constants);
+ * QP_COMPACT keeps them rolled: the same operations in the same order (the same results,
+ * bit for bit), about half the flash and 1.5x the instructions (docs/benchmark.md) */
+#if defined(__GNUC__) && !defined(__clang__) && !defined(QP_COMPACT)
 #define DAS_UNROLL _Pragma("GCC unroll 128")
 #else
 #define DAS_UNROLL
