@@ -191,19 +191,22 @@ def test_the_scheduled_cmake_snippet_builds_a_float_target(tmp_path):
 def test_a_scheduled_folder_generated_with_float_builds_float_by_default(tmp_path):
     """generate --schedule --float: plain 'make' for the M4F is float in the scheduler and
     every cell (no soft-double #error, _f32 symbols); the toolchain's double build, with the
-    macros explicit, is double."""
+    macros explicit, is double.  The cells have constrained targets: their target QPs are
+    in the Makefile and the toolchain's sources (an undefined symbol otherwise)."""
     from ofmpc_gen.design.scheduled import ScheduleSettings
     from ofmpc_gen.schedule.generate import generate_scheduled, parse_schedule
     from ofmpc_gen.toolchain.scheduled import build_scheduled
     out = tmp_path / "cone_sf"
     var, lo, hi = parse_schedule("amb_cone", "omega")
-    generate_scheduled(ScheduleSettings("amb_cone", {"name": "cone_sf", "M": 1}, var, lo, hi,
-                                        default_float=True), str(out))
+    sets = {"name": "cone_sf", "M": 1, "target": "constrained", "target_share": 0.5}
+    generate_scheduled(ScheduleSettings("amb_cone", sets, var, lo, hi, default_float=True),
+                       str(out))
     r = _make(out, "CROSS=arm-none-eabi-", "ARCH=" + " ".join(M4F))
     assert r.returncode == 0, r.stderr
     syms = subprocess.run(["arm-none-eabi-nm", "-g", "--defined-only", str(out / "libcone_sf.a")],
                           capture_output=True, text=True).stdout
     assert "cone_sf_step_f32" in syms and "cone_sf_s0_step_f32" in syms and "_f64" not in syms
+    assert "cone_sf_s0_tq_qp_das_solve_f32" in syms
     lib = build_scheduled(str(out), "double")
     nm = subprocess.run(["nm", "-D", "--defined-only", lib.shared_lib], capture_output=True,
                         text=True).stdout

@@ -13,8 +13,7 @@ from typing import Optional
 
 import numpy as np
 
-from ..codegen.manifest import files_of, manifest
-from ..codegen.qp import get_method
+from ..codegen.manifest import files_of, folder_manifest
 from ..design.record import load_record
 from ..design.scheduled import load_schedule
 from ..errors import DesignError
@@ -28,8 +27,7 @@ def library_sources(folder: str) -> list:
     settings, grid, data = load_schedule(folder)
     srcs = [os.path.join(folder, f"{settings.name}.c")]
     for cell in data["cells"]:
-        entries = manifest(cell["name"], tuple(sorted(get_method(cell["method"]).files(
-            cell["name"]))))
+        _, entries = folder_manifest(os.path.join(folder, cell["name"]))   # each cell a folder
         srcs += [os.path.join(folder, cell["name"], f)
                  for f in files_of(entries, "library", compiled=True)]
     return srcs
