@@ -117,6 +117,7 @@ BAD = [
     (["design", "amb_cone", "--set", "target=constrained", "--set", "target_share=0"],
      "target_share"),
     (["design", "amb_cone", "--set", "target_share=1.5"], "target_share"),
+    (["bench", "--compact"], "--compact"),
     (["simulate", "no_such_plant_or_scenario"], "SCENARIO"),
     (["plants", "missing/plant.py"], "plant"),
 ]

@@ -149,3 +149,18 @@ def test_scheduled_step_over_a_runup_matches_the_host_and_is_set_against_its_cel
     text = format_mcu_table({"cases": [case]})
     assert "| amb_flywheel | M4F float | step | 12 |" in text
     assert "against amb_flywheel_s5 alone" in text
+
+
+@needs_tools
+def test_the_compact_build_has_the_default_build_bits_and_less_flash(tmp_path):
+    """bench --mcu --compact: the rolled das loops on the M4F give the x86 default build's
+    bits on every call (the certificate covers them) with less flash and more instructions."""
+    from ofmpc_gen.bench.mcu import bench_folder, format_mcu_table
+    kw = dict(builds=[("cortex-m4f", "float")], functions=["qp_solve"])
+    full = bench_folder(os.path.join(GEN, "amb_1dof"), 6, work=str(tmp_path / "a"), **kw)
+    comp = bench_folder(os.path.join(GEN, "amb_1dof"), 6, work=str(tmp_path / "b"),
+                        compact=True, **kw)
+    (f,), (c,) = full["rows"], comp["rows"]
+    assert c["host_identical"] and c["max_error"] == 0 and c["calls"] == 6
+    assert c["flash_bytes"] < 0.8 * f["flash_bytes"] and c["median"] > f["median"]
+    assert "| amb_1dof (compact) | M4F float | qp_solve |" in format_mcu_table({"cases": [comp]})

@@ -127,12 +127,14 @@ def _folder_inputs(ctrl_dir: str, steps: int, functions: Sequence[str]):
             "y into step, scenario_gradients g into qp_solve", None)
 
 
-def _measure_rows(ctrl_dir, name, Ts, inputs, functions, builds, wd, cc, log):
-    """Every build and function of one folder: (table rows, counts per (target, prec, fn))."""
+def _measure_rows(ctrl_dir, name, Ts, inputs, functions, builds, wd, cc, log, compact=False):
+    """Every build and function of one folder: (table rows, counts per (target, prec, fn));
+    ``compact``: the QP's rolled build, its bits compared with the host's default build."""
     rows, hosts, counts = [], {}, {}
     for target, prec in builds:
         bdir = os.path.join(wd, f"{target}_{prec}")
-        objs = compile_objects(ctrl_dir, target, prec, os.path.join(bdir, "obj"))
+        objs = compile_objects(ctrl_dir, target, prec, os.path.join(bdir, "obj"),
+                               compact=compact)
         for fn in functions:
             c = measure(ctrl_dir, objs, inputs[fn], target=target, precision=prec,
                         function=fn, work=os.path.join(bdir, fn))
@@ -150,8 +152,9 @@ def _measure_rows(ctrl_dir, name, Ts, inputs, functions, builds, wd, cc, log):
 def bench_folder(ctrl_dir: str, steps: int = DEFAULT_STEPS, *,
                  builds: Sequence[Tuple[str, str]] = BUILDS,
                  functions: Sequence[str] = FUNCTIONS, work: Optional[str] = None,
-                 cc: Optional[str] = None, log=None) -> dict:
-    """Measure one generated folder on every build of ``builds``.
+                 cc: Optional[str] = None, log=None, compact: bool = False) -> dict:
+    """Measure one generated folder on every build of ``builds`` (``compact``: with
+    ``-D<NAME>_QP_COMPACT``, the rolled das loops).
 
     Parameters
     ----------
@@ -186,8 +189,10 @@ def bench_folder(ctrl_dir: str, steps: int = DEFAULT_STEPS, *,
                                             "qemu-system-arm)"}
     name, Ts, functions, inputs, desc, sched = _folder_inputs(ctrl_dir, steps, functions)
     with work_dir(work, "ofmpc_mcu_") as wd:
-        rows, counts = _measure_rows(ctrl_dir, name, Ts, inputs, functions, builds, wd, cc, log)
+        rows, counts = _measure_rows(ctrl_dir, name, Ts, inputs, functions, builds, wd, cc, log,
+                                     compact)
         case = {"controller": name, "dir": ctrl_dir, "Ts": Ts, "steps": steps,
+                "compact": compact,
                 "inputs": desc, "rows": rows}
         if sched is not None:
             case["scheduled"] = _against_cells(sched, counts, steps, wd, cc, log)
@@ -244,7 +249,7 @@ def mcu_ok(report: dict) -> bool:
 
 
 def run_mcu_bench(dirs: Sequence[str], steps: int = DEFAULT_STEPS, *,
-                  work: Optional[str] = None, log=None) -> dict:
+                  work: Optional[str] = None, log=None, compact: bool = False) -> dict:
     """Calibrate both boards, then :func:`bench_folder` of every folder.
 
     Parameters
@@ -270,7 +275,7 @@ def run_mcu_bench(dirs: Sequence[str], steps: int = DEFAULT_STEPS, *,
                           for d in dirs]}
     report = {"environment": mcu_environment(),
               "calibration": calibrations([t for t, _ in BUILDS], work),
-              "cases": [bench_folder(d, steps, log=log,
+              "cases": [bench_folder(d, steps, log=log, compact=compact,
                                      work=None if work is None else
                                      os.path.join(work, os.path.basename(os.path.normpath(d))))
                         for d in dirs]}
@@ -281,10 +286,10 @@ def run_mcu_bench(dirs: Sequence[str], steps: int = DEFAULT_STEPS, *,
 _SHORT = {"cortex-m4f": "M4F", "cortex-m7": "M7"}
 
 
-def _table_line(controller: str, r: dict) -> str:
+def _table_line(controller: str, r: dict, label: Optional[str] = None) -> str:
     """One line of :func:`format_mcu_table` from a row of :func:`bench_folder`."""
     h = r["host"]
-    return (f"| {controller} | {_SHORT[r['target']]} {r['precision']} | "
+    return (f"| {label or controller} | {_SHORT[r['target']]} {r['precision']} | "
             f"{r['function'][len(controller) + 1:]} | "
             f"{r['calls']} | {r['min']:,} | {r['median']:,.0f} | {r['max']:,} | "
             f"{100 * r['spread']:.2f} % | {h['identical_calls']}/{h['calls']} | "
@@ -318,7 +323,8 @@ def format_mcu_table(report: dict) -> str:
             lines.append(f"| {case.get('controller', case['dir'])} | skipped: "
                          f"{case.get('skipped', case.get('error'))} |")
             continue
-        lines += [_table_line(case["controller"], r) for r in case["rows"]]
+        label = case["controller"] + (" (compact)" if case.get("compact") else "")
+        lines += [_table_line(case["controller"], r, label) for r in case["rows"]]
         if "cell_row" in case.get("scheduled", {}):
             lines.append(_table_line(case["scheduled"]["cell_controller"],
                                      case["scheduled"]["cell_row"]))

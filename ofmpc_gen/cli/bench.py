@@ -38,6 +38,9 @@ def add_parsers(subparsers) -> None:
                    help="with --mcu: measure only this generated folder on the MCU, no x86 "
                         "peers (repeatable; e.g. generated/amb_cone; a scheduled folder: its "
                         "step over a run-up, against its cells alone)")
+    p.add_argument("--compact", action="store_true",
+                   help="with --mcu --dir: build the QP with -D<NAME>_QP_COMPACT (das: rolled "
+                        "loops, the same results; less flash, more instructions)")
     p.add_argument("--steps", type=int, default=None,
                    help="closed-loop periods replayed on the MCU (default 300, --quick 20)")
 
@@ -48,6 +51,9 @@ def _check(args) -> None:
         raise DesignError("--dir", "measures a folder on the MCU: give --mcu as well")
     if args.steps is not None and args.steps < 1:
         raise DesignError("--steps", f"must be a positive number of periods, got {args.steps}")
+    if args.compact and not args.dirs:
+        raise DesignError("--compact", "measures the compact build of a folder: give --mcu "
+                                       "--dir DIR as well")
     if args.steps is not None and not args.mcu:
         raise DesignError("--steps", "sets the MCU periods: give --mcu as well")
     for d in args.dirs or ():
@@ -64,7 +70,7 @@ def _cmd_mcu_dirs(args) -> int:
     """``bench --mcu --dir DIR ...``: the MCU table of the given folders."""
     from ..bench.mcu import DEFAULT_STEPS, QUICK_STEPS, format_mcu_table, run_mcu_bench
     steps = args.steps or (QUICK_STEPS if args.quick else DEFAULT_STEPS)
-    report = run_mcu_bench(args.dirs, steps, work=args.work,
+    report = run_mcu_bench(args.dirs, steps, work=args.work, compact=args.compact,
                            log=None if args.json else lambda s: print(s, file=sys.stderr))
     print(json.dumps(report, indent=1, sort_keys=True) if args.json
           else format_mcu_table(report))

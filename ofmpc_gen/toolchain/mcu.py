@@ -67,7 +67,7 @@ def check_target(target: str, precision: str) -> None:
 
 
 def compile_objects(out_dir: str, target: str, precision: str, objdir: str,
-                    extra: Sequence[str] = ()) -> List[str]:
+                    extra: Sequence[str] = (), compact: bool = False) -> List[str]:
     """Cross-compile the folder's library sources, with stack-usage and call-graph files.
 
     Parameters
@@ -83,6 +83,9 @@ def compile_objects(out_dir: str, target: str, precision: str, objdir: str,
         Where the objects and their ``.su`` / ``.ci`` files go (created).
     extra : list of str
         More sources to compile the same way (e.g. a workspace definition).
+    compact : bool
+        ``-D<NAME>_QP_COMPACT`` for every controller of the folder (das: rolled loops, the
+        same results).
 
     Returns
     -------
@@ -95,6 +98,8 @@ def compile_objects(out_dir: str, target: str, precision: str, objdir: str,
                                       "libnewlib-arm-none-eabi)")
     out_dir = os.path.abspath(out_dir)
     defines = folder_defines(out_dir, precision)
+    if compact:
+        defines += [d.replace(f"_USE_{precision.upper()}", "_QP_COMPACT") for d in defines]
     os.makedirs(objdir, exist_ok=True)
     objs = []
     for src in folder_sources(out_dir) + list(extra):

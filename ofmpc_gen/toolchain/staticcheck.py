@@ -359,7 +359,7 @@ def run_static_checks(out_dir: str, *, work_dir: Optional[str] = None,
         result["tools"][tool] = _version(exe[tool])
         for prec in PRECISIONS if not missing else ():
             work = os.path.join(root, f"{tool}-{prec}")
-            if os.path.isdir(work) and tool != "cppcheck":
+            if os.path.isdir(work):   # cppcheck too: its cache outlived a change of -D
                 shutil.rmtree(work)
             os.makedirs(work, exist_ok=True)
             if tool == "gcc":
