@@ -222,6 +222,47 @@ def solution_on(H, g, G, h, act, *, scale_g: Optional[float] = None,
     return None
 
 
+def _candidate_sets(slack: np.ndarray, lc: np.ndarray, scale_g: float, scale_h: float) -> list:
+    """Active sets to try from Clarabel's point (slack, multipliers): {lam > s}, three
+    threshold variants, then every subset of the rows it cannot resolve (slack and multiplier
+    both small and comparable; at most 2^MAX_AMBIGUOUS), the largest first."""
+    candidates: list = []
+    for act in (lc > slack, slack < 1e-9 * scale_h, lc > 1e-9 * scale_g,
+                (slack < 1e-7 * scale_h) & (lc > 1e-7 * scale_g)):
+        if not any(np.array_equal(act, c) for c in candidates):
+            candidates.append(act)
+    amb = np.where((slack < 1e-4 * scale_h) & (lc < 1e-4 * scale_g)
+                   & (lc < 1e4 * np.abs(slack)) & (np.abs(slack) < 1e4 * lc))[0]
+    if 0 < amb.size <= MAX_AMBIGUOUS:
+        base = (lc > slack) & ~np.isin(np.arange(slack.size), amb)
+        for mask in sorted(range(1, 2 ** amb.size), key=lambda b: (-bin(b).count("1"), b)):
+            act = base.copy()
+            act[amb[[bool(mask >> k & 1) for k in range(amb.size)]]] = True
+            candidates.append(act)
+    return candidates
+
+
+def _pdas(H, g, G, h, act, scale_g: float, scale_h: float, attempt):
+    """Primal-dual active-set iterations from ``act`` (signed least-squares multipliers
+    drive the update; ``attempt`` is the exact acceptance test): a solution or None."""
+    seen = []
+    for _ in range(PDAS_ITERATIONS):
+        sol = attempt(act)
+        if sol is not None:
+            return sol
+        z, _, _ = _equality_qp(H, g, G[act], h[act])
+        lam = np.zeros(G.shape[0])
+        if act.any():
+            lam[act] = np.linalg.lstsq(G[act].T, -(H @ z + g), rcond=None)[0]
+        c = scale_g / scale_h  # ties (tight row, zero multiplier) leave the set
+        new = (lam + c * (G @ z - h)) > c * POLISH_FEAS_TOL * scale_h
+        if any(np.array_equal(new, a) for a in seen):
+            return None
+        seen.append(new)
+        act = new
+    return None
+
+
 def solve_exact(H, g, G, h) -> ExactSolution:
     """Exact minimiser of 1/2 z'Hz + g'z s.t. G z <= h (Clarabel + active-set polish).
 
@@ -260,21 +301,8 @@ def solve_exact(H, g, G, h) -> ExactSolution:
     scale_g = max(1.0, float(np.max(np.abs(g), initial=0.0)), float(np.max(np.abs(H @ zc))))
     scale_h = max(1.0, float(np.max(np.abs(h), initial=0.0)))
     slack = h - G @ zc
-    candidates = []
-    for act in (lc > slack, slack < 1e-9 * scale_h, lc > 1e-9 * scale_g,
-                (slack < 1e-7 * scale_h) & (lc > 1e-7 * scale_g)):
-        if not any(np.array_equal(act, c) for c in candidates):
-            candidates.append(act)
-    # Rows Clarabel cannot resolve (slack and multiplier both small and comparable):
-    # enumerate their subsets after the simple candidates (at most 2^MAX_AMBIGUOUS).
-    amb = np.where((slack < 1e-4 * scale_h) & (lc < 1e-4 * scale_g)
-                   & (lc < 1e4 * np.abs(slack)) & (np.abs(slack) < 1e4 * lc))[0]
-    if 0 < amb.size <= MAX_AMBIGUOUS:
-        base = (lc > slack) & ~np.isin(np.arange(G.shape[0]), amb)
-        for mask in sorted(range(1, 2 ** amb.size), key=lambda b: (-bin(b).count("1"), b)):
-            act = base.copy()
-            act[amb[[bool(mask >> k & 1) for k in range(amb.size)]]] = True
-            candidates.append(act)
+    candidates = _candidate_sets(slack, lc, scale_g, scale_h)
+
     def attempt(act):
         return solution_on(H, g, G, h, act, scale_g=scale_g, scale_h=scale_h, m=m,
                            status=status)
@@ -283,24 +311,9 @@ def solve_exact(H, g, G, h) -> ExactSolution:
         sol = attempt(act)
         if sol is not None:
             return sol
-    # Primal-dual active-set iterations from Clarabel's set (signed least-squares
-    # multipliers drive the update; acceptance is the exact NNLS test above).
-    act = candidates[0].copy()
-    seen = []
-    for _ in range(PDAS_ITERATIONS):
-        sol = attempt(act)
-        if sol is not None:
-            return sol
-        z, _, _ = _equality_qp(H, g, G[act], h[act])
-        lam = np.zeros(G.shape[0])
-        if act.any():
-            lam[act] = np.linalg.lstsq(G[act].T, -(H @ z + g), rcond=None)[0]
-        c = scale_g / scale_h  # ties (tight row, zero multiplier) leave the set
-        new = (lam + c * (G @ z - h)) > c * POLISH_FEAS_TOL * scale_h
-        if any(np.array_equal(new, a) for a in seen):
-            break
-        seen.append(new)
-        act = new
+    sol = _pdas(H, g, G, h, candidates[0].copy(), scale_g, scale_h, attempt)
+    if sol is not None:
+        return sol
     for act in candidates[4:]:
         sol = attempt(act)
         if sol is not None:

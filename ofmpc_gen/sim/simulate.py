@@ -193,6 +193,11 @@ def simulate(plant: PlantModel, controller, Ts: float, steps: int, *, x0=None, t
         x = np.array(f(x, u_plant, dk, wk), dtype=float).reshape(-1)
         if stop is None and not np.all(np.isfinite(x)):
             raise FloatingPointError(f"plant state became non-finite at t = {t:.6g} s")
+    return _result(rows, plant, x, stopped)
+
+
+def _result(rows: dict, plant: PlantModel, x_end: np.ndarray, stopped: float) -> SimResult:
+    """The :class:`SimResult` of the rows ``simulate`` collected (one per period)."""
     a = {k: np.array(v) for k, v in rows.items() if k != "qs"}
     shape = {"x": plant.nx, "y": plant.ny, "yt": plant.ny, "u": plant.nu, "up": plant.nu,
              "d": plant.nd, "w": plant.w0.size}
@@ -200,7 +205,7 @@ def simulate(plant: PlantModel, controller, Ts: float, steps: int, *, x0=None, t
         a[k] = a[k].reshape(len(a["t"]), n)
     return SimResult(t=a["t"], x=a["x"], y=a["y"], y_true=a["yt"], u=a["u"], u_plant=a["up"],
                      d=a["d"], w=a["w"], xhat=a["xh"], dhat=a["dh"], ut=a["ut"],
-                     qp_status=rows["qs"], status=a["st"].astype(int), x_end=x,
+                     qp_status=rows["qs"], status=a["st"].astype(int), x_end=x_end,
                      stopped_at=stopped)
 
 
