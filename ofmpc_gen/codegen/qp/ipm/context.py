@@ -58,6 +58,41 @@ def _float_safe_below(values) -> np.ndarray:
     return f.astype(float)
 
 
+def _precision(spec: QpSolverSpec, p: str, nnz_row: int) -> Dict[str, object]:
+    """The printed bounds and tolerances of precision ``p`` (float bounds rounded inwards)."""
+    h, Ku, M = spec.h(), spec.Ku, spec.M
+    hmax = float(np.max(np.diag(spec.H)))
+    scale_d = hmax * float(np.max(h))             # typical size of H z and g
+    knorm2 = float(np.max(np.sum(Ku ** 2, axis=1)))  # largest |Ku_j|^2
+    lam_scale = scale_d / knorm2 ** 0.5             # typical multiplier
+    eps = EPS[p]
+    bup = spec.b_up if p == "double" else _float_safe_below(spec.b_up)
+    blo = spec.b_lo if (p == "double" or spec.b_lo is None) else _float_safe_below(spec.b_lo)
+    delta = POLISH_DELTA[p] * hmax
+    tiny = 1e-40 if p == "double" else 1e-20
+    hb = np.tile(np.concatenate([bup, blo]) if blo is not None else bup, M)
+    return {
+        "rounded": p == "float",
+        "b_up": literals(bup),
+        "hb": literals(hb),
+        "b_lo": literals(blo) if blo is not None else [],
+        "inv_delta": c_literal(1.0 / delta),
+        "refine": POLISH_REFINE[p],
+        "eps_h": c_literal(eps * float(np.max(h))),
+        # shrink when a + gamma * sum|Ku_ji u_i| > b: covers the rounding of a row product
+        "gamma": c_literal((2 * nnz_row + 4) * eps),
+        "floor": c_literal(tiny),
+        "pivmin": c_literal(hmax * eps),
+        "tol_lam": c_literal(TOL_LAM[p] * lam_scale),
+        "tol_feas": c_literal(TOL_FEAS[p] * float(np.max(h))),
+        "tol_dual": c_literal(TOL_DUAL[p] * scale_d),
+        "tol_stat": c_literal(TOL_STAT[p] * scale_d),
+        "tol_gap": c_literal(TOL_GAP[p] * scale_d * float(np.max(h))),
+        "w_max": c_literal(W_MAX[p] * hmax / knorm2),
+        "mu_min": c_literal(MU_MIN[p] * lam_scale ** 2 / (W_MAX[p] * hmax / knorm2)),
+    }
+
+
 def solver_context(spec: QpSolverSpec, counts: Mapping[str, Mapping[str, object]],
                    digest: str) -> Dict[str, object]:
     """Render context: sizes, names and printed constant arrays (no arithmetic left).
@@ -77,37 +112,7 @@ def solver_context(spec: QpSolverSpec, counts: Mapping[str, Mapping[str, object]
     nnz_row = int(np.max(np.sum(Ku != 0.0, axis=1)))
     m_h = float(np.linalg.eigvalsh(H)[0])
     hmax = float(np.max(np.diag(H)))
-    prec = {}
-    scale_d = hmax * float(np.max(h))             # typical size of H z and g
-    knorm2 = float(np.max(np.sum(Ku ** 2, axis=1)))  # largest |Ku_j|^2
-    lam_scale = scale_d / knorm2 ** 0.5             # typical multiplier
-    for p in ("double", "float"):
-        eps = EPS[p]
-        bup = spec.b_up if p == "double" else _float_safe_below(spec.b_up)
-        blo = spec.b_lo if (p == "double" or spec.b_lo is None) else _float_safe_below(spec.b_lo)
-        delta = POLISH_DELTA[p] * hmax
-        tiny = 1e-40 if p == "double" else 1e-20
-        hb = np.tile(np.concatenate([bup, blo]) if blo is not None else bup, M)
-        prec[p] = {
-            "rounded": p == "float",
-            "b_up": literals(bup),
-            "hb": literals(hb),
-            "b_lo": literals(blo) if blo is not None else [],
-            "inv_delta": c_literal(1.0 / delta),
-            "refine": POLISH_REFINE[p],
-            "eps_h": c_literal(eps * float(np.max(h))),
-            # shrink when a + gamma * sum|Ku_ji u_i| > b: covers the rounding of a row product
-            "gamma": c_literal((2 * nnz_row + 4) * eps),
-            "floor": c_literal(tiny),
-            "pivmin": c_literal(hmax * eps),
-            "tol_lam": c_literal(TOL_LAM[p] * lam_scale),
-            "tol_feas": c_literal(TOL_FEAS[p] * float(np.max(h))),
-            "tol_dual": c_literal(TOL_DUAL[p] * scale_d),
-            "tol_stat": c_literal(TOL_STAT[p] * scale_d),
-            "tol_gap": c_literal(TOL_GAP[p] * scale_d * float(np.max(h))),
-            "w_max": c_literal(W_MAX[p] * hmax / knorm2),
-            "mu_min": c_literal(MU_MIN[p] * lam_scale ** 2 / (W_MAX[p] * hmax / knorm2)),
-        }
+    prec = {p: _precision(spec, p, nnz_row) for p in ("double", "float")}
     return {
         "name": spec.name,
         "NAME": spec.name.upper(),
