@@ -84,3 +84,19 @@ def test_single_input_compiles_strictly_at_every_number_of_moves(M, tmp_path):
     for prec in ("double", "float"):
         build_controller(out, prec, example=False)
     shutil.rmtree(os.path.join(out, "build"))
+
+
+def test_the_example_starts_at_the_operating_point_and_prints_the_plants_units(tmp_path):
+    """thermal2 (y0 = 20 K, u0 = 4 W): the example program starts next to the operating
+    point, settles back to it and prints K and W (it printed um and A, and started at 0)."""
+    import subprocess
+    from conftest import THERMAL
+    d = build_design(THERMAL)
+    out = str(tmp_path / "thermal2")
+    write_tree(out, render_all(d, fixed_schedule(d, 8, method="das")))
+    b = build_controller(out, "double")
+    run = subprocess.run([b.example], capture_output=True, text=True, timeout=60)
+    lines = run.stdout.strip().splitlines()
+    assert run.returncode == 0 and " K " in lines[0] and " W " in lines[0]
+    assert float(lines[0].split("y0 =")[1].split("K")[0]) == pytest.approx(24.0, abs=0.5)
+    assert float(lines[-1].split("=")[1].split("K")[0]) == pytest.approx(20.0, abs=0.01)

@@ -23,13 +23,18 @@ EXAMPLE_STEPS, EXAMPLE_EVERY = 2000, 200
 
 
 def _example_context(record: DesignRecord) -> dict:
-    """Initial state of the example: the first state 20 % of its scale off centre."""
-    x_init = [0.0] * len(record.info.x0)
-    scale = record.info.output_scale
-    x_init[0] = 0.2 * float(scale[0]) if scale is not None else 1e-3
-    return {"x_init": [repr(float(v)) for v in x_init],
-            "init_doc": "the first state 20 % of its scale off centre",
-            "example_steps": EXAMPLE_STEPS, "example_every": EXAMPLE_EVERY}
+    """Initial state of the example (the operating point, its first state 20 % of its scale
+    off), and how it prints the first output and input (metres as um, else their units)."""
+    info = record.info
+    x_init = [float(v) for v in info.x0]
+    scale = info.output_scale
+    x_init[0] += 0.2 * float(scale[0]) if scale is not None else 1e-3
+    y_unit = info.output_units[0] if info.output_units else ""
+    return {"x_init": [repr(v) for v in x_init],
+            "init_doc": "the operating point with its first state 20 % of its scale off",
+            "example_steps": EXAMPLE_STEPS, "example_every": EXAMPLE_EVERY,
+            "y_print": ("um", "1e6") if y_unit == "m" else (y_unit or "-", "1.0"),
+            "u_print": (info.input_units[0] if info.input_units else "") or "-"}
 
 
 def render_folder(design_json: str, method: Optional[QpMethod], schedule: Optional[Schedule],
