@@ -122,16 +122,18 @@ def test_an_interrupted_sweep_resumes_and_ends_with_the_uninterrupted_table(tmp_
     rows_dir = os.path.join(out, "rows")
     proc = subprocess.Popen(CLI + ONE + ["--out", out, "--scheduler", "serial"], cwd=ROOT,
                             env=env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+    def rows_done() -> int:      # finished rows only: the writer's temporary files do not count
+        return len([f for f in os.listdir(rows_dir) if f.endswith(".json")]) \
+            if os.path.isdir(rows_dir) else 0
     try:
         deadline = time.monotonic() + 300
-        while time.monotonic() < deadline and proc.poll() is None:
-            if os.path.isdir(rows_dir) and len(os.listdir(rows_dir)) >= 3:
-                break
+        while time.monotonic() < deadline and proc.poll() is None and rows_done() < 3:
             time.sleep(0.05)
     finally:
         proc.kill()                              # as hard as an interruption gets
         proc.wait()
-    done_before = len([f for f in os.listdir(rows_dir) if f.endswith(".json")])
+    done_before = rows_done()
     assert 3 <= done_before < 8, "the sweep finished before it could be interrupted"
     r = cli(*ONE, "--out", out, "--workers", "2", "--json")
     assert r.returncode == 0, r.stderr
