@@ -25,8 +25,6 @@ import json
 from dataclasses import dataclass
 from typing import Dict, List, Mapping, Optional, Tuple
 
-import numpy as np
-
 from ..codegen.qp import (PRECISIONS, QpMethod, QpSolverSpec, Schedule, get_method, methods,
                           spec_from_record)
 from ..codegen.qp.ipm.context import DEFAULT_POLISH_STEPS
@@ -34,7 +32,7 @@ from ..design.record import DesignRecord
 from ..codegen.qp.das.model import NV_MAX
 from ..errors import DesignError
 from .cert_set import certification_set
-from .instances import problem_from_design
+from .instances import active_fraction, problem_from_design
 from .targets import certify_targets, targets_current
 from .jobs import (CERT_ITERATIONS, CERT_STEPS, COST_PRECISION, job_summary, run_jobs,
                    why_not)
@@ -237,8 +235,7 @@ def run_certification(record: DesignRecord, design_json: Optional[str] = None,
     problem = problem_from_design(record)
     spec = problem.spec
     cs = certification_set(record, problem, n, seed)
-    G, h = spec.G(), spec.h()
-    active = float(np.mean([np.any(G @ r.z - h > -1e-9) for r in cs.refs]))
+    active = active_fraction(problem, cs.refs)
     why = {k: v for k, v in applicable_methods(spec).items() if only is None or k in only}
     names = [k for k, v in why.items() if v is None]
     entries, costs = _method_entries(spec, why, run_jobs(names, problem, cs))

@@ -128,6 +128,12 @@ def _vertex(c: np.ndarray, G: np.ndarray, h: np.ndarray) -> np.ndarray:
     return lp.x if lp.status == 0 else np.zeros(c.size)
 
 
+def active_fraction(problem: QpProblem, refs: List[ExactSolution]) -> float:
+    """Share of the exact solutions with a constraint active (within 1e-9)."""
+    G, h = problem.spec.G(), problem.spec.h()
+    return float(np.mean([np.any(G @ r.z - h > -1e-9) for r in refs]))
+
+
 def exact_solutions(problem: QpProblem, gs: np.ndarray) -> List[ExactSolution]:
     """Exact reference for every row of ``gs``."""
     G, h, H = problem.spec.G(), problem.spec.h(), problem.spec.H

@@ -22,7 +22,7 @@ from ..design.record import DesignRecord
 from ..design.region import Region, default_region
 from ..errors import DesignError
 from .cert_set import CertSet
-from .instances import QpProblem, exact_solutions
+from .instances import QpProblem, active_fraction, exact_solutions
 from .jobs import job_summary, run_jobs, why_not
 from .region import draw_instances
 
@@ -78,8 +78,7 @@ def certify_targets(record: DesignRecord, seed: int) -> Optional[dict]:
         raise DesignError("target", "the constrained target QP does not certify: "
                                     + "; ".join(bad) + " (use target=exact, or a smaller "
                                     "region_d / region_r)")
-    G, h = problem.spec.G(), problem.spec.h()
-    active = float(np.mean([np.any(G @ r.z - h > -1e-9) for r in cs.refs]))
+    active = active_fraction(problem, cs.refs)
     return {"method": "das", "solver_digest": get_method("das").digest(problem.spec),
             "seed": seed,
             "instances": len(cs.gs), "instance_kinds": cs.counts(),

@@ -20,6 +20,7 @@ from typing import Optional
 
 import numpy as np
 
+from ..codegen.abi import precision_macro
 from ..codegen.manifest import folder_kind
 from ..codegen.qp import PRECISIONS, get_method
 from ..design.record import DesignRecord, load_record
@@ -70,7 +71,7 @@ def shipped_solver(out_dir: str, spec, precision: str, work: str, method=None,
     up = (owner or spec.name).upper()
     srcs = [p for p in library_sources(out_dir) if os.path.basename(p).startswith(f"{spec.name}_qp")]
     res = compile_library(srcs, os.path.join(work, precision), f"{spec.name}_qp_{precision}",
-                          defines=[f"{up}_USE_FLOAT" if precision == "float" else f"{up}_USE_DOUBLE"])
+                          defines=[precision_macro(up, precision)])
     return CompiledQp(res.shared_lib, spec, precision, method)
 
 

@@ -10,6 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Dict, Tuple
 
+from ..errors import DesignError
+
 
 @dataclass(frozen=True)
 class Code:
@@ -99,6 +101,14 @@ def info_fields(method: str) -> Tuple[Tuple[str, str, str], ...]:
 SUFFIX = {"float": "_f32", "double": "_f64"}
 
 
+def precision_macro(name: str, precision: str) -> str:
+    """``<NAME>_USE_FLOAT`` or ``<NAME>_USE_DOUBLE``: the macro that picks the precision of
+    controller (or solver, or cell) ``name``, explicit both ways."""
+    if precision not in SUFFIX:
+        raise DesignError("precision", f"must be 'float' or 'double', got {precision!r}")
+    return f"{name.upper()}_USE_{precision.upper()}"
+
+
 def symbol(name: str, function: str, precision: str) -> str:
     """The exported C symbol of ``<name>_<function>`` in ``precision``."""
     return f"{name}_{function}{SUFFIX[precision]}"
@@ -111,4 +121,4 @@ def codes(table: Tuple[Code, ...]) -> Dict[str, int]:
 
 __all__ = ["Code", "QP_INFO_FIELDS", "QP_INFO_METHOD_DOCS", "QP_STATUS", "SCHEDULE_FLAGS",
            "STEP_FLAGS", "SUFFIX",
-           "codes", "info_fields", "symbol"]
+           "codes", "info_fields", "precision_macro", "symbol"]

@@ -19,6 +19,7 @@ from .fallback import fallback_code
 from .literals import CArray, c_array, c_literal
 from .qp.spec import spec_from_record
 from .sparse import nonzeros, product_body
+from .targets import has_target_qp, target_kernels, target_prefix
 
 #: Generated dimensions are bounded so that the stack use of step() stays small.
 MAX_DIM = {"nxa": 64, "nv": 64, "nc": 512}
@@ -259,7 +260,6 @@ def controller_context(design: DesignRecord, design_json: str, pid: bool = False
 
 def _target_context(design: DesignRecord, pid: bool) -> dict:
     """The constrained targets' kernels and solver names (``ctarget`` 0 without them)."""
-    from .targets import has_target_qp, target_kernels, target_prefix
     if pid or not has_target_qp(design):
         return {"ctarget": 0}
     pre = target_prefix(design.name)

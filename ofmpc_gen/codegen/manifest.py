@@ -95,9 +95,9 @@ def qp_files(record, method: str) -> Tuple[str, ...]:
     """The QP files of ``record``'s folder with QP method ``method``: the method's, and the
     target QP's with target=constrained (:mod:`.targets`)."""
     from .qp import get_method
+    from .targets import has_target_qp, target_files
     files = get_method(method).files(record.name)
-    if record.options.target == "constrained":
-        from .targets import target_files
+    if has_target_qp(record):
         files = (*files, *target_files(record.name))
     return tuple(sorted(files))
 

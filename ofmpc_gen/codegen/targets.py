@@ -15,6 +15,7 @@ from typing import Dict, Optional
 import numpy as np
 
 from ..design.record import DesignRecord
+from ..design.targets import INSIDE_TOL
 from .literals import c_literal
 from .qp import QpSolverSpec, Schedule, get_method
 from .sparse import product_body
@@ -99,7 +100,7 @@ def target_kernels(record: DesignRecord) -> str:
     tests = []
     for row, bound in zip(Gu, hu):
         terms = [f"LIT({c_literal(a)}) * ut[{k}]" for k, a in enumerate(row) if a != 0.0]
-        tests.append(f"    if ({' + '.join(terms)} > LIT({c_literal(bound + 1e-12)})) {{\n"
+        tests.append(f"    if ({' + '.join(terms)} > LIT({c_literal(bound + INSIDE_TOL)})) {{\n"
                      "        return 0;\n    }")
     return "\n".join([
         _fn("gt = -Hg ut: the target QP's linear term for the exact input target (Hg = "
@@ -108,8 +109,8 @@ def target_kernels(record: DesignRecord) -> str:
         _fn("xt += Xu du: the steady state moved with the input target, Xu = -(A - I)^-1 B",
             "void target_shift(const real_t *du, real_t *xt)",
             product_body("xt", [(tq.Xu, "du")], accumulate=True)),
-        _fn("1 when the input target ut meets every input limit (1e-12 slack, as the Python "
-            "statement)", "int target_inside(const real_t *ut)", tests + ["    return 1;"]),
+        _fn(f"1 when the input target ut meets every input limit ({INSIDE_TOL:g} slack, as the "
+            "Python statement)", "int target_inside(const real_t *ut)", tests + ["    return 1;"]),
         SELECT.format(name=record.name, pre=target_prefix(record.name),
                       PRE=target_prefix(record.name).upper()),
     ]).rstrip("\n")

@@ -17,7 +17,7 @@ from typing import Dict, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
-from ..codegen.abi import QP_INFO_FIELDS, symbol
+from ..codegen.abi import QP_INFO_FIELDS, precision_macro, symbol
 from ..codegen.qp import QpMethod, QpSolverSpec, Schedule, get_method
 from ..codegen.render import render_solver
 from ..codegen.writer import write_tree
@@ -244,7 +244,7 @@ def build_solver(spec: QpSolverSpec, out_dir: str, precision: str = "double", *,
         "@NAME@", spec.name.upper()).replace("@entry@", method.entry(spec.name))
     paths = write_tree(src_dir, files)
     up = spec.name.upper()
-    defs = [f"{up}_USE_FLOAT" if precision == "float" else f"{up}_USE_DOUBLE"]
+    defs = [precision_macro(up, precision)]
     defs += [f"{up}_QP_{k.upper()}={int(v)}" for k, v in sorted((counts or {}).items())]
     if polish is not None:
         defs.append(f"{up}_QP_POLISH={1 if polish else 0}")

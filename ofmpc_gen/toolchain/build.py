@@ -14,6 +14,7 @@ import subprocess
 from dataclasses import dataclass
 from typing import List, Optional, Sequence
 
+from ..codegen.abi import precision_macro
 from ..codegen.manifest import files_of, folder_manifest
 from ..errors import DesignError
 from .compile import BuildError, BuildResult, compile_library, find_compiler, _run
@@ -81,7 +82,7 @@ def build_controller(out_dir: str, precision: str = "double", *, cc: Optional[st
         raise DesignError("precision", f"must be 'double' or 'float', got {precision!r}")
     name = controller_name(out_dir)
     srcs = library_sources(out_dir)
-    defines = list(extra_defines) + [f"{name.upper()}_USE_{precision.upper()}"]
+    defines = list(extra_defines) + [precision_macro(name, precision)]
     bdir = os.path.join(out_dir, "build", precision)
     lib = compile_library(srcs, bdir, name, cc=cc, defines=defines, opt=opt)
     imports = undefined_symbols(lib.static_lib)

@@ -208,13 +208,6 @@ def link_image(work: str, target: str, sources: Sequence[str], objs: Sequence[st
     return elf
 
 
-def precision_define(name: str, precision: str) -> str:
-    """``-D<NAME>_USE_FLOAT`` or ``-D<NAME>_USE_DOUBLE``."""
-    if precision not in ("float", "double"):
-        raise DesignError("precision", f"must be 'float' or 'double', got {precision!r}")
-    return f"-D{name.upper()}_USE_{precision.upper()}"
-
-
 def controller_image(ctrl_dir: str, objs: Sequence[str], rows: np.ndarray, *, target: str,
                      precision: str, function: str, work: str,
                      vernier: bool = False) -> Tuple[str, str]:
@@ -297,5 +290,5 @@ def host_program(ctrl_dir: str, rows: np.ndarray, *, function: str, precision: s
 
 
 __all__ = ["FUNCTIONS", "HARNESS_FLAGS", "HOST_FLAGS", "call_rows", "controller_image",
-           "firmware_dir", "hex_literal", "host_program", "link_image", "precision_define",
+           "firmware_dir", "hex_literal", "host_program", "link_image",
            "write_config", "write_inputs"]

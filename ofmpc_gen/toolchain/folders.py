@@ -14,6 +14,7 @@ import os
 from dataclasses import dataclass
 from typing import List
 
+from ..codegen.abi import precision_macro
 from ..codegen.manifest import folder_kind
 from ..design.record import load_record
 from ..design.scheduled import load_schedule
@@ -62,11 +63,9 @@ def folder_sources(folder: str) -> List[str]:
 def folder_defines(folder: str, precision: str) -> List[str]:
     """The ``-D`` flags of one precision: the controller's macro, or every cell's and the
     scheduler's."""
-    if precision not in ("float", "double"):
-        raise DesignError("precision", f"must be 'float' or 'double', got {precision!r}")
     if is_scheduled(folder):
         return [f"-D{d}" for d in precision_defines(folder, precision)]
-    return [f"-D{folder_name(folder).upper()}_USE_{precision.upper()}"]
+    return [f"-D{precision_macro(folder_name(folder), precision)}"]
 
 
 def first_record(folder: str):

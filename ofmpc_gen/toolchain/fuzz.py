@@ -21,6 +21,7 @@ from typing import Dict, Optional
 import numpy as np
 
 from .compile import BuildError, _run
+from ..codegen.abi import precision_macro
 from ..codegen.env import environment, static_source
 from ..codegen.writer import write_file
 from ..design.record import load_record
@@ -131,7 +132,7 @@ def build_fuzzer(out_dir: str, precision: str = "double", *, cc: Optional[str] =
         if not os.path.exists(path):
             with open(path, "wb") as fh:
                 fh.write(data)
-    defines = [f"-D{name.upper()}_USE_{precision.upper()}"]   # explicit: --float folders
+    defines = [f"-D{precision_macro(name, precision)}"]   # explicit: --float folders
     defines.append(f"-DQP_G_CLAMP={1 if qp_g_clamp else 0}")
     srcs = library_sources(os.path.abspath(out_dir))
     exe = os.path.join(fdir, "fuzz_step")

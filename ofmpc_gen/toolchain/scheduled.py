@@ -13,6 +13,7 @@ from typing import Optional
 
 import numpy as np
 
+from ..codegen.abi import precision_macro
 from ..codegen.manifest import files_of, folder_manifest
 from ..design.record import load_record
 from ..design.scheduled import load_schedule
@@ -37,7 +38,7 @@ def precision_defines(folder: str, precision: str) -> list:
     """The macros of one precision for the scheduler and every cell."""
     settings, _, data = load_schedule(folder)
     names = [settings.name] + [c["name"] for c in data["cells"]]
-    return [f"{n.upper()}_USE_{precision.upper()}" for n in names]
+    return [precision_macro(n, precision) for n in names]
 
 
 def build_scheduled(folder: str, precision: str = "double", cc: Optional[str] = None):

@@ -22,6 +22,7 @@ import tempfile
 from typing import Dict, List, Optional, Sequence, Tuple
 
 from .compile import STRICT_FLAGS
+from ..codegen.abi import precision_macro
 from ..codegen.manifest import files_of, folder_manifest
 
 PRECISIONS = ("double", "float")
@@ -126,9 +127,8 @@ def library_files(out_dir: str) -> Tuple[str, List[str], List[str]]:
 
 
 def _defines(name: str, precision: str) -> List[str]:
-    """The precision macro, explicit both ways (a folder generated with --float defaults to
-    float: its double pass needs -D<NAME>_USE_DOUBLE)."""
-    return [f"-D{name.upper()}_USE_{precision.upper()}"]
+    """The precision macro, explicit both ways (a --float folder's double pass needs it)."""
+    return [f"-D{precision_macro(name, precision)}"]
 
 
 def _run(cmd: Sequence[str], cwd: Optional[str] = None) -> Tuple[int, str]:
