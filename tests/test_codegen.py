@@ -155,7 +155,7 @@ def test_bad_measurement_is_flagged_and_output_stays_feasible(built):
     assert c.statuses[-1] & 4
 
 
-@pytest.mark.parametrize("sets, field", [({"du_max": 0.5}, "du_max"),
+@pytest.mark.parametrize("sets, field", [({"y_min": -1e-4}, "y_min"),
                                          ({"y_max": 1e-4}, "y_max")])
 def test_unsupported_options_are_refused(sets, field):
     with pytest.raises(DesignError) as exc:

@@ -136,20 +136,21 @@ def _check_worst_at_count(record, prec, entry):
 
 
 def _synthetic_rows():
-    G, h = np.array([[1.0], [-1.0]]), np.array([1.0, 1.0])
+    from ofmpc_gen.codegen.qp import QpSolverSpec
+    spec = QpSolverSpec(name="t", H=np.eye(1), Ku=np.eye(1), b_up=1.0, b_lo=1.0, M=1)
     zr = np.array([[0.5], [1.0], [-0.2]])
-    return G, h, zr
+    return spec, -zr, zr          # instances g = -z*: the unconstrained minimisers
 
 
 def test_held_out_counts_a_silent_error_and_a_false_alarm():
-    G, h, zr = _synthetic_rows()
-    ok = _row("double", 1e-6, zr.copy(), np.zeros(3, int), zr, G, h, 1)
+    spec, ps, zr = _synthetic_rows()
+    ok = _row("double", 1e-6, zr.copy(), np.zeros(3, int), zr, spec, ps, 1)
     assert ok.ok and ok.beyond_tol == 0
     wrong = zr.copy()
     wrong[1, 0] = 0.9
-    silent = _row("double", 1e-6, wrong, np.zeros(3, int), zr, G, h, 1)
+    silent = _row("double", 1e-6, wrong, np.zeros(3, int), zr, spec, ps, 1)
     assert silent.wrong_ok == 1 and not silent.ok
-    alarm = _row("double", 1e-6, zr.copy(), np.array([0, 1, 0]), zr, G, h, 1)
+    alarm = _row("double", 1e-6, zr.copy(), np.array([0, 1, 0]), zr, spec, ps, 1)
     assert alarm.false_alarm == 1 and not alarm.ok               # 1 of 3 > 0.1 %
 
 

@@ -24,7 +24,7 @@ import numpy as np
 
 from ..design.exact_qp import ExactSolution
 from ..design.record import DesignRecord
-from ..design.region import Region, default_region, gradient_map
+from ..design.region import Region, default_region, parameter_map
 from .closed_loop import scenario_gradients
 from .instances import QpProblem, exact_solutions, sample_instances
 from .region import region_instances
@@ -69,7 +69,7 @@ def certification_set(record: DesignRecord, problem: QpProblem, n: int, seed: in
     val = region_instances(record, n_validation, seed + 1, region)
     refs = exact_solutions(problem, np.vstack([gs, val.g]))
     return CertSet(gs=gs, refs=refs[:len(gs)], n_closed_loop=len(g_cl), n_region=n_region,
-                   n_stress=n_stress, region=region, Gt=gradient_map(record)[0],
+                   n_stress=n_stress, region=region, Gt=parameter_map(record),
                    region_theta=draws.theta, validation_g=val.g,
                    validation_refs=refs[len(gs):], seed=seed, unit=record.info.input_unit())
 

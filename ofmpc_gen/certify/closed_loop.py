@@ -14,6 +14,7 @@ from ..design.record import DesignRecord
 from ..design.region import disturbance_reach, run_scale
 from ..design.reference import ReferenceController
 from ..sim.simulate import simulate
+from .instances import float_inward
 
 
 def _offset_state(design: DesignRecord, y_off: np.ndarray) -> np.ndarray:
@@ -70,12 +71,19 @@ def envelope_run(design: DesignRecord, controller, steps: int = 1500, seed: int 
 
 
 def scenario_gradients(design: DesignRecord, steps: int = 1500, seed: int = 1) -> np.ndarray:
-    """QP linear terms g met in :func:`envelope_run` with the reference controller."""
+    """QP instances met in :func:`envelope_run` with the reference controller: the linear
+    terms g, and with a rate limit also u_prev, the input of the period before (as a
+    deviation from u0; 0 at the start), rows [g; u_prev]."""
     res = envelope_run(design, ReferenceController(design), steps, seed)
     nr = design.targets.Hsel.shape[0]
     xt = np.array([design.targets(dh, np.zeros(nr))[0] for dh in res.dhat])
-    return np.array([design.gradient(x - t, u, dh)
-                     for x, t, u, dh in zip(res.xhat, xt, res.ut, res.dhat)])
+    gs = np.array([design.gradient(x - t, u, dh)
+                   for x, t, u, dh in zip(res.xhat, xt, res.ut, res.dhat)])
+    if design.options.du_max is None:
+        return gs
+    du = np.asarray(res.u, float) - design.info.u0
+    u_prev = np.vstack([np.zeros((1, du.shape[1])), du[:-1]])
+    return np.hstack([gs, float_inward(u_prev)])
 
 
 __all__ = ["envelope_run", "scenario_gradients"]

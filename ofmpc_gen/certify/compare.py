@@ -13,7 +13,7 @@ import numpy as np
 
 from ..design.exact_qp import ExactSolution
 from ..toolchain.binding import CompiledQp
-from .instances import QpProblem
+from .instances import QpProblem, violations
 
 @dataclass(frozen=True)
 class Comparison:
@@ -77,11 +77,13 @@ class InstanceErrors:
 def run_instances(solver: CompiledQp, problem: QpProblem, gs: np.ndarray,
                   refs: Sequence[ExactSolution],
                   refs_rounded: Optional[Sequence[ExactSolution]] = None) -> InstanceErrors:
-    """Run ``solver`` on every g and measure it against ``refs`` (solutions for the same g)."""
+    """Run ``solver`` on every instance of ``gs`` and measure it against ``refs``
+    (solutions of the same instances)."""
     spec = problem.spec
-    G, h, nu = spec.G(), spec.h(), spec.nu
+    nu = spec.nu
     n = len(gs)
-    zs, status, step = solver.solve_many(np.asarray(gs, float).reshape(n, spec.nv))
+    ps = np.asarray(gs, float).reshape(n, spec.n_param)
+    zs, status, step = solver.solve_many(ps)
     not_ok = status != 0
     zr = np.array([r.z for r in refs])
     du0r = np.full(n, np.nan)
@@ -89,7 +91,7 @@ def run_instances(solver: CompiledQp, problem: QpProblem, gs: np.ndarray,
         du0r = np.max(np.abs(zs[:, :nu] - np.array([r.z[:nu] for r in refs_rounded])), axis=1)
     return InstanceErrors(du0=np.max(np.abs(zs[:, :nu] - zr[:, :nu]), axis=1),
                           dz=np.max(np.abs(zs - zr), axis=1),
-                          viol=np.maximum(0.0, np.max(zs @ G.T - h, axis=1)),
+                          viol=violations(spec, zs, ps),
                           not_ok=not_ok, step=step, du0r=du0r)
 
 

@@ -70,6 +70,10 @@ class DasReference(DasIteration):
             else spec_or_model
         if not isinstance(m, DasModel):
             raise DesignError("spec", "give a QpSolverSpec or a DasModel")
+        if m.n_shift:
+            raise DesignError("du_max", "the Python reference of the das solver covers "
+                                        "constant bounds; a rate-limited QP's solver is "
+                                        "checked against the exact reference only")
         self.model, self.precision, self.K = m, precision, int(iterations)
         self.dt = np.float32 if precision == "float" else np.float64
         self.it = np.int32 if precision == "float" else np.int64

@@ -14,6 +14,14 @@ instance whose solve at ``k_max`` changed the working set in ``w < k_max`` itera
 3. the certified K is the smallest with every count K' >= K passing (stronger than the
    interior point's "K and the next ``confirm`` counts"); K .. K + ``confirm`` are then
    run in full on every instance (not from the shortcut) and must pass.
+
+An instance may still change its working set at the cap (float rounding on a vertex
+with more active rows than variables, where two nearly dependent rows keep exchanging:
+2 of ~10,000 instances of a rate-limited amb_cone before the float build's rate rows were
+tightened, their first move within 5e-5 A of the exact one at every count).  Such an instance has no shortcut: it is run at every
+count the scan visits, so the statement for it is "every count from K to the cap", and
+certificate.json counts them (``unsettled_at_cap``).  It still fails the certificate if
+its answer at the cap is beyond tolerance.
 """
 from __future__ import annotations
 
@@ -79,12 +87,13 @@ def certify_das(problem: QpProblem, gs: np.ndarray, refs: Sequence[ExactSolution
             k_max = min(2 * k_max, k_cap)
             top = run(k_max)
         work = top.step
+        unsettled = int(np.sum(work >= k_max))
         scan: List[Comparison] = []
-        if np.any(work >= k_max) or not summary(k_max, top).passes(tol_du0, tol_violation):
+        if not summary(k_max, top).passes(tol_du0, tol_violation):
             scan.append(summary(k_max, top))
             return Certificate(precision=precision, iterations=None, tol_du0=tol_du0,
                                tol_violation=tol_violation, n=len(gs), scan=tuple(scan),
-                               max_work=int(work.max()))
+                               max_work=int(work.max()), unsettled=unsettled)
         chosen = int(work.max())
         for k in range(int(work.max()) - 1, 0, -1):
             idx = np.nonzero(work > k)[0]
@@ -102,7 +111,7 @@ def certify_das(problem: QpProblem, gs: np.ndarray, refs: Sequence[ExactSolution
             scan.append(c)
     return Certificate(precision=precision, iterations=chosen, tol_du0=tol_du0,
                        tol_violation=tol_violation, n=len(gs), scan=tuple(scan),
-                       polish_steps=None, max_work=int(work.max()))
+                       polish_steps=None, max_work=int(work.max()), unsettled=unsettled)
 
 
 __all__ = ["certify_das"]

@@ -25,7 +25,8 @@ from ..design.exact_qp import ExactSolution, daqp_solution, solution_on, solve_e
 from ..design.record import DesignRecord, load_record
 from ..errors import DesignError
 from ..workers import parallel_map
-from .instances import problem_from_design
+from ..codegen.qp.spec import QpSolverSpec, spec_from_record
+from .instances import problem_from_design, violations
 from .region import region_instances
 
 #: Seed of the held-out draws (the certificate uses CERT_SEED; this one it never sees).
@@ -58,8 +59,9 @@ class HeldOutRow:
                 and self.false_alarm_share <= 1e-3)
 
 
-def _reference(g: np.ndarray, H, G, h) -> tuple:
-    """(z*, disagreement between the references [input units], source)."""
+def _reference(p: np.ndarray, spec: QpSolverSpec, G: np.ndarray) -> tuple:
+    """(z*, disagreement between the references [input units], source) of instance p."""
+    H, (g, _), h = spec.H, spec.split(p), spec.rhs(p)
     sol: ExactSolution = solve_exact(H, g, G, h)
     zd, _ = daqp_solution(H, g, G, h, primal_tol=None)   # DAQP as users run it
     if zd is None:
@@ -76,9 +78,9 @@ def _reference(g: np.ndarray, H, G, h) -> tuple:
 
 
 def references(record: DesignRecord, gs: np.ndarray) -> List[tuple]:
-    """Reference solutions of every row of ``gs`` (process pool)."""
-    H, G, h = record.qp.H, record.qp.G, record.qp.h
-    return parallel_map(_reference, list(gs), H, G, h, min_chunk=100)
+    """Reference solutions of every instance row of ``gs`` (process pool)."""
+    spec = spec_from_record(record)
+    return parallel_map(_reference, list(gs), spec, spec.G(), min_chunk=100)
 
 
 def held_out(out_dir: str, n: int = 20000, seed: int = HELD_OUT_SEED,
@@ -95,7 +97,7 @@ def held_out(out_dir: str, n: int = 20000, seed: int = HELD_OUT_SEED,
     refs = references(record, draws.g)
     zr = np.array([r[0] for r in refs])
     disagree = np.array([r[1] for r in refs])
-    G, h, nu = problem.spec.G(), problem.spec.h(), problem.spec.nu
+    spec, nu = problem.spec, problem.spec.nu
     rows = []
     with tempfile.TemporaryDirectory() as wd:
         for prec in precisions:
@@ -105,20 +107,23 @@ def held_out(out_dir: str, n: int = 20000, seed: int = HELD_OUT_SEED,
             st = np.empty(len(zr), int)
             for i, g in enumerate(draws.g):
                 zs[i], st[i], _ = solver.solve(g)
-            rows.append(_row(prec, tol, zs, st, zr, G, h, nu))
+            rows.append(_row(prec, tol, zs, st, zr, spec, draws.g, nu))
     return {"controller": record.name, "method": cert.method.name, "seed": seed,
             "instances": n, "region": draws.region.to_dict(),
-            "active_share": float(np.mean(np.max(zr @ G.T - h, axis=1) > -1e-9)),
+            "active_share": float(np.mean([np.max(spec.G() @ z - spec.rhs(p)) > -1e-9
+                                           for z, p in zip(zr, draws.g)])),
             "reference_disagreement_max": float(np.nanmax(disagree)) if np.any(
                 np.isfinite(disagree)) else None,
             "rows": [asdict(r) | {"ok": r.ok} for r in rows],
             "ok": all(r.ok for r in rows)}
 
 
-def _row(prec: str, tol: float, zs, st, zr, G, h, nu) -> HeldOutRow:
+def _row(prec: str, tol: float, zs, st, zr, spec: QpSolverSpec, ps, nu) -> HeldOutRow:
     du0 = np.max(np.abs(zs[:, :nu] - zr[:, :nu]), axis=1)
     bad, flagged = du0 > tol, st != 0
-    viol = float(np.max(np.maximum(zs @ G.T - h, 0.0)))
+    viol = float(np.max(violations(spec, zs, ps)))
+    hmax = float(np.max(np.abs(spec.h()))) + (float(np.max(np.abs(ps[:, spec.nv:])))
+                                               if spec.has_rate else 0.0)
     correct = ~bad
     fa = int(np.sum(flagged & correct))
     return HeldOutRow(precision=prec, instances=len(zs), tol=tol, beyond_tol=int(bad.sum()),
@@ -127,7 +132,7 @@ def _row(prec: str, tol: float, zs, st, zr, G, h, nu) -> HeldOutRow:
                       max_du0=float(du0.max()),
                       max_du0_ok=float(du0[~flagged].max()) if np.any(~flagged) else 0.0,
                       max_violation=viol,
-                      violation_ok=viol <= VIOLATION_REL[prec] * float(np.max(np.abs(h))))
+                      violation_ok=viol <= VIOLATION_REL[prec] * hmax)
 
 
 def format_held_out(rep: Dict[str, object]) -> str:

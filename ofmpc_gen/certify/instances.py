@@ -1,6 +1,10 @@
 """QP instances for certification and benchmarks: the problem data of a design and
 samples of its linear term g (physical states plus constructed constraint-active and
-degenerate cases), with their exact solutions."""
+degenerate cases), with their exact solutions.
+
+An instance is one row p = [g; u_prev] of :attr:`QpSolverSpec.n_param` entries: g alone
+when the QP has no rate rows, else also the previous input that centres them
+(:func:`exact_of`, :func:`violations` read both parts)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -72,8 +76,28 @@ def _reach_direction(spec: QpSolverSpec, rng, factor: float) -> np.ndarray:
     return factor * t * d
 
 
+def sample_u_prev(spec: QpSolverSpec, rng, n: int) -> np.ndarray:
+    """``n`` previous inputs inside the input rows: a random direction at 0-100 % of the
+    reach, a third of them on the boundary (rows; (n, 0) without rate rows), rounded to
+    float32 so that both precisions solve the same instance."""
+    if not spec.has_rate:
+        return np.zeros((n, 0))
+    return float_inward(np.array([_reach_direction(spec, rng, 1.0 if rng.random() < 1 / 3
+                                                   else rng.random()) for _ in range(n)]))
+
+
+def float_inward(u: np.ndarray) -> np.ndarray:
+    """``u`` rounded toward 0 to float32 values (as float64): a previous input that both
+    precisions read exactly, so that one exact reference serves both."""
+    u = np.asarray(u, float)
+    f = u.astype(np.float32)
+    f = np.where(np.abs(f.astype(float)) > np.abs(u), np.nextafter(f, np.float32(0)), f)
+    return f.astype(float)
+
+
 def sample_instances(problem: QpProblem, n: int, seed: int = 0) -> np.ndarray:
-    """Draw ``n`` linear terms g (rows), mixing physical and constructed cases.
+    """Draw ``n`` instances (rows: g, and u_prev with rate rows), mixing physical and
+    constructed cases.
 
     - 50 %: physical, x - xt uniform in the state box (25 % of them in a box three
       times larger, which saturates), input target ut in a random direction at
@@ -85,13 +109,17 @@ def sample_instances(problem: QpProblem, n: int, seed: int = 0) -> np.ndarray:
       g = -H zb - G_A' lam with lam >= 0 and some lam = 0;
     - 10 %: strictly active, g = -H zb - G_A' lam, lam > 0;
     - 10 %: near-degenerate, the above with relative noise 1e-9 .. 1e-5.
+
+    With rate rows every instance first draws u_prev (:func:`sample_u_prev`), and the
+    constructed cases use the polytope of that u_prev (weakly active: a vertex of it).
     """
     spec = problem.spec
     rng = np.random.default_rng(seed)
-    G, h, H = spec.G(), spec.h(), spec.H
+    G, H = spec.G(), spec.H
     nv, nc = spec.nv, G.shape[0]
     out = np.empty((n, nv))
     kinds = rng.choice(5, size=n, p=[0.5, 0.15, 0.15, 0.1, 0.1])
+    ups = sample_u_prev(spec, np.random.default_rng(seed + 1), n)
     lp_jobs = []  # (row, kind, c, lam candidates, zero mask, noise): random draws first
     for i, kind in enumerate(kinds):
         if kind == 0:
@@ -101,7 +129,7 @@ def sample_instances(problem: QpProblem, n: int, seed: int = 0) -> np.ndarray:
                 else np.zeros(spec.nu)
             out[i] = problem.g(dx, ut)
             continue
-        if kind == 1:
+        if kind == 1 and not spec.has_rate:
             zb = np.concatenate([_reach_direction(spec, rng, 1.0) for _ in range(spec.M)])
             for k in range(spec.M):
                 if rng.random() < 0.4:  # some moves strictly inside
@@ -111,34 +139,54 @@ def sample_instances(problem: QpProblem, n: int, seed: int = 0) -> np.ndarray:
         lp_jobs.append((i, kind, rng.standard_normal(nv), rng.exponential(1.0, nc),
                         rng.random(nc) < 0.4,
                         10.0 ** rng.uniform(-9, -5) * rng.standard_normal(nv)))
-    vertices = parallel_map(_vertex, [job[2] for job in lp_jobs], G, h)
-    for (i, kind, _, lam_all, zero, noise), zb in zip(lp_jobs, vertices):
+    hs = [spec.h(ups[job[0]]) for job in lp_jobs]
+    vertices = parallel_map(_vertex, [(job[2], h) for job, h in zip(lp_jobs, hs)], G)
+    for (i, kind, _, lam_all, zero, noise), zb, h in zip(lp_jobs, vertices, hs):
         act = np.abs(G @ zb - h) <= 1e-9
-        lam = np.where(act, lam_all, 0.0)
+        lam = np.where(act, lam_all, 0.0) if kind != 1 else np.zeros(nc)
         if kind in (2, 4):
             lam[zero] = 0.0
         gi = -H @ zb - G.T @ lam
         out[i] = gi * (1.0 + noise) if kind == 4 else gi
-    return out
+    return np.hstack([out, ups])
 
 
-def _vertex(c: np.ndarray, G: np.ndarray, h: np.ndarray) -> np.ndarray:
-    """A vertex of {G z <= h} maximising c'z (zero if the LP fails)."""
+def _vertex(job, G: np.ndarray) -> np.ndarray:
+    """A vertex of {G z <= h} maximising c'z for job = (c, h) (zero if the LP fails)."""
+    c, h = job
     lp = linprog(-c, A_ub=G, b_ub=h, bounds=[(None, None)] * c.size, method="highs")
     return lp.x if lp.status == 0 else np.zeros(c.size)
 
 
-def active_fraction(problem: QpProblem, refs: List[ExactSolution]) -> float:
-    """Share of the exact solutions with a constraint active (within 1e-9)."""
-    G, h = problem.spec.G(), problem.spec.h()
-    return float(np.mean([np.any(G @ r.z - h > -1e-9) for r in refs]))
+def active_fraction(problem: QpProblem, refs: List[ExactSolution],
+                    ps: Optional[np.ndarray] = None) -> float:
+    """Share of the exact solutions with a constraint active (within 1e-9); ``ps`` the
+    instances (needed with rate rows, whose bounds move)."""
+    spec = problem.spec
+    G = spec.G()
+    hs = [spec.h()] * len(refs) if ps is None else [spec.rhs(p) for p in ps]
+    return float(np.mean([np.any(G @ r.z - h > -1e-9) for r, h in zip(refs, hs)]))
+
+
+def exact_of(spec: QpSolverSpec, p: np.ndarray, G: Optional[np.ndarray] = None
+             ) -> ExactSolution:
+    """The exact solution of instance ``p`` (g, and u_prev with rate rows)."""
+    g, _ = spec.split(p)
+    return solve_exact(spec.H, g, spec.G() if G is None else G, spec.rhs(p))
+
+
+def violations(spec: QpSolverSpec, zs: np.ndarray, ps: np.ndarray) -> np.ndarray:
+    """max(G z - h(p), 0) of every row of ``zs`` for the instances ``ps`` [input units]."""
+    zs, ps = np.atleast_2d(zs), np.atleast_2d(ps)
+    h = spec.h()[None, :] + (ps[:, spec.nv:] @ spec.E_shift().T if spec.has_rate else 0.0)
+    return np.maximum(0.0, np.max(zs @ spec.G().T - h, axis=1))
 
 
 def exact_solutions(problem: QpProblem, gs: np.ndarray) -> List[ExactSolution]:
-    """Exact reference for every row of ``gs``."""
-    G, h, H = problem.spec.G(), problem.spec.h(), problem.spec.H
-    return parallel_map(_exact, list(gs), H, G, h)
+    """Exact reference for every instance row of ``gs``."""
+    spec = problem.spec
+    return parallel_map(_exact, list(gs), spec, spec.G())
 
 
-def _exact(g: np.ndarray, H: np.ndarray, G: np.ndarray, h: np.ndarray) -> ExactSolution:
-    return solve_exact(H, g, G, h)
+def _exact(p: np.ndarray, spec: QpSolverSpec, G: np.ndarray) -> ExactSolution:
+    return exact_of(spec, p, G)

@@ -23,7 +23,6 @@ from typing import Dict, List, Optional, Tuple, Union
 import numpy as np
 
 from ..codegen.qp import PRECISIONS, get_method
-from ..design.exact_qp import solve_exact
 from ..errors import DesignError
 from ..toolchain.binding import CompiledQp, build_solver
 from ..toolchain.compile import BuildError
@@ -31,7 +30,7 @@ from ..workers import parallel_map
 from .cert_set import CertSet
 from .compare import run_instances
 from .das_schedule import certify_das
-from .instances import QpProblem
+from .instances import QpProblem, exact_of
 from .region import statement
 from .schedules import Certificate, certify_schedule
 from .search import BUDGET, SearchResult, adversarial, method_score
@@ -80,9 +79,9 @@ def counts_of(name: str, cert: Certificate) -> Dict[str, int]:
 
 def _with(problem: QpProblem, cs: CertSet, search: SearchResult,
           extra: Optional[np.ndarray] = None) -> Tuple[np.ndarray, list]:
-    H, G, h = problem.spec.H, problem.spec.G(), problem.spec.h()
+    spec = problem.spec
     more = search.g if extra is None else np.vstack([search.g, extra])
-    return (np.vstack([cs.gs, more]), list(cs.refs) + [solve_exact(H, g, G, h) for g in more])
+    return (np.vstack([cs.gs, more]), list(cs.refs) + [exact_of(spec, p) for p in more])
 
 
 def cross_check(job: Tuple[str, str], problem: QpProblem, cs: CertSet, first: JobResult,
@@ -92,8 +91,7 @@ def cross_check(job: Tuple[str, str], problem: QpProblem, cs: CertSet, first: Jo
     counts meet the tolerances on ``other_g`` (the other precision's search population),
     else certified and validated again with them added."""
     name, precision = job
-    H, G, h = problem.spec.H, problem.spec.G(), problem.spec.h()
-    refs = [solve_exact(H, g, G, h) for g in other_g]
+    refs = [exact_of(problem.spec, p) for p in other_g]
     try:
         with tempfile.TemporaryDirectory() as wd:
             solver = build_solver(problem.spec, wd, precision, method=get_method(name),
@@ -153,7 +151,7 @@ def _run(name: str, precision: str, problem: QpProblem, cs: CertSet, solver: Com
     if name == "das":
         score, what = method_score(name, problem, solver)
         search = adversarial(cs.Gt, cs.region, cs.region_theta, score, what, BUDGET[name],
-                             seed)
+                             seed, problem.spec)
         cert = certify_counts(name, problem, *_with(problem, cs, search), precision, solver)
     else:
         cert = certify_counts(name, problem, cs.gs, cs.refs, precision, solver, cost_cap)
@@ -161,7 +159,7 @@ def _run(name: str, precision: str, problem: QpProblem, cs: CertSet, solver: Com
             raise DesignError("certificate", _failure(cert, cs.unit, cost_cap))
         score, what = method_score(name, problem, solver, counts_of(name, cert), cert.tol_du0)
         search = adversarial(cs.Gt, cs.region, cs.region_theta[:IPM_SEARCH_STARTS], score,
-                             what, BUDGET[name], seed)
+                             what, BUDGET[name], seed, problem.spec)
         if search.worst_score > 1.0:
             cert = certify_counts(name, problem, *_with(problem, cs, search), precision,
                                   solver, cost_cap)
@@ -208,6 +206,8 @@ def job_summary(res: JobResult) -> dict:
                      "max_violation_A": s.max_violation} for s in cert.scan]}
     if cert.max_work is not None:
         out["max_work_iterations"] = cert.max_work
+        if cert.unsettled:
+            out["unsettled_at_cap"] = cert.unsettled
     else:
         out.update(polish_steps=cert.polish_steps, n_polished=c.n_polished)
     return out

@@ -1,8 +1,9 @@
 """QP instances over a design's declared region, and the search for its worst one.
 
 Every QP the controller meets inside the region is g = Gt theta with theta = [xhat; dhat; r]
-in the box of :func:`ofmpc_gen.design.region.default_region`.  :func:`region_instances`
-draws theta (its seed fixes them):
+in the box of :func:`ofmpc_gen.design.region.default_region` (with rate rows theta also
+holds u_prev, kept inside the input limits by :func:`feasible_theta`, and the instance is
+p = [g; u_prev] = P theta).  :func:`region_instances` draws theta (its seed fixes them):
 
 - uniformly in the box;
 - at vertices (every coordinate at a bound) and on faces (some at a bound);
@@ -23,10 +24,13 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from ..codegen.qp.spec import QpSolverSpec, spec_from_record
 from ..design.exact_qp import active_set
+from ..design.limits import shrink_move
 from ..design.record import DesignRecord
-from ..design.region import Region, default_region, gradient_map
+from ..design.region import Region, default_region, parameter_map
 from ..workers import parallel_map
+from .instances import float_inward
 
 #: Shares of the draws: uniform, vertices, faces, critical-region boundaries.
 MIX = (0.5, 0.15, 0.15, 0.2)
@@ -38,7 +42,8 @@ BISECT_STEPS = 18
 
 @dataclass(frozen=True)
 class RegionInstances:
-    """Region draws: theta (rows), g = Gt theta (rows) and the kind of each draw."""
+    """Region draws: theta (rows), the instances g = P theta (rows: g, and u_prev with
+    rate rows) and the kind of each draw."""
 
     theta: np.ndarray
     g: np.ndarray
@@ -46,20 +51,37 @@ class RegionInstances:
     region: Region
 
 
-def _active(theta: np.ndarray, Gt, H, G, h) -> np.ndarray:
-    return active_set(H, Gt @ theta, G, h)
+def feasible_theta(spec: QpSolverSpec, theta: np.ndarray) -> np.ndarray:
+    """``theta`` (rows) with its u_prev part (the last n_shift entries) shrunk toward 0 into
+    the input rows and rounded toward 0 to float32 (a previous input the controller can
+    have applied, the same in both precisions); unchanged without rate rows."""
+    theta = np.array(theta, float)
+    if not spec.has_rate:
+        return theta
+    flat = theta.reshape(-1, theta.shape[-1])
+    k = spec.n_shift
+    for row in flat:
+        row[-k:] = float_inward(shrink_move(spec.Ku, spec.b_up, spec.b_lo, row[-k:],
+                                            4 * float(np.finfo(np.float32).eps)))
+    return flat.reshape(theta.shape)
 
 
-def _boundary(pair, Gt, H, G, h) -> np.ndarray:
+def _active(theta: np.ndarray, P, spec: QpSolverSpec, G) -> np.ndarray:
+    p = P @ theta
+    return active_set(spec.H, p[:spec.nv], G, spec.rhs(p))
+
+
+def _boundary(pair, P, spec: QpSolverSpec) -> np.ndarray:
     """The point of segment [a, b] where the exact active set changes (a if it does not)."""
     a, b = pair
-    act_a = _active(a, Gt, H, G, h)
-    if np.array_equal(act_a, _active(b, Gt, H, G, h)):
+    G = spec.G()
+    act_a = _active(a, P, spec, G)
+    if np.array_equal(act_a, _active(b, P, spec, G)):
         return a
     lo, hi = 0.0, 1.0
     for _ in range(BISECT_STEPS):
         mid = 0.5 * (lo + hi)
-        if np.array_equal(_active(a + mid * (b - a), Gt, H, G, h), act_a):
+        if np.array_equal(_active(a + mid * (b - a), P, spec, G), act_a):
             lo = mid
         else:
             hi = mid
@@ -70,14 +92,13 @@ def region_instances(record: DesignRecord, n: int, seed: int,
                      region: Optional[Region] = None) -> RegionInstances:
     """``n`` draws over the region (module docstring), reproducible from ``seed``."""
     region = region or default_region(record)
-    return draw_instances(gradient_map(record)[0], region, record.qp.H, record.qp.G,
-                          record.qp.h, n, seed)
+    return draw_instances(parameter_map(record), region, spec_from_record(record), n, seed)
 
 
-def draw_instances(Gt: np.ndarray, region: Region, H: np.ndarray, G: np.ndarray,
-                   h: np.ndarray, n: int, seed: int) -> RegionInstances:
-    """``n`` draws of theta over ``region`` for the QP (H, G, h) with g = Gt theta (module
-    docstring), reproducible from ``seed``."""
+def draw_instances(P: np.ndarray, region: Region, spec: QpSolverSpec, n: int,
+                   seed: int) -> RegionInstances:
+    """``n`` draws of theta over ``region`` for the QP of ``spec`` with instance p = P theta
+    (module docstring), reproducible from ``seed``."""
     w = region.half_widths
     rng = np.random.default_rng(seed)
     counts = np.floor(np.array(MIX) * n).astype(int)
@@ -87,12 +108,12 @@ def draw_instances(Gt: np.ndarray, region: Region, H: np.ndarray, G: np.ndarray,
     face = rng.uniform(-1.0, 1.0, (counts[2], w.size))
     on = rng.random(face.shape) < 0.3
     face = np.where(on, np.sign(face), face) * w
-    ends = rng.uniform(-1.0, 1.0, (counts[3], 2, w.size)) * w
-    bnd = np.array(parallel_map(_boundary, list(ends), Gt, H, G, h, min_chunk=50)) \
+    ends = feasible_theta(spec, rng.uniform(-1.0, 1.0, (counts[3], 2, w.size)) * w)
+    bnd = np.array(parallel_map(_boundary, list(ends), P, spec, min_chunk=50)) \
         if counts[3] else np.zeros((0, w.size))
-    theta = np.vstack([uni, vert, face, bnd.reshape(-1, w.size)])
+    theta = feasible_theta(spec, np.vstack([uni, vert, face, bnd.reshape(-1, w.size)]))
     kind = np.repeat(np.arange(4), counts)
-    return RegionInstances(theta=theta, g=theta @ Gt.T, kind=kind, region=region)
+    return RegionInstances(theta=theta, g=theta @ P.T, kind=kind, region=region)
 
 
 @dataclass(frozen=True)
@@ -108,9 +129,10 @@ class Worst:
 
 
 def worst_search(Gt: np.ndarray, region: Region, score: Callable[[np.ndarray], np.ndarray],
-                 starts: np.ndarray, budget: int, seed: int) -> Worst:
-    """Climb from ``starts`` (theta rows) on ``score`` (g = theta Gt' rows -> scores) inside
-    ``region``.
+                 starts: np.ndarray, budget: int, seed: int,
+                 spec: Optional[QpSolverSpec] = None) -> Worst:
+    """Climb from ``starts`` (theta rows) on ``score`` (instances theta Gt' rows -> scores)
+    inside ``region`` (and, with ``spec``'s rate rows, u_prev inside the input limits).
 
     Each round perturbs every current point by a random step (a fraction of the box, halved
     after :data:`PATIENCE` rounds without a new best, back to a quarter when it reaches
@@ -124,6 +146,7 @@ def worst_search(Gt: np.ndarray, region: Region, score: Callable[[np.ndarray], n
     used, step, stale, best = len(pts), 0.25, 0, float(np.max(vals))
     while used + len(pts) <= budget:
         trial = np.clip(pts + step * w * rng.uniform(-1.0, 1.0, pts.shape), -w, w)
+        trial = feasible_theta(spec, trial) if spec is not None else trial
         tv = np.asarray(score(trial @ Gt.T), float)
         used += len(trial)
         keep = tv >= vals
@@ -155,5 +178,5 @@ def statement(n: int, failures: int, beta: float = 1e-3) -> str:
             f"confidence {1 - beta:g} (ln(1/beta)/N); this is not a bound on the worst case")
 
 
-__all__ = ["BISECT_STEPS", "MIX", "PATIENCE", "RegionInstances", "Worst", "failure_bound",
-           "region_instances", "statement", "worst_search"]
+__all__ = ["BISECT_STEPS", "MIX", "PATIENCE", "RegionInstances", "Worst", "draw_instances",
+           "failure_bound", "feasible_theta", "region_instances", "statement", "worst_search"]

@@ -53,6 +53,8 @@ class Certificate:
     polish_steps: Optional[int] = None
     #: dual active set: most iterations that changed the working set of an instance
     max_work: Optional[int] = None
+    #: dual active set: instances still changing it at the cap (run at every count scanned)
+    unsettled: int = 0
 
     @property
     def certified(self) -> Optional[Comparison]:

@@ -19,9 +19,9 @@ from typing import Callable, Mapping, Optional
 
 import numpy as np
 
-from ..design.exact_qp import solve_exact
+from ..codegen.qp.spec import QpSolverSpec
 from ..toolchain.binding import CompiledQp
-from .instances import QpProblem
+from .instances import QpProblem, exact_of
 from .region import Region, worst_search
 
 #: Points the climb keeps (the population) and evaluations it may spend, per method.
@@ -62,24 +62,26 @@ def method_score(name: str, problem: QpProblem, solver: CompiledQp,
             solver.set_counts({"iterations": k})
             return np.array([solver.solve(g)[2]["polished"] for g in gs], float)
         return work, "das: iterations that changed the working set"
-    H, G, h, nu = spec.H, spec.G(), spec.h(), spec.nu
+    nu = spec.nu
 
     def error(gs: np.ndarray) -> np.ndarray:
         solver.set_counts(dict(counts or {}))
         out = np.empty(len(gs))
         for i, g in enumerate(gs):
             z, _, _ = solver.solve(g)
-            out[i] = float(np.max(np.abs(z[:nu] - solve_exact(H, g, G, h).z[:nu]))) / tol
+            out[i] = float(np.max(np.abs(z[:nu] - exact_of(spec, g).z[:nu]))) / tol
         return out
     return error, f"{name}: first-move error / {tol:g}"
 
 
 def adversarial(Gt: np.ndarray, region: Region, theta: np.ndarray, score: Callable,
-                what: str, budget: int, seed: int) -> SearchResult:
-    """Climb from the :data:`POPULATION` hardest of ``theta`` (rows) on ``score``."""
+                what: str, budget: int, seed: int,
+                spec: Optional[QpSolverSpec] = None) -> SearchResult:
+    """Climb from the :data:`POPULATION` hardest of ``theta`` (rows) on ``score`` (``spec``:
+    keeps u_prev inside the input limits with rate rows)."""
     s0 = score(theta @ Gt.T)
     starts = theta[np.argsort(-s0, kind="stable")[:POPULATION]]
-    w = worst_search(Gt, region, score, starts, budget, seed)
+    w = worst_search(Gt, region, score, starts, budget, seed, spec)
     return SearchResult(g=w.population @ Gt.T, worst_g=w.g, worst_theta=w.theta,
                         worst_score=w.score, evaluations=w.evaluations + len(theta), score=what)
 

@@ -51,9 +51,8 @@ def target_set(record: DesignRecord, seed: int, n: int = N_TARGET,
     problem = target_problem(record)
     spec = problem.spec
     region, Gt = target_region(record)
-    H, G, h = spec.H, spec.G(), spec.h()
-    draws = draw_instances(Gt, region, H, G, h, n, seed)
-    val = draw_instances(Gt, region, H, G, h, n_validation, seed + 1)
+    draws = draw_instances(Gt, region, spec, n, seed)
+    val = draw_instances(Gt, region, spec, n_validation, seed + 1)
     refs = exact_solutions(problem, np.vstack([draws.g, val.g]))
     return CertSet(gs=draws.g, refs=refs[:n], n_closed_loop=0, n_region=n, n_stress=0,
                    region=region, Gt=Gt, region_theta=draws.theta, validation_g=val.g,

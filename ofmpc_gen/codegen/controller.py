@@ -33,12 +33,12 @@ def check_generatable(design: DesignRecord) -> None:
                                    "and u_max")
     if o.target == "constrained":
         design.target_qp          # refuses an integrator or missing limits
-    for key, what in (("y_min", "output"), ("y_max", "output"), ("du_max", "rate")):
+    for key in ("y_min", "y_max"):
         if getattr(o, key) is not None:
-            raise DesignError(key, f"{what} constraints are not generated in C (their QP bounds "
-                                   "move with the estimate and the last input; the generated "
-                                   "solvers take fixed bounds): design and simulate with "
-                                   f"them in Python, or drop {key} to generate")
+            raise DesignError(key, "output constraints are not generated in C (their QP bounds "
+                                   "move with the state estimate, and a hard output row can "
+                                   "make the QP infeasible): design and simulate with them "
+                                   f"in Python, or drop {key} to generate")
     if not design.closed_loop_radius < 1.0:
         raise DesignError("check_stability", f"the unconstrained loop is not stable (spectral "
                                              f"radius {design.closed_loop_radius:.6g}): such a "
@@ -240,7 +240,8 @@ def controller_context(design: DesignRecord, design_json: str, pid: bool = False
         "dist_names": _names(design.disturbance_state_names),
         "arrays": data_arrays(design, pid), "has_offsets": 1 if has_offsets(design) else 0,
         "reduced": 1 if design.options.observer == "reduced" or pid else 0,
-        "pid": 1 if pid else 0, "tg": "targets_and_pd" if pid else "targets_and_gradient",
+        "pid": 1 if pid else 0, "rate": 1 if design.options.du_max is not None and not pid else 0,
+        "tg": "targets_and_pd" if pid else "targets_and_gradient",
         **kernels(design, pid), **speed_context(design),
         "fallback": fallback_code(spec_from_record(design), design.name.upper(),
                                   design.info.input_unit(), plan=not pid),

@@ -30,29 +30,38 @@ from typing import List, Optional
 
 import numpy as np
 
-from ..design.limits import shrink_move
+from ..design.limits import shrink_move, shrink_rate_move
 from .literals import c_literal
 from .qp.spec import QpSolverSpec
 
 
-def _shrink(spec: QpSolverSpec, z: np.ndarray, eps: float) -> np.ndarray:
-    """Each move shrunk into its rows (:func:`ofmpc_gen.design.limits.shrink_move`)."""
+def _shrink(spec: QpSolverSpec, z: np.ndarray, eps: float,
+            u_prev: Optional[np.ndarray] = None) -> np.ndarray:
+    """Each move shrunk into its rows (:func:`ofmpc_gen.design.limits.shrink_move`); with
+    rate rows each move toward the one before (u_prev before move 0:
+    :func:`~ofmpc_gen.design.limits.shrink_rate_move`)."""
     nu = spec.Ku.shape[1]
     out = np.array(z, float)
     for k in range(spec.M):
-        out[k * nu:(k + 1) * nu] = shrink_move(spec.Ku, spec.b_up, spec.b_lo,
-                                               out[k * nu:(k + 1) * nu], eps)
+        mv = slice(k * nu, (k + 1) * nu)
+        if spec.has_rate:
+            base = np.asarray(u_prev, float) if k == 0 else out[(k - 1) * nu:k * nu]
+            out[mv] = shrink_rate_move(spec.Ku, spec.b_up, spec.b_lo, spec.du_max, base,
+                                       out[mv], eps)
+        else:
+            out[mv] = shrink_move(spec.Ku, spec.b_up, spec.b_lo, out[mv], eps)
     return out
 
 
 def fallback_plan(spec: QpSolverSpec, g: np.ndarray, z: np.ndarray,
-                  eps: float = float(np.finfo(np.float64).eps)) -> np.ndarray:
+                  eps: float = float(np.finfo(np.float64).eps),
+                  u_prev: Optional[np.ndarray] = None) -> np.ndarray:
     """The plan ``<name>_step`` uses when the QP returned ``z`` with NOT_CONVERGED (the
     Python statement of the C, float64): the lower-cost of ``z`` and the shrunk
-    unconstrained minimiser."""
+    unconstrained minimiser (``u_prev``: the previous input, with rate rows)."""
     H = np.asarray(spec.H, float)
     zs = -np.linalg.solve(H, np.asarray(g, float))
-    zb = _shrink(spec, zs, eps)
+    zb = _shrink(spec, zs, eps, u_prev)
     L = np.linalg.cholesky(H)
     cb = float(np.sum((L.T @ (zb - zs)) ** 2))
     cz = float(np.sum((L.T @ (np.asarray(z, float) - zs)) ** 2))
@@ -91,10 +100,22 @@ def fallback_code(spec: QpSolverSpec, NAME: str, unit: str = "input units", *,
     if lo is not None:
         parts.append(_array("FB_LO", f"-Ku du <= FB_LO per move [{unit}]",
                             [float(v) for v in lo]))
-    parts.append(_C_SHRINK.replace("@LOWER@", "1" if lo is not None else "0")
-                 .replace("@NCOIL@", str(spec.Ku.shape[0])).replace("@NAME@", NAME))
+    shrink = _C_SHRINK.replace("@LOWER@", "1" if lo is not None else "0") \
+        .replace("@NCOIL@", str(spec.Ku.shape[0])).replace("@NAME@", NAME)
+    if spec.has_rate and plan:   # the plan shrinks toward the move before: no fb_shrink
+        shrink = shrink[:shrink.index("/* each move t u")]
+    parts.append(shrink)
+    if spec.has_rate and plan:
+        parts += [_array("FB_DU", f"rate limit |u_k - u_(k-1)| <= FB_DU [{unit} per period]",
+                         [float(v) for v in spec.du_max]), _C_SHRINK_RATE]
     if plan:
-        parts.append(_C_PLAN)
+        rate = spec.has_rate
+        parts.append(_C_PLAN.replace("@UPREV@", ", const real_t *u_prev" if rate else "")
+                     .replace("@SHRINK@", "fb_shrink_rate(zb, u_prev, NM)" if rate
+                              else "fb_shrink(zb, NM)")
+                     .replace("@TOWARD@", "toward the move before it (u_prev before move 0) "
+                              "into its limits and rate limits" if rate
+                              else "toward u = 0 into its\n * limits"))
     return "\n".join(parts)
 
 
@@ -139,10 +160,49 @@ static void fb_shrink(real_t *z, int moves)
 
 """
 
+_C_SHRINK_RATE = r"""/* each move base + t (u - base), base the move before (u_prev before move 0), with
+ * the largest t in [0, 1] inside its rows and within FB_DU of base (base meets them) */
+static void fb_shrink_rate(real_t *z, const real_t *u_prev, int moves)
+{
+    const real_t gam = ((real_t)NU + LIT(2)) * FB_EPS;
+    int k, j, i;
+    for (k = 0; k < moves; ++k) {
+        real_t *u = z + k * NU;
+        const real_t *base = (k == 0) ? u_prev : z + (k - 1) * NU;
+        real_t t = LIT(1);
+        for (j = 0; j < FB_NCOIL; ++j) {
+            real_t a = LIT(0), ab = LIT(0), aa = LIT(0), room;
+            for (i = 0; i < NU; ++i) {
+                real_t kv = FB_KU[j * NU + i];
+                a += kv * (u[i] - base[i]);
+                ab += kv * base[i];
+                aa += ((kv < LIT(0)) ? -kv : kv) * (((u[i] < LIT(0)) ? -u[i] : u[i])
+                                                    + ((base[i] < LIT(0)) ? -base[i] : base[i]));
+            }
+            room = FB_UP[j] - ab - gam * aa;
+            t = (a * t > room) ? room / a : t;
+#if FB_LOWER
+            room = FB_LO[j] + ab - gam * aa;
+            t = (-a * t > room) ? room / -a : t;
+#endif
+        }
+        for (i = 0; i < NU; ++i) {
+            real_t d = u[i] - base[i];
+            d = (d < LIT(0)) ? -d : d;
+            t = (d * t > FB_DU[i]) ? FB_DU[i] / d : t;
+        }
+        t = (t > LIT(0)) ? t : LIT(0);
+        for (i = 0; i < NU; ++i) {
+            u[i] = base[i] + t * (u[i] - base[i]);
+        }
+    }
+}
+
+"""
+
 _C_PLAN = r"""/* ---- the command after NOT_CONVERGED (ofmpc_gen/codegen/fallback.py) -----------
  * The solver's z is feasible but not certified.  The second candidate is the
- * unconstrained minimiser zs = -H^-1 g with every move shrunk toward u = 0 into its
- * limits; the one of lower QP cost is kept.  Runs only in a NOT_CONVERGED period:
+ * unconstrained minimiser zs = -H^-1 g with every move shrunk @TOWARD@; the one of lower QP cost is kept.  Runs only in a NOT_CONVERGED period:
  * about 2 NV^2 multiply-adds and at most NM NCOIL divisions more than a certified step. */
 /* L(i, j) of the packed lower triangle */
 #define FB_LIJ(i, j) FB_L[((i) * ((i) + 1)) / 2 + (j)]
@@ -183,7 +243,7 @@ static real_t fb_excess(const real_t *z, const real_t *zs)
 }
 
 /* NOT_CONVERGED: z (feasible) or the shrunk unconstrained plan, whichever costs less */
-static void fallback(const real_t *g, real_t *z)
+static void fallback(const real_t *g@UPREV@, real_t *z)
 {
     real_t zs[NV], zb[NV];
     int i;
@@ -194,7 +254,7 @@ static void fallback(const real_t *g, real_t *z)
     for (i = 0; i < NV; ++i) {
         zb[i] = zs[i];
     }
-    fb_shrink(zb, NM);
+    @SHRINK@;
     if (all_finite(zb, NV) && fb_excess(zb, zs) < fb_excess(z, zs)) {
         for (i = 0; i < NV; ++i) {
             z[i] = zb[i];

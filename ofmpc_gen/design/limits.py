@@ -114,4 +114,30 @@ def shrink_move(A: np.ndarray, up: np.ndarray, lo: Optional[np.ndarray], u: np.n
     return t * u
 
 
-__all__ = ["InputLimits", "input_limits", "shrink_move"]
+def shrink_rate_move(A: np.ndarray, up: np.ndarray, lo: Optional[np.ndarray],
+                     du_max: np.ndarray, base: np.ndarray, u: np.ndarray,
+                     eps: float) -> np.ndarray:
+    """``base + t (u - base)`` with the largest t in [0, 1] inside the rows of ``A`` and
+    with |t (u - base)| <= du_max (``base``, the move before, meets the rows), each row
+    counted with the margin (NU + 2) eps |A| (|u| + |base|) of the generated C
+    (``fb_shrink_rate``)."""
+    u, base = np.asarray(u, float), np.asarray(base, float)
+    gam = (u.size + 2) * eps
+    d = u - base
+    a, ab, aa = A @ d, A @ base, np.abs(A) @ (np.abs(u) + np.abs(base))
+    t = 1.0
+    for j in range(len(a)):
+        room = up[j] - ab[j] - gam * aa[j]
+        if a[j] * t > room:
+            t = room / a[j]
+        if lo is not None:
+            room = lo[j] + ab[j] - gam * aa[j]
+            if -a[j] * t > room:
+                t = room / -a[j]
+    for i in range(u.size):
+        if abs(d[i]) * t > du_max[i]:
+            t = du_max[i] / abs(d[i])
+    return base + max(t, 0.0) * d
+
+
+__all__ = ["InputLimits", "input_limits", "shrink_move", "shrink_rate_move"]

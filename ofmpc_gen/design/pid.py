@@ -32,6 +32,10 @@ def require_pd(design: DesignRecord) -> None:
     if design.options.target != "exact":
         raise DesignError("target", "the PID read-off is generated with exact targets (no "
                                     "target QP); use target=exact, or --controller mpc")
+    if design.options.du_max is not None:
+        raise DesignError("du_max", "the PID read-off has no rate limit (its command is "
+                                    "only shrunk into the input limits); drop du_max, or "
+                                    "--controller mpc")
 
 
 def shrink_into_limits(design: DesignRecord, du: np.ndarray, eps: float) -> np.ndarray:

@@ -5,7 +5,9 @@ The region is the set of controller states a certificate speaks for: boxes of th
 estimate xhat (design coordinates, deviations from the operating point), of the disturbance
 estimate dhat and of the reference r (controlled outputs, deviations).  Every QP the
 controller meets is then min 1/2 z'Hz + g(theta)'z, G z <= h, with g affine in
-theta = [xhat; dhat; r] (:func:`gradient_map`).  By default the region follows from the plant
+theta = [xhat; dhat; r] (:func:`gradient_map`).  With a rate limit (``du_max``) theta also
+holds the previous input u_prev, over the input limits' box, and the QP's instance is
+p = [g; u_prev] = P theta (:func:`parameter_map`).  By default the region follows from the plant
 (:func:`default_region`): measured positions over their physical range, their rates over the
 range times the fastest open-loop rate, the disturbances up to what the actuators can hold,
 references over a quarter of the range; the ``region_x``, ``region_d``, ``region_r``
@@ -13,10 +15,11 @@ options override each part.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Tuple
 
 import numpy as np
+from scipy.optimize import linprog
 
 from ..errors import DesignError
 from ..validate import per_channel
@@ -52,22 +55,29 @@ class Region:
         Reference of the controlled outputs [output units].
     source : dict
         How each part was set ("derived: ..." or "given").
+    u : (nu,) array
+        Previous input, rate-limited designs only (empty otherwise) [input units]; draws
+        are kept inside the input limits, not only the box.
     """
 
     x: np.ndarray
     d: np.ndarray
     r: np.ndarray
     source: dict
+    u: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def half_widths(self) -> np.ndarray:
-        """[x; d; r]: the box of theta."""
-        return np.concatenate([self.x, self.d, self.r])
+        """[x; d; r; u]: the box of theta."""
+        return np.concatenate([self.x, self.d, self.r, self.u])
 
     def to_dict(self) -> dict:
         """The region for certificate.json."""
-        return {"xhat": self.x.tolist(), "dhat": self.d.tolist(), "r": self.r.tolist(),
-                "source": dict(self.source)}
+        out = {"xhat": self.x.tolist(), "dhat": self.d.tolist(), "r": self.r.tolist(),
+               "source": dict(self.source)}
+        if self.u.size:
+            out["u_prev"] = self.u.tolist()
+        return out
 
 
 def _state_box(d: DesignRecord, scale: np.ndarray) -> Tuple[np.ndarray, str]:
@@ -111,7 +121,35 @@ def default_region(d: DesignRecord) -> Region:
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(dd))):
         raise DesignError("region_x", "the derived region is not finite: give region_x and "
                                       "region_d")
-    return Region(x=x, d=dd, r=r, source=src)
+    u = np.zeros(0)
+    if o.du_max is not None:
+        u, src["u_prev"] = input_box(d), "derived: the input limits (draws kept inside them)"
+    return Region(x=x, d=dd, r=r, source=src, u=u)
+
+
+def input_box(d: DesignRecord) -> np.ndarray:
+    """Per input, the largest |u_i| (deviation) the input limits allow."""
+    Gu, hu = d.limits.rows
+    nu = Gu.shape[1]
+    out = np.zeros(nu)
+    for i in range(nu):
+        for sgn in (1.0, -1.0):
+            c = np.zeros(nu)
+            c[i] = -sgn
+            lp = linprog(c, A_ub=Gu, b_ub=hu, bounds=[(None, None)] * nu, method="highs")
+            out[i] = max(out[i], abs(float(lp.x[i])) if lp.status == 0 else np.inf)
+    return out
+
+
+def parameter_map(d: DesignRecord) -> np.ndarray:
+    """P with instance p = P theta: Gt (:func:`gradient_map`), and with a rate limit
+    [[Gt, 0]; [0, I]] over theta = [xhat; dhat; r; u_prev], p = [g; u_prev]."""
+    Gt = gradient_map(d)[0]
+    if d.options.du_max is None:
+        return Gt
+    nu = d.model.nu
+    return np.block([[Gt, np.zeros((Gt.shape[0], nu))],
+                     [np.zeros((nu, Gt.shape[1])), np.eye(nu)]])
 
 
 def gradient_map(d: DesignRecord) -> Tuple[np.ndarray, np.ndarray]:
@@ -132,4 +170,5 @@ def gradient_map(d: DesignRecord) -> Tuple[np.ndarray, np.ndarray]:
     return Gt, Ut
 
 
-__all__ = ["Region", "default_region", "disturbance_reach", "gradient_map", "run_scale"]
+__all__ = ["Region", "default_region", "disturbance_reach", "gradient_map", "input_box",
+           "parameter_map", "run_scale"]

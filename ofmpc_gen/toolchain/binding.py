@@ -28,22 +28,25 @@ from .compile import compile_library, load_library
 
 PRECISIONS = {"double": (ctypes.c_double, np.float64), "float": (ctypes.c_float, np.float32)}
 
-#: A loop over many g in C, compiled beside the solver by :func:`build_solver` (not part of a
-#: generated folder): certification runs each count on 10,000 instances, and one ctypes
-#: call per instance cost about a quarter of the time.
+#: A loop over many instances p = [g; u_prev] (g alone without rate rows) in C, compiled
+#: beside the solver by :func:`build_solver` (not part of a generated folder):
+#: certification runs each count on 10,000 instances, and one ctypes call per instance
+#: cost about a quarter of the time.
 BATCH = """/* many solves in one call (certification builds; not part of the controller) */
 #include "@name@_qp.h"
 
-int @name@_qp_batch(int n, const @name@_real *g, @name@_real *z, int *status, int *polished);
+#define NPAR (@NAME@_QP_NV + @NSHIFT@)   /* entries of an instance [g; u_prev] */
 
-int @name@_qp_batch(int n, const @name@_real *g, @name@_real *z, int *status, int *polished)
+int @name@_qp_batch(int n, const @name@_real *p, @name@_real *z, int *status, int *polished);
+
+int @name@_qp_batch(int n, const @name@_real *p, @name@_real *z, int *status, int *polished)
 {
     static @name@_qp_work ws;
     @name@_qp_info info;
     int i;
     for (i = 0; i < n; ++i) {
-        status[i] = @entry@(&ws, g + (size_t)i * @NAME@_QP_NV, z + (size_t)i * @NAME@_QP_NV,
-                            &info);
+        const @name@_real *pi = p + (size_t)i * NPAR;
+        status[i] = @entry@(&ws, pi, @uprev@z + (size_t)i * @NAME@_QP_NV, &info);
         polished[i] = info.polished;
     }
     return n;
@@ -179,7 +182,8 @@ class CompiledQp:
         entry = self.method.entry(spec.name)[len(spec.name) + 1:]
         self._solve = getattr(self.lib, symbol(spec.name, entry, precision))
         ptr = np.ctypeslib.ndpointer(dtype=self.dtype, flags="C_CONTIGUOUS")
-        self._solve.argtypes = [ctypes.c_void_p, ptr, ptr, ctypes.POINTER(self.Info)]
+        self._solve.argtypes = [ctypes.c_void_p, ptr] + [ptr] * (spec.has_rate + 1) \
+            + [ctypes.POINTER(self.Info)]
         self._solve.restype = ctypes.c_int
         self._batch = getattr(self.lib, f"{spec.name}_qp_batch", None)
         if self._batch is not None:
@@ -202,16 +206,22 @@ class CompiledQp:
         self.set_counts({"iterations": iterations, "polish_steps": polish_steps})
 
     def solve(self, g) -> Tuple[np.ndarray, int, Dict[str, float]]:
-        """Run the solver on g; returns (z as float64, status, info dict)."""
-        gg = np.ascontiguousarray(np.asarray(g, dtype=float).reshape(-1), dtype=self.dtype)
+        """Run the solver on one instance (g, or [g; u_prev] with rate rows: see
+        :attr:`~ofmpc_gen.codegen.qp.QpSolverSpec.n_param`); returns (z as float64, status,
+        info dict)."""
+        g, u_prev = self.spec.split(g)
+        args = [np.ascontiguousarray(g, dtype=self.dtype)]
+        if self.spec.has_rate:
+            args.append(np.ascontiguousarray(u_prev, dtype=self.dtype))
         z = np.zeros(self.spec.nv, dtype=self.dtype)
         info = self.Info()
-        st = self._solve(ctypes.cast(self.work, ctypes.c_void_p), gg, z, ctypes.byref(info))
+        st = self._solve(ctypes.cast(self.work, ctypes.c_void_p), *args, z, ctypes.byref(info))
         d = {k: getattr(info, k) for k, _ in info._fields_}
         return z.astype(float), int(st), d
 
     def solve_many(self, gs) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Run the solver on every row of ``gs``: (z rows as float64, status, info.polished);
+        """Run the solver on every instance row of ``gs`` (n_param entries each): (z rows as
+        float64, status, info.polished);
         one C call where the build has the batch loop (:func:`build_solver`), else one per row."""
         G = np.ascontiguousarray(np.atleast_2d(np.asarray(gs, dtype=float)), dtype=self.dtype)
         n = G.shape[0]
@@ -241,7 +251,9 @@ def build_solver(spec: QpSolverSpec, out_dir: str, precision: str = "double", *,
     src_dir = os.path.join(out_dir, "src")
     files = render_solver(spec, method, schedule)
     files[f"{spec.name}_qp_batch.c"] = BATCH.replace("@name@", spec.name).replace(
-        "@NAME@", spec.name.upper()).replace("@entry@", method.entry(spec.name))
+        "@NAME@", spec.name.upper()).replace("@entry@", method.entry(spec.name)).replace(
+        "@NSHIFT@", str(spec.n_shift)).replace(
+        "@uprev@", f"pi + {spec.name.upper()}_QP_NV, " if spec.has_rate else "")
     paths = write_tree(src_dir, files)
     up = spec.name.upper()
     defs = [precision_macro(up, precision)]

@@ -14,7 +14,7 @@ import numpy as np
 
 from ...abi import QP_STATUS, info_fields
 from ...literals import literals
-from .kernels import k_atl, k_az, k_az_abs, k_hiw, k_hz, k_primal
+from .kernels import k_atl, k_az, k_az_abs, k_bounds, k_hiw, k_hz, k_primal
 from .model import DasModel, HUGE
 
 #: Entries per line of the printed tables.
@@ -81,6 +81,10 @@ def solver_context(model: DasModel, counts: Mapping[str, Mapping[str, object]],
         "huge": literals([HUGE])[0], "m_h": literals([model.m_h])[0],
         "k_hiw": k_hiw(model), "k_atl": k_atl(model), "k_az": k_az(model),
         "k_az_abs": k_az_abs(model), "k_hz": k_hz(model),
+        "nshift": model.n_shift, "k_bounds": k_bounds(model) if model.n_shift else "",
+        "shifted": _ints((model.shift < spec.nu).astype(int)) if model.n_shift else [],
+        "du_max": literals(spec.du_max) if spec.has_rate else [],
+        "du_max_lit": _reals(spec.du_max) if spec.has_rate else [],
         "d": _precision(model, "double"), "f": _precision(model, "float"),
         "wide": 1 if model.wide_refine else 0,
         "hw": _lines(literals(np.asarray(model.spec.H, float).reshape(-1)))

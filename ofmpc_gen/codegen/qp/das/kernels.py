@@ -82,9 +82,33 @@ def k_hz(model: DasModel) -> str:
     return _fn("static void k_hz(const real_t *restrict z, real_t *restrict out)", body)
 
 
+def k_bounds(model: DasModel) -> str:
+    """Rate-limited QPs: the bounds of this call, ``bu = UP + o``, ``bl = LO + o``,
+    ``bm = MID + o`` with ``o = scale u_prev_i`` on the rows of move 0 (``s`` = u_prev, already
+    inside the input rows) and ``o = 0`` elsewhere.  A shifted bound is moved inward by
+    2 EPSR (|UP| + |o|), more than the rounding of its sum, so that a z meeting it in the
+    build's precision meets the exact bound."""
+    nu = model.spec.nu
+    body = ["real_t o, e;", "int c;", "for (c = 0; c <= NROW; ++c) {",
+            "    bu[c] = UP[c];", "    bl[c] = LO[c];", "    bm[c] = MID[c];", "}"]
+    for r in range(model.m):
+        i = int(model.shift[r])
+        if i >= nu:
+            continue
+        sc = float(model.scale[r])
+        body += [f"o = {'s[%d]' % i if sc == 1.0 else 'LIT(%s) * s[%d]' % (c_literal(sc), i)};",
+                 f"e = LIT(2) * EPSR * (UP[{r}] + DAS_ABS(o));",
+                 f"bu[{r}] = (UP[{r}] + o) - e;", f"bl[{r}] = (LO[{r}] + o) + e;",
+                 f"bm[{r}] = MID[{r}] + o;"]
+    return _fn("static void k_bounds(const real_t *restrict s, real_t *restrict bu, "
+               "real_t *restrict bl, real_t *restrict bm)", body)
+
+
 def k_primal(model: DasModel, precision: str) -> str:
-    """``z = zu - H^-1 A' lc`` and the most violated row (see the C comment)."""
+    """``z = zu - H^-1 A' lc`` and the most violated row (see the C comment); with rate
+    rows the mids of move 0's rate rows come from ``bm`` (this call's bounds)."""
     mid = model.prec[precision].mid
+    nu = model.spec.nu
     body = [f"const real_t w{k} = {expression(t, lambda r: f'lc[{r}]')};"
             for k, t in enumerate(model.atl_terms())]
     body += [f"const real_t z{i} = {expression(t, lambda k: f'w{k}', f'zu[{i}]')};"
@@ -97,7 +121,8 @@ def k_primal(model: DasModel, precision: str) -> str:
         body.append(f"y = {expression(t, lambda k: f'z{k}')};")
         if r < model.m2:
             md = float(mid[r])
-            body.append(f"d = y - LIT({c_literal(md)});" if md != 0.0 else "d = y;")
+            body.append(f"d = y - bm[{r}];" if int(model.shift[r]) < nu else
+                        f"d = y - LIT({c_literal(md)});" if md != 0.0 else "d = y;")
             body.append(f"kc = das_fkey(DAS_ABS(d) - thr[{r}]);")
         else:
             body.append(f"kc = das_fkey(y - thr[{r}]);")
@@ -108,15 +133,29 @@ def k_primal(model: DasModel, precision: str) -> str:
     body += [f"z[{i}] = z{i};" for i in range(model.nv)]
     body += ["col = ACOL + j * NNZ;", "val = AVAL + j * NNZ;", "for (q = 0; q < NNZ; ++q) {",
              "    yj += val[q] * z[col[q]];", "}",
-             "*side_out = yj - MID[j]; /* one-sided rows: MID = -1e30, side > 0 */",
-             "*best_out = das_fval(kb);", "return j;"]
+             ("out[1] = yj - bm[j]; /* one-sided rows: bm = -1e30, side > 0 */"
+              if model.n_shift else
+              "*side_out = yj - MID[j]; /* one-sided rows: MID = -1e30, side > 0 */"),
+             "out[0] = das_fval(kb);" if model.n_shift else "*best_out = das_fval(kb);",
+             "return j;"]
     doc = ("/* z = zu - H^-1 A' lc; returns the most violated row j (max of |y - mid| - thr for\n"
            " * two-sided rows, y - thr for one-sided; first on ties), its violation in *best_out,\n"
            " * and y_j - mid_j in *side_out. The max is taken on the IEEE bit patterns as signed\n"
            " * integers (exact for the positive values that matter; no data-dependent branch). */\n")
-    return doc + _fn("DAS_NOINLINE static int k_primal(const real_t *restrict lc, "
-                     "const real_t *restrict zu, const real_t *restrict thr, real_t *restrict z, "
-                     "real_t *best_out, real_t *side_out)", body)
+    if not model.n_shift:
+        return doc + _fn("DAS_NOINLINE static int k_primal(const real_t *restrict lc, "
+                         "const real_t *restrict zu, const real_t *restrict thr, "
+                         "real_t *restrict z, real_t *best_out, real_t *side_out)", body)
+    # with this call's mids: six arguments (a seventh goes on the stack: a dynamic frame)
+    wrap = _fn("static int das_primal(const QP_WORK *restrict st, real_t *restrict z, "
+               "real_t *best_out, real_t *side_out)",
+               ["real_t out[2];", "int j = k_primal(st->lc, st->zu, st->thr, st->bm, z, out);",
+                "*best_out = out[0];", "*side_out = out[1];", "return j;"])
+    return doc.replace("*best_out, ", "out[0], ").replace("*side_out", "out[1]") + _fn(
+        "DAS_NOINLINE static int k_primal(const real_t *restrict lc, const real_t *restrict zu, "
+        "const real_t *restrict thr, const real_t *restrict bm, real_t *restrict z, "
+        "real_t *restrict out)", body) + \
+        "/* k_primal on the workspace (K_PRIMAL of the rate-limited build) */\n" + wrap
 
 
-__all__ = ["expression", "k_atl", "k_az", "k_az_abs", "k_hiw", "k_hz", "k_primal"]
+__all__ = ["expression", "k_atl", "k_az", "k_az_abs", "k_bounds", "k_hiw", "k_hz", "k_primal"]

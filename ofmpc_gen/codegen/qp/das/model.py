@@ -5,8 +5,11 @@ The QP ``min 1/2 z'Hz + g'z  s.t.  G z <= h`` of the spec is solved in two-sided
 negation pair by construction (``up = b_up``, ``lo = -b_lo``).  Without lower rows, a row
 of ``Ku`` pairs with a later row that is its exact negation (amb_1dof: ``Ku = [1; -1]``,
 one two-sided row per move), and a row without a partner is one-sided (``lo = -BIG``).
-Two-sided rows come first (move by move), then the one-sided ones.  Rows of unequal norm
-are scaled to unit norm.  Everything the C and the Python reference (:mod:`ofmpc_gen.certify.das_reference`)
+Rate rows (``du_max``) are two-sided, ``-du <= u_k - u_{k-1} <= du``, and follow the
+input rows; those of move 0 are centred on u_prev at run time (their *shift*: the bounds
+of row r are up_r + scale_r u_prev_i, likewise lo and mid).  Two-sided rows come first
+(input rows move by move, then the rate rows), then the one-sided ones.  Rows of unequal
+norm are scaled to unit norm.  Everything the C and the Python reference (:mod:`ofmpc_gen.certify.das_reference`)
 use is here, in double precision, with the float build's values rounded to float32 here
 too, so that both read the same numbers.
 """
@@ -17,6 +20,8 @@ from dataclasses import dataclass
 from typing import Dict, List, Tuple
 
 import numpy as np
+
+from scipy.optimize import linprog
 
 from ....errors import DesignError
 from ..spec import QpSolverSpec
@@ -53,6 +58,8 @@ WIDE_REFINE_SHARE = 0.1
 NV_MAX = 40
 #: Most phases of the iteration schedule (the static C instantiates at most four).
 MAX_PHASES = 4
+#: Relative tightening step of the float build's rate rows (:func:`_rate_tightening`).
+RATE_TIGHTEN = 1.0e-5
 #: Cortex-M4F instructions of one iteration on ns slots (prototype, amb_cone M = 2):
 #: a + b ns + c ns^2; only used to place the phase boundaries.
 PHASE_COST = (800.0, 73.0, 6.3)
@@ -148,6 +155,9 @@ class DasModel:
         Smallest eigenvalue of H (the a-posteriori error bound).
     prec : dict
         :class:`Precision` of "double" and "float".
+    shift : (m,) int array
+        Rate rows of move 0: the input whose u_prev moves the row's bounds; nu for every
+        other row (constant bounds).
     """
 
     spec: QpSolverSpec
@@ -162,7 +172,13 @@ class DasModel:
     phases: Tuple[Tuple[int, int], ...]
     m_h: float
     prec: Dict[str, Precision]
+    shift: np.ndarray
     wide_refine: bool = False   # float build: the refinement's residual in double
+
+    @property
+    def n_shift(self) -> int:
+        """Run-time bound entries (u_prev): the spec's n_shift."""
+        return self.spec.n_shift
 
     @property
     def npk(self) -> int:
@@ -221,16 +237,64 @@ def move_rows(spec: QpSolverSpec) -> Tuple[np.ndarray, np.ndarray, np.ndarray, i
             np.array([r[2] for r in rows]), len(two))
 
 
+def _rate_part(spec: QpSolverSpec) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(rows, half widths, shift) of the rate rows: D_k of every move (two-sided)."""
+    if not spec.has_rate:
+        return np.zeros((0, spec.nv)), np.zeros(0), np.zeros(0, int)
+    R, nu = spec.rate_rows(), spec.nu          # [D_0; -D_0; D_1; ...]: the + rows
+    D = np.vstack([R[2 * k * nu:2 * k * nu + nu] for k in range(spec.M)])
+    shift = np.full(D.shape[0], spec.nu)
+    shift[:spec.nu] = np.arange(spec.nu)
+    return D, np.tile(spec.du_max, spec.M), shift
+
+
+def _shift_range(spec: QpSolverSpec) -> float:
+    """Largest |u_prev_i| the input rows allow (what a shift can add to a bound)."""
+    if not spec.has_rate:
+        return 0.0
+    G, h = spec.G()[:spec.rows_per_move], spec.h()[:spec.rows_per_move]
+    best = 0.0
+    for i in range(spec.nu):
+        for sgn in (1.0, -1.0):
+            c = np.zeros(spec.nu)
+            c[i] = -sgn
+            lp = linprog(c, A_ub=G[:, :spec.nu], b_ub=h, bounds=[(None, None)] * spec.nu,
+                         method="highs")
+            best = max(best, abs(float(lp.x[i])) if lp.status == 0 else float(np.max(h)))
+    return best
+
+
+def _rate_tightening(spec: QpSolverSpec, rate: np.ndarray) -> np.ndarray:
+    """Per row, the factor the float build multiplies its bounds by: 1, except on the rate
+    rows of input i, 1 - (i + 1) RATE_TIGHTEN.  A coil row a with entries of both signs
+    makes {a'u_k, a'u_{k+1}, the rate rows of a's inputs} exactly dependent whenever
+    those inputs share one du_max (a'(u_{k+1} - u_k) = sum a_i (+-du) = 0): a vertex with
+    more active rows than variables on a set of g of positive measure, which float
+    arithmetic cannot resolve (its working set lost all accuracy on amb_cone).  Distinct
+    tightenings break the dependency by about RATE_TIGHTEN du, far above float rounding;
+    the float answer moves by at most nu RATE_TIGHTEN du (well inside its accuracy) and
+    stays feasible (the bounds only tighten).  The double build resolves the dependency
+    exactly and keeps the bounds."""
+    out = np.ones(rate.size)
+    if spec.has_rate:
+        rows = np.nonzero(rate)[0]          # move by move, input by input
+        out[rows] = 1.0 - (np.arange(rows.size) % spec.nu + 1) * RATE_TIGHTEN
+    return out
+
+
 def build_model(spec: QpSolverSpec) -> DasModel:
     """The :class:`DasModel` of ``spec`` (pairing, scaling, H^-1, S, bounds, tolerances)."""
     check_spec(spec)
     rows, rup, rlo, n2 = move_rows(spec)
     eye = np.eye(spec.M)
-    A = np.vstack([np.kron(eye, rows[:n2]), np.kron(eye, rows[n2:])])
-    up = np.concatenate([np.tile(rup[:n2], spec.M), np.tile(rup[n2:], spec.M)])
-    lo = np.concatenate([np.tile(rlo[:n2], spec.M), np.tile(rlo[n2:], spec.M)])
+    D, du, dshift = _rate_part(spec)
+    A = np.vstack([np.kron(eye, rows[:n2]), D, np.kron(eye, rows[n2:])])
+    up = np.concatenate([np.tile(rup[:n2], spec.M), du, np.tile(rup[n2:], spec.M)])
+    lo = np.concatenate([np.tile(rlo[:n2], spec.M), -du, np.tile(rlo[n2:], spec.M)])
     m, nv = A.shape
-    m2 = n2 * spec.M
+    m2 = n2 * spec.M + D.shape[0]
+    shift = np.full(m, spec.nu)
+    shift[n2 * spec.M:m2] = dshift
     nrm = np.linalg.norm(A, axis=1)
     scale = np.ones(m)
     if np.ptp(nrm) > 1e-12 * nrm.max():
@@ -253,7 +317,9 @@ def build_model(spec: QpSolverSpec) -> DasModel:
     if not (np.all(up > 0) and np.all(lo < 0)):
         raise DesignError("i0", "the dual active-set solver needs u = 0 strictly inside the "
                                 "limits (its final shrink)")
+    tighten = _rate_tightening(spec, (np.arange(m) >= n2 * spec.M) & (np.arange(m) < m2))
     bs = float(max(np.abs(up).max(), np.abs(lo[:m2]).max() if m2 else 0.0))
+    bs += _shift_range(spec) * float(scale.max()) if spec.has_rate else 0.0
     as1 = float(np.abs(A).sum(1).max())
     sdmin = float(S.diagonal().min())
     hia = float(np.abs(Hi @ A.T).max())            # |dz| per unit multiplier, worst row
@@ -262,8 +328,8 @@ def build_model(spec: QpSolverSpec) -> DasModel:
         t = TOL[p]
         e = t["eps"]
         rd = (lambda v: np.asarray(v, float)) if p == "double" else _f32
-        upp = up if p == "double" else _f32_down(up)
-        lop = lo if p == "double" else np.where(lo <= -BIG, _f32(lo), _f32_up(lo))
+        upp = up if p == "double" else _f32_down(up * tighten)
+        lop = lo if p == "double" else np.where(lo <= -BIG, _f32(lo), _f32_up(lo * tighten))
         mid = np.concatenate([rd(0.5 * (upp[:m2] + lop[:m2])), np.full(m - m2, -HUGE)])
         thr = np.concatenate([rd(0.5 * (upp[:m2] - lop[:m2])), upp[m2:]])
         prec[p] = Precision(
@@ -278,7 +344,7 @@ def build_model(spec: QpSolverSpec) -> DasModel:
             > WIDE_REFINE_SHARE * TOL["float"]["acc"])
     return DasModel(spec=spec, A=A, scale=scale, m=m, m2=m2, nv=nv, nnz=nnz, Hi=Hi, acol=acol,
                     phases=phase_schedule(nv), m_h=float(np.linalg.eigvalsh(spec.H)[0]),
-                    prec=prec, wide_refine=bool(wide))
+                    prec=prec, shift=shift, wide_refine=bool(wide))
 
 
 __all__ = ["ACC_SHARE", "BIG", "WIDE_REFINE_SHARE", "DasModel", "HUGE", "MAX_PHASES", "NV_MAX", "PHASE_COST", "Precision",

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from typing import Dict, Mapping, Optional
 
+from ....errors import DesignError
 from ...env import render, static_source
 from .. import QpMethod, QpSolverSpec, Schedule
 from ..cost import ipm_instructions
@@ -29,6 +30,14 @@ class IpmMethod(QpMethod):
     name = "ipm"
     title = "fixed-iteration primal-dual interior point (Mehrotra) with an active-set polish"
     counts = ("iterations", "polish_steps")
+
+    def check(self, spec: QpSolverSpec) -> None:
+        """Raise DesignError for rate rows (its block kernels take the per-move input rows
+        with constant bounds only)."""
+        if spec.has_rate:
+            raise DesignError("du_max", "the interior point is generated for constant input "
+                                        "rows only; a rate-limited QP is solved by the dual "
+                                        "active set (qp_method das)")
 
     def default_schedule(self) -> Schedule:
         """12 iterations and the default polish steps in both precisions."""
