@@ -2,6 +2,9 @@
  *
  *   minimise 1/2 z'Hz + g'z  subject to  lo <= A z <= up      (H, A, lo, up constant)
  *
+ * except, with rate rows (NSHIFT = NU), the bounds of move 0's rate rows, which are
+ * centred on the previous input u_prev, a second argument of the solve (see das_hold).
+ *
  * Copied verbatim into every generated folder as <name>_qp_das.inc and included by the
  * generated <name>_qp.c three ways, selected by QP_DAS_PART:
  *   1  common definitions (after the data and kernels of the generated file);
@@ -13,7 +16,8 @@
  *   types and names   real_t, LIT(x), QP_USE_FLOAT (float build), QP_WORK, QP_INFO,
  *                     QP_SOLVE, QP_WORK_SIZE, QP_OK, QP_NOT_CONVERGED, QP_BAD_INPUT
  *   sizes             NV (variables = slots), NROW (rows, the first NROW2 two-sided), NNZ
- *                     (most nonzeros of a row), NPK (packed (NV+1)x(NV+1) triangle)
+ *                     (most nonzeros of a row), NPK (packed (NV+1)x(NV+1) triangle),
+ *                     NSHIFT (NU with rate rows, else 0)
  *   schedule          ITERATIONS, NPH and PH<p>_NS / PH<p>_END (phase p runs iterations
  *                     [PH<p-1>_END, PH<p>_END) on PH<p>_NS slots; the last runs to the end)
  *   constants         S_TAB (S = A H^-1 A', NROW x (NROW+1), last column 0), S_DIAG, UP,
@@ -22,7 +26,9 @@
  *                     scalars TOLP0, TOLP1, TOLD0, TOLD1, TOLS, TOLV, EPSR, HUGEV (a row in
  *                     the working set; no ratio), M_H, QP_SQRT
  *   kernels           k_hiw (z = zu - H^-1 w), k_atl (w = A'l), k_az (y = A z), k_az_abs
- *                     (and |A||z|), k_hz (H z), k_primal (z(l) and the most violated row)
+ *                     (and |A||z|), k_hz (H z), k_primal (z(l) and the most violated row);
+ *                     with rate rows also MID, SHIFTED (rows whose bounds move) and
+ *                     k_bounds (this call's bounds from u_prev)
  * (see ofmpc_gen/codegen/qp/das/). Only QP_SOLVE and QP_WORK_SIZE are exported.
  *
  * Dual active set in the spirit of DAQP, cold-started at the unconstrained minimiser
@@ -43,7 +49,8 @@
  *      j takes it, multiplier the ratio); REMOVE slot k stepping lam to the ratio; or nothing;
  *   6. B += c1 col col' + c2 nu nu', lams += tau1 col + tau2 nu, row k of B rewritten.
  * After ITERATIONS: one refinement step on the residual of the working rows, the status,
- * and a shrink z = t z (z = 0 is strictly feasible) so that lo <= A z <= up holds.
+ * and a shrink z = t z (z = 0 is strictly feasible) so that lo <= A z <= up holds; with
+ * rate rows z = zf + t (z - zf) toward zf, u_prev held over every move (feasible).
  */
 #ifndef QP_SOLVE
 #error "qp_das.c is included by a generated <name>_qp.c, which defines its names and data"
@@ -58,6 +65,17 @@
 #define DAS_NOINLINE
 #endif
 #define DAS_ABS(x) (((x) < LIT(0)) ? -(x) : (x))
+
+/* the bounds of row c in this call: the constants, or (rate rows) the call's own */
+#if NSHIFT
+#define ROW_UP(c) (st->bu[c])
+#define ROW_LO(c) (st->bl[c])
+#define K_PRIMAL(st, z, best, side) das_primal(st, z, best, side)
+#else
+#define ROW_UP(c) (UP[c])
+#define ROW_LO(c) (LO[c])
+#define K_PRIMAL(st, z, best, side) k_primal((st)->lc, (st)->zu, (st)->thr, z, best, side)
+#endif
 
 /* Optimisation barriers (no instruction): the compiler must treat the value as unknown,
  * so it cannot turn a select into a branch that skips computing it. Only needed for the
@@ -280,7 +298,7 @@ DAS_NOINLINE static void ITER(QP_WORK *restrict st, real_t *restrict z)
     const real_t *dens[2];
 
     /* (1) primal point z(lams), the most violated row */
-    j = k_primal(st->lc, st->zu, st->thr, z, &best, &side);
+    j = K_PRIMAL(st, z, &best, &side);
     sj = (side >= LIT(0)) ? LIT(1) : LIT(-1);
     remm = st->lmin < -st->told;
     addm = (!remm) & (best > st->tolp);
@@ -408,8 +426,74 @@ static void das_wide_refine(QP_WORK *restrict st, real_t *restrict z)
 }
 #endif
 
-/* status, then the shrink z = t z into lo <= A z <= up, then the residuals of the
- * returned z with the multipliers max(lams, 0) (the IPM's info fields, same meaning) */
+#if NSHIFT
+/* Rate rows: u = u_prev (0 where not finite) shrunk toward 0 into the input rows (with
+ * the rounding margin of the final shrink), this call's bounds (k_bounds: move 0's rate
+ * rows centred on u_prev as given when the shrink is within 64 margins of 1, a saturated
+ * previous input, else on the shrunk u, an input no solve returned), and the point the
+ * final shrink goes toward, zf_k = max(0, 1 - (k + 1) beta) u with beta = min(1,
+ * DU_MAX / 2|u|): each move half a rate step closer to 0, so zf is strictly inside every
+ * row by at least about DU_MAX / 2 (u itself may lie on a limit, where a shrink toward
+ * it would cost the rounding margin over a zero gap). Returns whether u_prev was finite. */
+static int das_hold(QP_WORK *restrict st, const real_t *restrict u_prev)
+{
+    real_t s[NSHIFT], uc[NSHIFT], t = LIT(1), gamr = LIT(4) * ((real_t)NNZ + LIT(2)) * EPSR;
+    real_t beta = LIT(1), lk = LIT(1);
+    int i, c, near, ufin = 1;
+    DAS_UNROLL
+    for (i = 0; i < NSHIFT; ++i) {
+        real_t d = u_prev[i] - u_prev[i];
+        ufin &= (d == LIT(0));
+    }
+    DAS_UNROLL
+    for (c = 0; c < NV; c += NSHIFT) {   /* u_prev on every move */
+        DAS_UNROLL
+        for (i = 0; i < NSHIFT; ++i) {
+            st->zf[c + i] = ufin ? u_prev[i] : LIT(0);
+        }
+    }
+    k_az_abs(st->zf, st->yf, st->yfa);
+    DAS_UNROLL
+    for (c = 0; c < NROW; ++c) {   /* rows with constant bounds (the shifted ones hold) */
+        real_t keep = (real_t)(1 - SHIFTED[c]);
+        real_t hi = keep * (st->yf[c] + gamr * st->yfa[c]);
+        real_t lo = keep * (-st->yf[c] + gamr * st->yfa[c]);
+        real_t th = UP[c] / ((hi > LIT(0)) ? hi : LIT(1));
+        real_t tl = -LO[c] / ((lo > LIT(0)) ? lo : LIT(1));
+        t = (hi * t > UP[c]) ? th : t;
+        t = (lo * t > -LO[c]) ? tl : t;
+    }
+    near = t >= LIT(1) - LIT(64) * gamr;
+    DAS_UNROLL
+    for (i = 0; i < NSHIFT; ++i) {
+        real_t a;
+        uc[i] = t * st->zf[i];
+        s[i] = near ? st->zf[i] : uc[i];
+        a = LIT(2) * DAS_ABS(uc[i]);
+        beta = (a * beta > DU_MAX[i]) ? DU_MAX[i] / a : beta;
+    }
+    DAS_UNROLL
+    for (c = 0; c < NV; c += NSHIFT) {   /* move k: max(0, 1 - (k + 1) beta) uc */
+        real_t f;
+        lk -= beta;
+        f = (lk > LIT(0)) ? lk : LIT(0);
+        DAS_UNROLL
+        for (i = 0; i < NSHIFT; ++i) {
+            st->zf[c + i] = f * uc[i];
+        }
+    }
+    k_bounds(s, st->bu, st->bl, st->bm);
+    k_az_abs(st->zf, st->yf, st->yfa);
+    return ufin;
+}
+#define ZF(i) (st->zf[i])
+#else
+#define ZF(i) LIT(0)
+#endif
+
+/* status, then the shrink z = t z (rate rows: z = zf + t (z - zf)) into lo <= A z <= up,
+ * then the residuals of the returned z with the multipliers max(lams, 0) (the IPM's info
+ * fields, same meaning) */
 static int das_finish(QP_WORK *restrict st, const real_t *restrict g, real_t *restrict z,
                       int zu_finite, real_t lmin, QP_INFO *restrict info)
 {
@@ -419,17 +503,27 @@ static int das_finish(QP_WORK *restrict st, const real_t *restrict g, real_t *re
     k_az_abs(z, st->y, st->ya);
     DAS_UNROLL
     for (c = 0; c < NROW; ++c) {
-        real_t vu = st->y[c] - UP[c];
-        real_t vl = LO[c] - st->y[c];
-        real_t hi = st->y[c] + gamr * st->ya[c];
-        real_t lo = -st->y[c] + gamr * st->ya[c];
-        real_t th = UP[c] / ((hi > LIT(0)) ? hi : LIT(1));
-        real_t tl = -LO[c] / ((lo > LIT(0)) ? lo : LIT(1));
+        real_t vu = st->y[c] - ROW_UP(c);
+        real_t vl = ROW_LO(c) - st->y[c];
+#if NSHIFT
+        real_t d = st->y[c] - st->yf[c], mu = gamr * (st->ya[c] + st->yfa[c]);
+        real_t bup = ROW_UP(c) - st->yf[c], blo = st->yf[c] - ROW_LO(c);
+#else
+        real_t d = st->y[c], mu = gamr * st->ya[c];
+        real_t bup = UP[c], blo = -LO[c];
+#endif
+        real_t hi = d + mu;
+        real_t lo = -d + mu;
+        real_t th = bup / ((hi > LIT(0)) ? hi : LIT(1));
+        real_t tl = blo / ((lo > LIT(0)) ? lo : LIT(1));
         viol = (vu > viol) ? vu : viol;
         viol = (vl > viol) ? vl : viol;
-        t = (hi * t > UP[c]) ? th : t;
-        t = (lo * t > -LO[c]) ? tl : t;
+        t = (hi * t > bup) ? th : t;
+        t = (lo * t > blo) ? tl : t;
     }
+#if NSHIFT
+    t = (t > LIT(0)) ? t : LIT(0);   /* zf within rounding of a row's edge: z = zf */
+#endif
     /* primal: the instance's tolerance capped at the certified accuracy (TOLPC); dual: a
      * negative multiplier matters by the move of z it stands for, so TOLDC alone (the
      * instance's told is far smaller on a float degenerate vertex: false alarms) */
@@ -439,15 +533,19 @@ static int das_finish(QP_WORK *restrict st, const real_t *restrict g, real_t *re
              ? QP_OK : QP_NOT_CONVERGED;
     DAS_UNROLL
     for (i = 0; i < NV; ++i) {
+#if NSHIFT
+        real_t zi = ZF(i) + t * (z[i] - ZF(i));
+#else
         real_t zi = t * z[i];
+#endif
         zfin &= (zi - zi == LIT(0));
         z[i] = zi;
     }
-    /* non-finite on extreme data (g finite but huge): u = 0, which is feasible */
+    /* non-finite on extreme data (g finite but huge): u = 0 (rate rows: zf), feasible */
     finite = zu_finite & zfin;
     DAS_UNROLL
     for (i = 0; i < NV; ++i) {
-        z[i] = finite ? z[i] : LIT(0);
+        z[i] = finite ? z[i] : ZF(i);
     }
     status = finite ? status : QP_NOT_CONVERGED;
     /* residuals of the returned z */
@@ -459,8 +557,8 @@ static int das_finish(QP_WORK *restrict st, const real_t *restrict g, real_t *re
     }
     DAS_UNROLL
     for (c = 0; c < NROW; ++c) {
-        real_t vu = (st->y[c] - UP[c]) * UNSCALE[c];
-        real_t vl = (LO[c] - st->y[c]) * UNSCALE[c];
+        real_t vu = (st->y[c] - ROW_UP(c)) * UNSCALE[c];
+        real_t vl = (ROW_LO(c) - st->y[c]) * UNSCALE[c];
         rp = (vu > rp) ? vu : rp;
         rp = (vl > rp) ? vl : rp;
     }
@@ -469,7 +567,7 @@ static int das_finish(QP_WORK *restrict st, const real_t *restrict g, real_t *re
         int cs = st->cid[s], isup = st->sg[s] > LIT(0);
         real_t sgs = st->sg[s], fp = (real_t)isup;
         real_t mu = (st->lams[s] > LIT(0)) ? st->lams[s] : LIT(0);
-        real_t sl = fp * (UP[cs] - st->y[cs]) + (LIT(1) - fp) * (st->y[cs] - LO[cs]);
+        real_t sl = fp * (ROW_UP(cs) - st->y[cs]) + (LIT(1) - fp) * (st->y[cs] - ROW_LO(cs));
         mu = finite ? mu : LIT(0);
         gap += (sgs * sgs) * mu * sl;
         st->lc[cs] = sgs * mu;
@@ -496,11 +594,15 @@ static int das_finish(QP_WORK *restrict st, const real_t *restrict g, real_t *re
     return status;
 }
 
+#if NSHIFT
+int QP_SOLVE(QP_WORK *ws, const real_t g[], const real_t u_prev[], real_t z[], QP_INFO *info)
+#else
 int QP_SOLVE(QP_WORK *ws, const real_t g[], real_t z[], QP_INFO *info)
+#endif
 {
     QP_WORK *restrict st = ws;
     QP_INFO local;
-    int i, s, c, it, finite, gfin = 1, status;
+    int i, s, c, it, finite, gfin = 1, ufin = 1, status;
     real_t zs = LIT(0), lmin = LIT(0), zr = LIT(0), dum;
 
     if (info == NULL) {
@@ -518,6 +620,9 @@ int QP_SOLVE(QP_WORK *ws, const real_t g[], real_t z[], QP_INFO *info)
         st->gg[i] = gfin ? g[i] : LIT(0);
         st->w[i] = zr;
     }
+#if NSHIFT
+    ufin = das_hold(st, u_prev);  /* zf and this call's bounds */
+#endif
     k_hiw(st->w, st->gg, st->zu); /* zu = -H^-1 g */
     k_az(st->zu, st->y);
     DAS_UNROLL
@@ -532,8 +637,8 @@ int QP_SOLVE(QP_WORK *ws, const real_t g[], real_t z[], QP_INFO *info)
     st->told = TOLD0 + TOLD1 * zs;
     DAS_UNROLL
     for (c = 0; c < NROW; ++c) {
-        st->rup[c] = st->y[c] - UP[c];
-        st->rlo[c] = LO[c] - st->y[c];
+        st->rup[c] = st->y[c] - ROW_UP(c);
+        st->rlo[c] = ROW_LO(c) - st->y[c];
         st->thr[c] = THR[c];
         st->lc[c] = zr;
     }
@@ -586,7 +691,7 @@ int QP_SOLVE(QP_WORK *ws, const real_t g[], real_t z[], QP_INFO *info)
 
     /* one refinement step on the small residual of the working rows (rho = (sg A)_W z -
      * b_W, no cancellation): lams += B rho, z -= H^-1 A_W' B rho */
-    (void)k_primal(st->lc, st->zu, st->thr, z, &dum, &dum);
+    (void)K_PRIMAL(st, z, &dum, &dum);
 #if WIDE_REFINE
     das_wide_refine(st, z);
 #endif
@@ -595,8 +700,8 @@ int QP_SOLVE(QP_WORK *ws, const real_t g[], real_t z[], QP_INFO *info)
     DAS_UNROLL
     for (s = 0; s < NV; ++s) {
         int cs = st->cid[s], isup = st->sg[s] > LIT(0);
-        real_t ru = st->y[cs] - UP[cs];
-        real_t rl = LO[cs] - st->y[cs];
+        real_t ru = st->y[cs] - ROW_UP(cs);
+        real_t rl = ROW_LO(cs) - st->y[cs];
         real_t sgs = st->sg[s], fp = (real_t)isup;
         st->x[s] = (sgs * sgs) * (fp * ru + (LIT(1) - fp) * rl);
     }
@@ -621,7 +726,7 @@ int QP_SOLVE(QP_WORK *ws, const real_t g[], real_t z[], QP_INFO *info)
     }
     k_hiw(st->gg, st->w, z);
     status = das_finish(st, g, z, finite, lmin, info);
-    if (!gfin) {
+    if (!(gfin & ufin)) {   /* g or u_prev not finite */
         info->status = QP_BAD_INPUT;
         status = QP_BAD_INPUT;
     }
