@@ -84,6 +84,21 @@ static void check_currents(const real_t *u, int k, int absolute)
     }
 }
 
+/* |u_k - u_{k-1}| <= du_max + TOL for the moves of z (NM of them) after u_prev, every
+ * value a deviation from u0 */
+static void check_rates(const real_t *prev, const real_t *z, int moves)
+{
+    int k, c;
+    for (k = 0; HAS_RATE && k < moves; ++k) {
+        for (c = 0; c < NU; ++c) {
+            double a = (double)z[k * NU + c], b = (k == 0) ? (double)prev[c]
+                                                           : (double)z[(k - 1) * NU + c];
+            double d = a - b, mag = (a < 0 ? -a : a) + (b < 0 ? -b : b) + DU_MAX[c];
+            if ((d < 0 ? -d : d) > DU_MAX[c] + TOL_ULPS * R_EPS * mag) fail("rate limit exceeded", k * NU + c);
+        }
+    }
+}
+
 static void check_all_finite(const real_t *v, int n, const char *what)
 {
     int i;
@@ -127,8 +142,9 @@ static void trace(const char *what, const real_t *v, int n)
 
 static void do_step(WS_T *ws, const real_t *y, const real_t *r)
 {
-    real_t u[NU], xa[NXA];
+    real_t u[NU], xa[NXA], prev[NU], du[NU];
     int i, status;
+    for (i = 0; i < NU; ++i) prev[i] = ws->u_prev[i];
     TRACE("step y", y, NY);
     TRACE("     r", r, NR);
     status = FN_STEP(ws, y, r, u);
@@ -141,7 +157,9 @@ static void do_step(WS_T *ws, const real_t *y, const real_t *r)
     check_currents(u, 0, 1);
     for (i = 0; i < NU; ++i) {
         if (U0_(i) + ws->u_prev[i] != u[i]) fail("fed-back input differs from the command", i);
+        du[i] = ws->u_prev[i];
     }
+    check_rates(prev, du, 1);
     FN_GET_ESTIMATE(ws, xa);
     check_all_finite(xa, NXA, "estimate not finite");
 }
@@ -158,6 +176,7 @@ static void do_qp(WS_T *ws, const real_t *g)
     if ((status == S_QP_BAD_INPUT) != bad) fail("QP BAD_INPUT does not match g", status);
     check_all_finite(z, NV, "z not finite");
     for (k = 0; k < NM; ++k) check_currents(&z[k * NU], k, 0);
+    check_rates(ws->u_prev, z, NM);
 }
 
 static void recover(WS_T *ws)

@@ -134,6 +134,7 @@ def rate_folder(tmp_path_factory):
     from ofmpc_gen.pipeline import generate
     out = str(tmp_path_factory.mktemp("rate") / "amb_1dof")
     _, cert = generate("amb_1dof", {"du_max": 0.2}, out)
+    build_controller(out, "double", example=False)
     return out, cert
 
 
@@ -258,3 +259,30 @@ def test_das_certificate_runs_unsettled_instances_at_every_count(drift, certifie
     assert (cert.iterations is not None) == certified
     if certified:
         assert cert.iterations == 6 and cert.max_work == 16
+
+
+@pytest.mark.parametrize("precision", ["double", "float"])
+def test_fuzzing_the_rate_folder_finds_nothing(rate_folder, precision):
+    """ASan + UBSan and the harness's properties, the rate limit among them."""
+    from ofmpc_gen.toolchain import fuzz
+    if not fuzz.fuzzer_available():
+        pytest.skip("clang with libFuzzer not available")
+    r = fuzz.run_fuzzer(rate_folder[0], 20000, 30, precision)
+    assert r["returncode"] == 0 and not r["crashes"], fuzz.summary(r) + r["log_tail"]
+
+
+def test_the_fuzzer_catches_a_rate_violation(rate_folder, tmp_path):
+    """The step passing the target instead of its last command as u_prev: the coil limits
+    hold, the rate does not."""
+    from ofmpc_gen.toolchain import fuzz
+    if not fuzz.fuzzer_available():
+        pytest.skip("clang with libFuzzer not available")
+    out = str(tmp_path / "amb_1dof")
+    shutil.copytree(rate_folder[0], out, ignore=shutil.ignore_patterns("build"))
+    src = os.path.join(out, "amb_1dof.c")
+    text = open(src, encoding="utf-8").read()
+    assert "ws->g, ws->u_prev, ws->z" in text
+    open(src, "w", encoding="utf-8").write(text.replace("ws->g, ws->u_prev, ws->z",
+                                                        "ws->g, ws->ut, ws->z"))
+    r = fuzz.run_fuzzer(out, 20000, 20, "double")
+    assert r["crashes"] and any("rate limit" in v for v in r["violations"]), r["violations"]

@@ -61,7 +61,9 @@ def mcu_inputs(ctrl_dir: str, steps: int, seed: int = 1):
     """
     record = load_record(ctrl_dir)
     ys = envelope_run(record, ReferenceController(record), steps, seed).y
-    return ys, scenario_gradients(record, steps, seed)
+    # with a rate limit the instances are [g; u_prev]: qp_solve takes g and centres the
+    # rate rows on the workspace's own last command (the work is the same for any u_prev)
+    return ys, scenario_gradients(record, steps, seed)[:, :int(record.qp.nv)]
 
 
 def calibrations(targets: Sequence[str], work: Optional[str] = None) -> Dict[str, dict]:
