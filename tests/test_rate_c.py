@@ -146,6 +146,8 @@ def test_generated_rate_folder_certifies_and_verifies(rate_folder):
     assert "AMB_1DOF_QP_HAS_RATE 1" in header and "u_prev[]" in header
     rep = verify(out)
     assert rep["ok"], rep
+    cl = rep["closed_loop"]
+    assert cl["replay_max_du_A"] <= 1e-9 and cl["max_du_A"] <= 1e-6, cl
 
 
 def test_the_closed_loop_hits_the_rate_limit(rate_folder):

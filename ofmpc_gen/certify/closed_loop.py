@@ -14,7 +14,8 @@ from ..design.record import DesignRecord
 from ..design.region import disturbance_reach, run_scale
 from ..design.reference import ReferenceController
 from ..sim.simulate import simulate
-from .instances import float_inward
+from ..codegen.qp.spec import spec_from_record
+from .instances import valid_u_prev
 
 
 def _offset_state(design: DesignRecord, y_off: np.ndarray) -> np.ndarray:
@@ -83,7 +84,7 @@ def scenario_gradients(design: DesignRecord, steps: int = 1500, seed: int = 1) -
         return gs
     du = np.asarray(res.u, float) - design.info.u0
     u_prev = np.vstack([np.zeros((1, du.shape[1])), du[:-1]])
-    return np.hstack([gs, float_inward(u_prev)])
+    return np.hstack([gs, valid_u_prev(spec_from_record(design), u_prev)])
 
 
 __all__ = ["envelope_run", "scenario_gradients"]

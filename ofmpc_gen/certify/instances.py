@@ -16,6 +16,7 @@ from scipy.optimize import linprog
 from ..workers import parallel_map
 from ..design.exact_qp import ExactSolution, solve_exact
 from ..codegen.qp import QpSolverSpec, spec_from_record
+from ..design.limits import shrink_move
 
 
 # ----------------------------------------------------------------------------- problems
@@ -82,13 +83,24 @@ def sample_u_prev(spec: QpSolverSpec, rng, n: int) -> np.ndarray:
     float32 so that both precisions solve the same instance."""
     if not spec.has_rate:
         return np.zeros((n, 0))
-    return float_inward(np.array([_reach_direction(spec, rng, 1.0 if rng.random() < 1 / 3
-                                                   else rng.random()) for _ in range(n)]))
+    return valid_u_prev(spec, np.array([_reach_direction(spec, rng, 1.0 if rng.random() < 1 / 3
+                                                         else rng.random())
+                                        for _ in range(n)]))
 
 
-def float_inward(u: np.ndarray) -> np.ndarray:
-    """``u`` rounded toward 0 to float32 values (as float64): a previous input that both
-    precisions read exactly, so that one exact reference serves both."""
+def valid_u_prev(spec: QpSolverSpec, us: np.ndarray) -> np.ndarray:
+    """Previous inputs (rows) as the certification uses them: shrunk toward 0 into the input
+    rows with a margin of (NU + 2) float32 roundings (a point on a limit stays within
+    about 1e-6 of it), then rounded toward 0 to float32 values, so that both precisions
+    read the same u_prev and it still meets every row exactly."""
+    eps = 4.0 * float(np.finfo(np.float32).eps)
+    us = np.atleast_2d(np.asarray(us, float))
+    return np.array([_float_inward(shrink_move(spec.Ku, spec.b_up, spec.b_lo, u, eps))
+                     for u in us]).reshape(us.shape)
+
+
+def _float_inward(u: np.ndarray) -> np.ndarray:
+    """``u`` rounded toward 0 to float32 values (as float64)."""
     u = np.asarray(u, float)
     f = u.astype(np.float32)
     f = np.where(np.abs(f.astype(float)) > np.abs(u), np.nextafter(f, np.float32(0)), f)

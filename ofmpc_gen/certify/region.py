@@ -26,11 +26,10 @@ import numpy as np
 
 from ..codegen.qp.spec import QpSolverSpec, spec_from_record
 from ..design.exact_qp import active_set
-from ..design.limits import shrink_move
 from ..design.record import DesignRecord
 from ..design.region import Region, default_region, parameter_map
 from ..workers import parallel_map
-from .instances import float_inward
+from .instances import valid_u_prev
 
 #: Shares of the draws: uniform, vertices, faces, critical-region boundaries.
 MIX = (0.5, 0.15, 0.15, 0.2)
@@ -59,10 +58,7 @@ def feasible_theta(spec: QpSolverSpec, theta: np.ndarray) -> np.ndarray:
     if not spec.has_rate:
         return theta
     flat = theta.reshape(-1, theta.shape[-1])
-    k = spec.n_shift
-    for row in flat:
-        row[-k:] = float_inward(shrink_move(spec.Ku, spec.b_up, spec.b_lo, row[-k:],
-                                            4 * float(np.finfo(np.float32).eps)))
+    flat[:, -spec.n_shift:] = valid_u_prev(spec, flat[:, -spec.n_shift:])
     return flat.reshape(theta.shape)
 
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
-from typing import Optional
+from typing import Callable, Optional
 
 import numpy as np
 
@@ -47,15 +47,24 @@ def load_certificate(out_dir: str) -> Certification:
 
 
 def closed_loop_agreement(design, out_dir: str, steps: int = 1200, seed: int = 4,
-                          reference=None) -> dict:
-    """Compiled vs Python reference (default :class:`ReferenceController`) on the same
-    nonlinear run (same noise, same impacts)."""
+                          reference: Optional[Callable[[], object]] = None) -> dict:
+    """Compiled vs Python reference (``reference()`` makes one; default
+    :class:`ReferenceController`) on the nonlinear certification run (same noise, same
+    impacts): two independent closed loops (``max_du_A``, ``max_dx``), and the measurements
+    of the compiled loop replayed into the reference (``replay_max_du_A``).  The replay
+    compares the two controllers alone; the independent runs also let the plant amplify
+    any difference, which a loop held at a limit in most periods does without bound
+    (amb_cone with a reduced observer and du_max = 0.6 A: the rate limit active in 1,167
+    of 1,200 periods, the runs 6.5e-5 A apart at the end, the replay 2.4e-13 A)."""
+    make = reference or (lambda: ReferenceController(design))
     rc = envelope_run(design, CController(out_dir), steps, seed)
-    rp = envelope_run(design, reference or ReferenceController(design), steps, seed)
+    rp = envelope_run(design, make(), steps, seed)
+    replay = make()
+    du_replay = max(float(np.max(np.abs(replay.step(y)[0] - u))) for y, u in zip(rc.y, rc.u))
     Gu, hu = design.limits.rows
     margin = float(np.max((rc.u - design.info.u0) @ Gu.T - hu))
     out = {"steps": steps, "max_du_A": float(np.max(np.abs(rc.u - rp.u))),
-           "max_dx": float(np.max(np.abs(rc.x - rp.x))),
+           "max_dx": float(np.max(np.abs(rc.x - rp.x))), "replay_max_du_A": du_replay,
            "max_abs_y": float(np.max(np.abs(rc.y))), "limit_margin": margin}
     if design.coil is not None:
         coil = rc.coil_currents(design.coil)
@@ -76,7 +85,9 @@ def shipped_solver(out_dir: str, spec, precision: str, work: str, method=None,
 
 
 def _closed_loop_ok(cl: dict) -> bool:
-    return bool(cl["max_du_A"] <= 1e-6 and cl["max_dx"] <= 1e-9 and cl["limit_margin"] <= 1e-9)
+    """The replayed controllers agree and the compiled loop stays inside its limits (the
+    independent runs are reported: they may drift apart where the loop amplifies rounding)."""
+    return bool(cl["replay_max_du_A"] <= 1e-9 and cl["limit_margin"] <= 1e-9)
 
 
 def verify_pid(out_dir: str) -> dict:
@@ -88,7 +99,7 @@ def verify_pid(out_dir: str) -> dict:
     for prec in ("double", "float"):
         b = build_controller(out_dir, prec)
         report["builds"][prec] = {"imports": b.imports, "library": b.library.static_lib}
-    cl = closed_loop_agreement(design, out_dir, reference=PidController(design))
+    cl = closed_loop_agreement(design, out_dir, reference=lambda: PidController(design))
     cl["ok"] = _closed_loop_ok(cl)
     report["closed_loop"] = cl
     report["ok"] = cl["ok"]

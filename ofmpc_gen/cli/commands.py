@@ -206,8 +206,9 @@ def _cmd_verify(args) -> int:
         cl = rep["closed_loop"]
         limits = (f"coils in [{cl['coil_min_A']:.4f}, {cl['coil_max_A']:.4f}] A" if "coil_min_A" in cl
                   else f"limit margin {cl['limit_margin']:.3g} (<= 0: inside)")
-        print(f"closed loop vs Python reference ({cl['steps']} steps): max |du| "
-              f"{cl['max_du_A']:.3g}, max |dx| {cl['max_dx']:.3g}, {limits}: "
+        print(f"closed loop vs Python reference ({cl['steps']} steps): replayed measurements "
+              f"max |du| {cl['replay_max_du_A']:.3g}; independent runs max |du| "
+              f"{cl['max_du_A']:.3g}, max |dx| {cl['max_dx']:.3g}; {limits}: "
               f"{'ok' if cl['ok'] else 'FAILED'}")
         if "targets" in rep:
             print(_targets_line(rep["targets"], rep["controller"], rep.get("unit", "A")))
