@@ -288,3 +288,34 @@ def test_the_fuzzer_catches_a_rate_violation(rate_folder, tmp_path):
                                                         "ws->g, ws->ut, ws->z"))
     r = fuzz.run_fuzzer(out, 20000, 20, "double")
     assert r["crashes"] and any("rate limit" in v for v in r["violations"]), r["violations"]
+
+
+#: Float instances of amb_cone (du_max = 0.6 A, omega = 1047.2 rad/s) on which the das lost
+#: its working set: the ratio test took a slot on 1e-6 rounding noise (0.5 A off), and a
+#: REMOVE-mode iteration found no eligible slot, as lam < 0 there (0.7 A off, stuck).
+DEGENERATE = {
+    "ratio-noise": [4.002844512122932, 1.7259419750710532, -20.920600321529243,
+                    2.471756715113813, -19.506624098775525, 3.8034446732923457,
+                    1.6461207090291718, -19.470148133543457, 2.342396651009937,
+                    -18.141488030263865, -0.6330053806304932, -0.9252803921699524,
+                    -0.6966631412506104, -0.7625211477279663, -0.20920468866825104],
+    "remove-stuck": [3.741690723270097, -32.26239581107362, -0.26702882966767827,
+                     -32.23563991104409, -4.924356978811118, 3.496125305217463,
+                     -29.96527666636207, -0.25414290884448376, -29.904967600728853,
+                     -4.558179550655839, 0.5962638258934021, 0.6050516963005066,
+                     -0.9037310481071472, 0.7687113881111145, -0.5643919110298157],
+}
+
+
+def test_float_das_keeps_its_working_set_at_degenerate_vertices(tmp_path):
+    d = build_design("amb_cone", {"du_max": 0.6, "omega": 1047.1975511965977})
+    spec = spec_from_record(d)
+    solver = build_solver(spec, str(tmp_path), "float", method=get_method("das"),
+                          tunable=True)
+    for name, p in DEGENERATE.items():
+        p = np.asarray(p)
+        ref = exact_of(spec, p)
+        for k in (30, 60, 120):
+            solver.set_counts({"iterations": k})
+            z, st, _ = solver.solve(p)
+            assert np.max(np.abs(z[:spec.nu] - ref.z[:spec.nu])) <= 1e-3, (name, k)

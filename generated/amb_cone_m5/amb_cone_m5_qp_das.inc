@@ -46,7 +46,9 @@
  *      (lam, lam - lams) in REMOVE-mode, (lams, v) otherwise;
  *   5. ADD j into the top free slot if gamma > TOLS S_jj and a slot is free; else, in
  *      ADD-mode, EXCHANGE (j dependent on W: along the dual ray (-v, 1) slot k leaves and
- *      j takes it, multiplier the ratio); REMOVE slot k stepping lam to the ratio; or nothing;
+ *      j takes it, multiplier the ratio); REMOVE slot k stepping lam to the ratio (no slot
+ *      qualifying, as rounding can leave lam < 0: lam to lams, and the slot of min lams);
+ *      or nothing;
  *   6. B += c1 col col' + c2 nu nu', lams += tau1 col + tau2 nu, row k of B rewritten.
  * After ITERATIONS: one refinement step on the residual of the working rows, the status,
  * and a shrink z = t z (z = 0 is strictly feasible) so that lo <= A z <= up holds; with
@@ -256,12 +258,13 @@ DAS_NOINLINE static int RATIO(const real_t *restrict num, const real_t *restrict
 }
 
 /* nu = v - om col - e_rs; lam += a1 (lams - lam) - a2 v; lams += t1 col + t2 nu;
- * dl = lam - lams; lc[cid] = sg lams; returns min lams */
+ * dl = lam - lams; lc[cid] = sg lams; returns min lams (its slot in st->kmin, NV if none
+ * is negative) */
 DAS_NOINLINE static real_t VECUPD(QP_WORK *restrict st, const unsigned short *restrict ix, int rs,
                                   real_t om, real_t a1, real_t a2, real_t t1, real_t t2)
 {
     real_t lmin = LIT(0);
-    int s;
+    int s, km = NV;
     DAS_UNROLL
     for (s = 0; s < NS; ++s) {
         real_t vs = st->v[s], cs = st->B[ix[s]], ls = st->lams[s], l0 = st->lam[s];
@@ -274,6 +277,7 @@ DAS_NOINLINE static real_t VECUPD(QP_WORK *restrict st, const unsigned short *re
         st->lams[s] = ls1;
         st->dl[s] = l1 - ls1;
         st->lc[st->cid[s]] = st->sg[s] * ls1;
+        km = (ls1 < lmin) ? s : km;
         lmin = (ls1 < lmin) ? ls1 : lmin;
     }
     /* the -e_rs part of nu (nu[rs] = -1 exactly is set by the caller) */
@@ -281,8 +285,10 @@ DAS_NOINLINE static real_t VECUPD(QP_WORK *restrict st, const unsigned short *re
         real_t ls1 = st->lams[rs] - t2;
         st->lams[rs] = ls1;
         st->lc[st->cid[rs]] = st->sg[rs] * ls1;
+        km = (ls1 < lmin) ? rs : km;
         lmin = (ls1 < lmin) ? ls1 : lmin;
     }
+    st->kmin = km;
     return lmin;
 }
 
@@ -290,6 +296,7 @@ DAS_NOINLINE static real_t VECUPD(QP_WORK *restrict st, const unsigned short *re
 DAS_NOINLINE static void ITER(QP_WORK *restrict st, real_t *restrict z)
 {
     int s, j, k, kk, rs, rz, oldc, addm, remm, sing, isadd, isrem, isexc, ischg, isin, top;
+    int stuck;
     real_t best, side, sj, xs, gam, xv, xl, alpha, bkk, vk, lk, om;
     real_t c1, c2, tau1, tau2, a1, a2, lrs, qq, out[3];
     const real_t *Sj;
@@ -317,6 +324,12 @@ DAS_NOINLINE static void ITER(QP_WORK *restrict st, real_t *restrict z)
     xv = out[0];
     xl = out[1];
     alpha = out[2];
+    /* REMOVE-mode without a candidate: rounding left lam < 0 on the slot whose lams is
+     * below -told, so no lam / (lam - lams) qualifies. Step lam to lams (alpha = 1) and
+     * remove that slot, the most negative multiplier (it would otherwise stay forever) */
+    stuck = remm & (k == NV) & (st->cid[st->kmin] != NROW);
+    k = stuck ? st->kmin : k;
+    alpha = stuck ? LIT(1) : alpha;
     gam = S_DIAG[j] - xv;
     sing = addm & ((gam <= TOLS * S_DIAG[j]) | (st->nfree == 0));
     isadd = addm & !sing;
@@ -663,6 +676,7 @@ int QP_SOLVE(QP_WORK *ws, const real_t g[], real_t z[], QP_INFO *info)
     }
     st->nfree = NV;
     st->lmin = LIT(0);
+    st->kmin = NV;
     st->infeas = 0;
     st->nwork = 0;
 

@@ -41,6 +41,7 @@ class IterState:
     fs: np.ndarray
     nfree: np.ndarray
     lmin: np.ndarray
+    kmin: np.ndarray
     infeas: np.ndarray
     nwork: np.ndarray
     modes: np.ndarray
@@ -59,7 +60,8 @@ class IterState:
                    lc=np.zeros((ni, M + 1), dt), thr=np.tile(ref.thr0, (ni, 1)),
                    cid=np.full((ni, N + 1), M, int),
                    fs=np.tile(np.arange(N - 1, -2, -1), (ni, 1)), nfree=np.full(ni, N, int),
-                   lmin=np.zeros(ni, dt), infeas=np.zeros(ni, bool),
+                   lmin=np.zeros(ni, dt), kmin=np.full(ni, N, int),
+                   infeas=np.zeros(ni, bool),
                    nwork=np.zeros(ni, int), modes=np.zeros((ni, ref.K), int),
                    rows=np.zeros((ni, ref.K), int),
                    khuge=ref._key(np.array([ref.HUGE]))[0],
@@ -121,6 +123,7 @@ class DasIteration:
         st.nwork += (ischg | isin).astype(int)
         # (7) vectors
         st.lmin = np.zeros(ni, dt)
+        st.kmin = np.full(ni, N, int)
         for s in range(ns):
             vs, cs, ls, l0 = st.v[:, s].copy(), st.col[:, s].copy(), st.lams[:, s].copy(), \
                 st.lam[:, s].copy()
@@ -132,10 +135,12 @@ class DasIteration:
             st.lams[:, s] = ls1
             st.dl[:, s] = l1 - ls1
             st.lc[ar, st.cid[:, s]] = st.sg[:, s] * ls1
+            st.kmin = np.where(ls1 < st.lmin, s, st.kmin)
             st.lmin = np.where(ls1 < st.lmin, ls1, st.lmin)
         ls1 = st.lams[ar, rs] - tau2
         st.lams[ar, rs] = ls1
         st.lc[ar, st.cid[ar, rs]] = st.sg[ar, rs] * ls1
+        st.kmin = np.where(ls1 < st.lmin, rs, st.kmin)
         st.lmin = np.where(ls1 < st.lmin, ls1, st.lmin)
         st.lc[:, M] = zero
         st.lam[ar, rs] = lrs
@@ -194,6 +199,10 @@ class DasIteration:
             kb = np.where(bt, kr, kb)
             k = np.where(bt, s, k)
         alpha = self._fval(kb)
+        # REMOVE-mode without a candidate: lam to lams, remove the most negative slot
+        stuck = remm & (k == N) & (st.cid[ar, st.kmin] != self.M)
+        k = np.where(stuck, st.kmin, k)
+        alpha = np.where(stuck, one, alpha)
         gam = self.Sd[j] - xv
         sing = addm & ((gam <= self.TOLS * self.Sd[j]) | (st.nfree == 0))
         isadd = addm & ~sing

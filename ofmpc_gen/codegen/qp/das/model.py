@@ -38,7 +38,7 @@ TOL = {
     "double": {"eps": float(np.finfo(np.float64).eps), "kp": 1.0e4, "kd": 1.0e4, "ks": 1.0e-9,
                "kv": 1.0e3, "acc": 1.0e-6},
     "float": {"eps": float(np.finfo(np.float32).eps), "kp": 2.0e1, "kd": 2.0e1, "ks": 1.0e-4,
-              "kv": 1.0e1, "acc": 1.0e-3},
+              "kv": 1.0e2, "acc": 1.0e-3},
 }
 #: ``acc`` is the first-move accuracy a status OK stands for (the certificate's tolerance,
 #: input units).  The tolerances tolp, told of the iterations grow with the instance (no
