@@ -25,7 +25,7 @@ its answer at the cap is beyond tolerance.
 """
 from __future__ import annotations
 
-from typing import List, Optional, Sequence
+from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -48,6 +48,21 @@ def _subset(errors: InstanceErrors, idx: np.ndarray, part: InstanceErrors) -> In
                             for f in ("du0", "dz", "viol", "not_ok", "step", "du0r")))
 
 
+def _scan_down(run, summary, top: InstanceErrors, ok) -> Tuple[int, List[Comparison]]:
+    """(K, failed): the smallest K with every count from K up to the most working-set
+    changes passing ``ok``, each count from the shortcut (only the instances still changing
+    above it run again), and the comparison of the count below K that failed (if any)."""
+    work = top.step
+    chosen = int(work.max())
+    for k in range(chosen - 1, 0, -1):
+        idx = np.nonzero(work > k)[0]
+        c = summary(k, _subset(top, idx, run(k, idx)))
+        if not ok(c):
+            return chosen, [c]
+        chosen = k
+    return chosen, []
+
+
 def certify_das(problem: QpProblem, gs: np.ndarray, refs: Sequence[ExactSolution], *,
                 precision: str = "double", tol_du0: Optional[float] = None,
                 tol_violation: float = 1e-9, confirm: int = 2, k_max: Optional[int] = None,
@@ -58,9 +73,11 @@ def certify_das(problem: QpProblem, gs: np.ndarray, refs: Sequence[ExactSolution
 
     The first run is at ``k_max`` (default 2 NV + 10), doubled while an instance still
     changes its working set there, up to ``k_cap`` (default 8 NV + 40); an instance still
-    changing at ``k_cap`` leaves the method uncertified (``iterations`` None).  The scan of the
-    result holds the failing count below K (if any) and K .. K + confirm; ``max_work`` is
-    the most working-set changes of an instance (beyond it every count passes).
+    changing at ``k_cap`` is run at every count scanned (``unsettled``, module docstring),
+    and the method is uncertified (``iterations`` None) if the cap itself fails.  The scan
+    of the result holds the failing count below K (if any) and K .. K + confirm;
+    ``max_work`` is the most working-set changes of an instance (beyond it every count
+    passes, for the settled instances).
     """
     tol_du0 = _tolerance(precision, tol_du0)
     spec = problem.spec
@@ -94,14 +111,9 @@ def certify_das(problem: QpProblem, gs: np.ndarray, refs: Sequence[ExactSolution
             return Certificate(precision=precision, iterations=None, tol_du0=tol_du0,
                                tol_violation=tol_violation, n=len(gs), scan=tuple(scan),
                                max_work=int(work.max()), unsettled=unsettled)
-        chosen = int(work.max())
-        for k in range(int(work.max()) - 1, 0, -1):
-            idx = np.nonzero(work > k)[0]
-            c = summary(k, _subset(top, idx, run(k, idx)))
-            if not c.passes(tol_du0, tol_violation):
-                scan.append(c)
-                break
-            chosen = k
+        chosen, failed = _scan_down(run, summary, top,
+                                    lambda c: c.passes(tol_du0, tol_violation))
+        scan += failed
         for k in range(chosen, chosen + confirm + 1):
             c = summary(k, run(k))
             if not c.passes(tol_du0, tol_violation):

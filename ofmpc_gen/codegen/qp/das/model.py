@@ -282,19 +282,21 @@ def _rate_tightening(spec: QpSolverSpec, rate: np.ndarray) -> np.ndarray:
     return out
 
 
-def build_model(spec: QpSolverSpec) -> DasModel:
-    """The :class:`DasModel` of ``spec`` (pairing, scaling, H^-1, S, bounds, tolerances)."""
-    check_spec(spec)
+def _all_rows(spec: QpSolverSpec):
+    """(A, up, lo, m2, rate, shift, scale): every row (input rows two-sided first, move by
+    move, then the rate rows, then the one-sided input rows), scaled to unit norm when the
+    norms differ; ``rate`` marks the rate rows, ``shift`` as :attr:`DasModel.shift`."""
     rows, rup, rlo, n2 = move_rows(spec)
     eye = np.eye(spec.M)
     D, du, dshift = _rate_part(spec)
     A = np.vstack([np.kron(eye, rows[:n2]), D, np.kron(eye, rows[n2:])])
     up = np.concatenate([np.tile(rup[:n2], spec.M), du, np.tile(rup[n2:], spec.M)])
     lo = np.concatenate([np.tile(rlo[:n2], spec.M), -du, np.tile(rlo[n2:], spec.M)])
-    m, nv = A.shape
+    m = A.shape[0]
     m2 = n2 * spec.M + D.shape[0]
+    rate = (np.arange(m) >= n2 * spec.M) & (np.arange(m) < m2)
     shift = np.full(m, spec.nu)
-    shift[n2 * spec.M:m2] = dshift
+    shift[rate] = dshift
     nrm = np.linalg.norm(A, axis=1)
     scale = np.ones(m)
     if np.ptp(nrm) > 1e-12 * nrm.max():
@@ -302,11 +304,12 @@ def build_model(spec: QpSolverSpec) -> DasModel:
         A = A * scale[:, None]
         up = up * scale
         lo = np.where(lo <= -BIG, -BIG, lo * scale)
-    Hi = np.linalg.inv(spec.H)
-    Hi = 0.5 * (Hi + Hi.T)
-    Hi[np.abs(Hi) < 1e-14 * np.abs(Hi).max()] = 0.0
-    S = A @ Hi @ A.T
-    S = 0.5 * (S + S.T)
+    return A, up, lo, m2, rate, shift, scale
+
+
+def _nonzeros(A: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """(acol, aval): the columns and values of every row's nonzeros, padded with 0."""
+    m = A.shape[0]
     nnz = int(max(1, (A != 0).sum(1).max()))
     acol = np.zeros((m, nnz), int)
     aval = np.zeros((m, nnz))
@@ -314,10 +317,25 @@ def build_model(spec: QpSolverSpec) -> DasModel:
         nz = np.nonzero(A[r])[0]
         acol[r, :len(nz)] = nz
         aval[r, :len(nz)] = A[r, nz]
+    return acol, aval
+
+
+def build_model(spec: QpSolverSpec) -> DasModel:
+    """The :class:`DasModel` of ``spec`` (pairing, scaling, H^-1, S, bounds, tolerances)."""
+    check_spec(spec)
+    A, up, lo, m2, rate, shift, scale = _all_rows(spec)
+    m, nv = A.shape
+    Hi = np.linalg.inv(spec.H)
+    Hi = 0.5 * (Hi + Hi.T)
+    Hi[np.abs(Hi) < 1e-14 * np.abs(Hi).max()] = 0.0
+    S = A @ Hi @ A.T
+    S = 0.5 * (S + S.T)
+    acol, aval = _nonzeros(A)
+    nnz = acol.shape[1]
     if not (np.all(up > 0) and np.all(lo < 0)):
         raise DesignError("i0", "the dual active-set solver needs u = 0 strictly inside the "
                                 "limits (its final shrink)")
-    tighten = _rate_tightening(spec, (np.arange(m) >= n2 * spec.M) & (np.arange(m) < m2))
+    tighten = _rate_tightening(spec, rate)
     bs = float(max(np.abs(up).max(), np.abs(lo[:m2]).max() if m2 else 0.0))
     bs += _shift_range(spec) * float(scale.max()) if spec.has_rate else 0.0
     as1 = float(np.abs(A).sum(1).max())
