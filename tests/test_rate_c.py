@@ -319,3 +319,18 @@ def test_float_das_keeps_its_working_set_at_degenerate_vertices(tmp_path):
             solver.set_counts({"iterations": k})
             z, st, _ = solver.solve(p)
             assert np.max(np.abs(z[:spec.nu] - ref.z[:spec.nu])) <= 1e-3, (name, k)
+
+
+@pytest.mark.parametrize("tool", ["gcc", "clang", "cppcheck"])
+def test_static_checks_of_the_rate_folder(rate_folder, tool):
+    """Strict gcc / clang warnings, cppcheck (MISRA deviations within the documented set)
+    and static stack frames (a seventh argument to k_primal had made them dynamic)."""
+    from ofmpc_gen.toolchain import staticcheck
+    if shutil.which(tool) is None:
+        pytest.skip(f"{tool} not installed (CI installs it: .ci/run)")
+    r = staticcheck.run_static_checks(rate_folder[0], tools=(tool,))
+    assert r["ok"], staticcheck.summary(r)
+    if tool == "gcc":
+        assert all(s["qualifier"] == "static" for p in r["stack"].values() for s in p.values())
+    if tool == "cppcheck" and not any("MISRA" in s for s in r["skipped"]):
+        assert set(r["deviations"]) <= set(staticcheck.MISRA_DEVIATIONS)
