@@ -334,3 +334,12 @@ def test_static_checks_of_the_rate_folder(rate_folder, tool):
         assert all(s["qualifier"] == "static" for p in r["stack"].values() for s in p.values())
     if tool == "cppcheck" and not any("MISRA" in s for s in r["skipped"]):
         assert set(r["deviations"]) <= set(staticcheck.MISRA_DEVIATIONS)
+
+
+def test_simulate_with_the_compiled_rate_controller_states_the_rate_claim(rate_folder):
+    from ofmpc_gen.sim.scenarios import run
+    res = run("amb_1dof", {"du_max": 0.2}, rate_folder[0], quick=True)
+    rate = [c for c in res.claims if c.ref == "rate"]
+    assert res.metrics["c_controller_cases"] == 1 and len(rate) == 1 and rate[0].holds
+    assert all(c.holds for c in res.claims), [(c.statement, c.ours) for c in res.claims]
+    assert res.metrics["rate_margin"] <= 1e-9

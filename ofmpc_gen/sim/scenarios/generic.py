@@ -115,7 +115,7 @@ def _metrics(d, res, times, r_step, scale, noise_scale: float = 1.0) -> dict:
     # the mean over a noisy window is only this good: 3 standard errors of the noise
     n_win = max(1, int(np.sum(span(t_load, t_pulse))))
     noise_tol = 3.0 * noise_scale * np.sqrt(np.diag(Hsel @ d.est.V @ Hsel.T) / n_win) / rng_c
-    return {"duration_s": float(t[-1] + d.Ts), "offset_tol_rel": (OFFSET_TOL + noise_tol).tolist(), "controlled": [d.info.output_names[i] for i in
+    out = {"duration_s": float(t[-1] + d.Ts), "offset_tol_rel": (OFFSET_TOL + noise_tol).tolist(), "controlled": [d.info.output_names[i] for i in
                                                               np.argmax(Hsel, axis=1)],
             "ref_step": r_step.tolist(), "ref_error_rel": (err_ref / rng_c).tolist(),
             "load_error_rel": (err_load / rng_c).tolist(),
@@ -123,6 +123,10 @@ def _metrics(d, res, times, r_step, scale, noise_scale: float = 1.0) -> dict:
             "peak_dev_rel": (np.max(np.abs(res.y_true - y0), axis=0) / scale).tolist(),
             "u_min": res.u.min(axis=0).tolist(), "u_max": res.u.max(axis=0).tolist(),
             "limit_margin": margin, "statuses_seen": sorted({int(s) for s in res.status})}
+    if d.options.du_max is not None:   # the first move from u0: the controller starts there
+        du = np.abs(np.diff(np.vstack([d.info.u0, res.u]), axis=0))
+        out["rate_margin"] = float(np.max(du - np.broadcast_to(d.options.du_max, du.shape[1:])))
+    return out
 
 
 def _claims(d, m) -> list:
@@ -136,7 +140,10 @@ def _claims(d, m) -> list:
                   f"{100 * min(m['offset_tol_rel']):.3g} %)", bool(ok)),
             Claim("limits", "the commanded inputs stay inside the limits",
                   f"margin {m['limit_margin']:.3g} (<= 0: inside)",
-                  bool(m["limit_margin"] <= 1e-9))]
+                  bool(m["limit_margin"] <= 1e-9))] + ([
+            Claim("rate", "consecutive commands differ by at most du_max",
+                  f"margin {m['rate_margin']:.3g} (<= 0: within)",
+                  bool(m["rate_margin"] <= 1e-9))] if "rate_margin" in m else [])
 
 
 def _plot(d, res, times, out, plant) -> list:
