@@ -321,14 +321,26 @@ def test_float_das_keeps_its_working_set_at_degenerate_vertices(tmp_path):
             assert np.max(np.abs(z[:spec.nu] - ref.z[:spec.nu])) <= 1e-3, (name, k)
 
 
+@pytest.fixture(scope="module")
+def cone_rate_folder(tmp_path_factory):
+    """amb_cone with du_max (five inputs: NSHIFT = 5), rendered at a fixed count."""
+    d = build_design("amb_cone", {"du_max": 0.6})
+    out = str(tmp_path_factory.mktemp("cone_rate") / "amb_cone")
+    write_tree(out, render_all(d, fixed_schedule(d, 24, method="das")))
+    return out
+
+
+@pytest.mark.parametrize("which", ["amb_1dof", "amb_cone"])
 @pytest.mark.parametrize("tool", ["gcc", "clang", "cppcheck"])
-def test_static_checks_of_the_rate_folder(rate_folder, tool):
-    """Strict gcc / clang warnings, cppcheck (MISRA deviations within the documented set)
-    and static stack frames (a seventh argument to k_primal had made them dynamic)."""
+def test_static_checks_of_the_rate_folder(rate_folder, cone_rate_folder, tool, which):
+    """Strict gcc / clang warnings, cppcheck (MISRA deviations within the documented set:
+    `#if NSHIFT` with NSHIFT = 5 broke 20.8) and static stack frames (a seventh argument to
+    k_primal had made them dynamic)."""
     from ofmpc_gen.toolchain import staticcheck
     if shutil.which(tool) is None:
         pytest.skip(f"{tool} not installed (CI installs it: .ci/run)")
-    r = staticcheck.run_static_checks(rate_folder[0], tools=(tool,))
+    folder = rate_folder[0] if which == "amb_1dof" else cone_rate_folder
+    r = staticcheck.run_static_checks(folder, tools=(tool,))
     assert r["ok"], staticcheck.summary(r)
     if tool == "gcc":
         assert all(s["qualifier"] == "static" for p in r["stack"].values() for s in p.values())

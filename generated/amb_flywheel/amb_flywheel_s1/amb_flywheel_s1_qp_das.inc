@@ -69,7 +69,7 @@
 #define DAS_ABS(x) (((x) < LIT(0)) ? -(x) : (x))
 
 /* the bounds of row c in this call: the constants, or (rate rows) the call's own */
-#if NSHIFT
+#if NSHIFT > 0
 #define ROW_UP(c) (st->bu[c])
 #define ROW_LO(c) (st->bl[c])
 #define K_PRIMAL(st, z, best, side) das_primal(st, z, best, side)
@@ -439,7 +439,7 @@ static void das_wide_refine(QP_WORK *restrict st, real_t *restrict z)
 }
 #endif
 
-#if NSHIFT
+#if NSHIFT > 0
 /* Rate rows: u = u_prev (0 where not finite) shrunk toward 0 into the input rows (with
  * the rounding margin of the final shrink), this call's bounds (k_bounds: move 0's rate
  * rows centred on u_prev as given when the shrink is within 64 margins of 1, a saturated
@@ -518,7 +518,7 @@ static int das_finish(QP_WORK *restrict st, const real_t *restrict g, real_t *re
     for (c = 0; c < NROW; ++c) {
         real_t vu = st->y[c] - ROW_UP(c);
         real_t vl = ROW_LO(c) - st->y[c];
-#if NSHIFT
+#if NSHIFT > 0
         real_t d = st->y[c] - st->yf[c], mu = gamr * (st->ya[c] + st->yfa[c]);
         real_t bup = ROW_UP(c) - st->yf[c], blo = st->yf[c] - ROW_LO(c);
 #else
@@ -534,7 +534,7 @@ static int das_finish(QP_WORK *restrict st, const real_t *restrict g, real_t *re
         t = (hi * t > bup) ? th : t;
         t = (lo * t > blo) ? tl : t;
     }
-#if NSHIFT
+#if NSHIFT > 0
     t = (t > LIT(0)) ? t : LIT(0);   /* zf within rounding of a row's edge: z = zf */
 #endif
     /* primal: the instance's tolerance capped at the certified accuracy (TOLPC); dual: a
@@ -546,7 +546,7 @@ static int das_finish(QP_WORK *restrict st, const real_t *restrict g, real_t *re
              ? QP_OK : QP_NOT_CONVERGED;
     DAS_UNROLL
     for (i = 0; i < NV; ++i) {
-#if NSHIFT
+#if NSHIFT > 0
         real_t zi = ZF(i) + t * (z[i] - ZF(i));
 #else
         real_t zi = t * z[i];
@@ -607,7 +607,7 @@ static int das_finish(QP_WORK *restrict st, const real_t *restrict g, real_t *re
     return status;
 }
 
-#if NSHIFT
+#if NSHIFT > 0
 int QP_SOLVE(QP_WORK *ws, const real_t g[], const real_t u_prev[], real_t z[], QP_INFO *info)
 #else
 int QP_SOLVE(QP_WORK *ws, const real_t g[], real_t z[], QP_INFO *info)
@@ -633,7 +633,7 @@ int QP_SOLVE(QP_WORK *ws, const real_t g[], real_t z[], QP_INFO *info)
         st->gg[i] = gfin ? g[i] : LIT(0);
         st->w[i] = zr;
     }
-#if NSHIFT
+#if NSHIFT > 0
     ufin = das_hold(st, u_prev);  /* zf and this call's bounds */
 #endif
     k_hiw(st->w, st->gg, st->zu); /* zu = -H^-1 g */
