@@ -213,6 +213,25 @@ def test_the_scheduler_of_a_scheduled_folder_is_clean(tmp_path):
     assert "gcc" in res["tools"]
 
 
+def test_a_one_cell_schedule_has_a_clean_scheduler(tmp_path):
+    """amb_cone over its speed range needs one cell (as the seed found): the scheduler
+    then has no switching, and cppcheck found the dead paths of the general code
+    (CELL_HI[-1], a switch with only a default)."""
+    import shutil
+    import subprocess
+    import sys
+    from ofmpc_gen.toolchain.scheduled import scheduler_static_check
+    if shutil.which("gcc") is None or shutil.which("cppcheck") is None:
+        pytest.skip("gcc / cppcheck not installed (CI installs them: .ci/run)")
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    out = str(tmp_path / "cone")
+    subprocess.run([sys.executable, os.path.join(root, "cli.py"), "generate", "amb_cone",
+                    "--schedule", "omega", "--out", out], check=True, capture_output=True)
+    res = scheduler_static_check(out)
+    assert res["ok"], res["findings"]
+    assert {"gcc", "cppcheck"} <= set(res["tools"])
+
+
 def test_every_check_sets_the_precision_both_ways():
     """A --float folder defaults to float: the double passes must say -D<NAME>_USE_DOUBLE."""
     from ofmpc_gen.toolchain.staticcheck import _defines
