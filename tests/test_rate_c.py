@@ -144,6 +144,7 @@ def test_generated_rate_folder_certifies_and_verifies(rate_folder):
     assert cert.method.name == "das"
     header = open(os.path.join(out, "amb_1dof_qp.h")).read()
     assert "AMB_1DOF_QP_HAS_RATE 1" in header and "u_prev[]" in header
+    assert "#define AMB_1DOF_DU_MAX { 0.2 }" in open(os.path.join(out, "amb_1dof.h")).read()
     rep = verify(out)
     assert rep["ok"], rep
     cl = rep["closed_loop"]

@@ -296,6 +296,10 @@ def limit_macros(design: DesignRecord) -> List[str]:
     if lim is not None and lim.u_min is not None:
         out += [f"#define {N}_U_MIN {_init_list(lim.u_min)}  /* input limits [{unit}] */",
                 f"#define {N}_U_MAX {_init_list(lim.u_max)}"]
+    if design.options.du_max is not None:
+        du = np.broadcast_to(np.asarray(design.options.du_max, float), (design.model.nu,))
+        out.append(f"#define {N}_DU_MAX {_init_list(du)}  /* rate limit: |u_k - u_(k-1)| "
+                   f"per period [{unit}] */")
     if has_offsets(design):
         out += [f"#define {N}_U0 {_init_list(design.info.u0)}  /* operating input [{unit}] */",
                 f"#define {N}_Y0 {_init_list(design.info.y0)}  /* operating output h(x0) */"]
