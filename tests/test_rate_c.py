@@ -356,3 +356,19 @@ def test_simulate_with_the_compiled_rate_controller_states_the_rate_claim(rate_f
     assert res.metrics["c_controller_cases"] == 1 and len(rate) == 1 and rate[0].holds
     assert all(c.holds for c in res.claims), [(c.statement, c.ours) for c in res.claims]
     assert res.metrics["rate_margin"] <= 1e-9
+
+
+def test_unbalance_rejection_takes_a_rate_limit():
+    """The rotating disturbance states enter g only: the QP rows' theta takes the plant's
+    disturbances (it took all of dhat, and the rows' E did not fit)."""
+    d = build_design("amb_cone", {"unbalance": True, "omega": 1047.1975511965977,
+                                  "du_max": 1.0})
+    assert d.sync is not None and spec_from_record(d).has_rate
+    py = ReferenceController(d)
+    scale = np.asarray(d.y_range, float)
+    prev = np.zeros(d.model.nu)
+    for k in range(40):
+        u, _ = py.step(d.info.y0 - 0.3 * scale * np.exp(-k / 10.0))
+        du = u - d.info.u0
+        assert np.all(np.abs(du - prev) <= 1.0 + 1e-9)
+        prev = du

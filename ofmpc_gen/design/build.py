@@ -227,10 +227,10 @@ def _rotating(pm: PlantModel, lin, o: DesignOptions):
     """(pairs, Bs, Rs) of ``unbalance=true`` (:mod:`.synchronous`), or DesignError naming
     the setting that rules it out."""
     for key, bad in (("y_min", o.y_min is not None), ("y_max", o.y_max is not None),
-                     ("du_max", o.du_max is not None), ("target", o.target != "exact")):
+                     ("target", o.target != "exact")):
         if bad:
-            raise DesignError("unbalance", f"unbalance rejection is built for input limits "
-                                           f"and exact targets; drop {key}")
+            raise DesignError("unbalance", f"unbalance rejection is built for input and rate "
+                                           f"limits and exact targets; drop {key}")
     pairs = synchronous_pairs(pm.dist_names, pm.synchronous)
     omega = float(pm.w0[pm.spin_input])
     if not abs(omega) * o.Ts > 1e-6:
