@@ -173,8 +173,9 @@ class ReferenceController:
         """(du, status, z) of one period: the QP from state ``xq`` and the targets."""
         d = self.d
         g = d.gradient(xq - xt, ut, dhat)
-        # the QP rows' theta = [x; d; u_t; u_prev] takes the plant's disturbances: the
-        # rotating states of unbalance rejection (last in dhat) enter g only
-        theta = np.concatenate([xq, dhat[:d.model.nd], ut, self.u_prev])
+        # the QP rows' theta = [x; d; u_t; u_prev]: the rotating states of unbalance
+        # rejection (last in dhat) enter g only
+        dq = dhat if d.sync is None else dhat[:dhat.size - d.sync.ns]
+        theta = np.concatenate([xq, dq, ut, self.u_prev])
         sol = self.qp_solver.solve(g, d.qp.rhs(theta))
         return sol.z[:d.model.nu].copy(), sol.status, sol.z
