@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
+from scipy.optimize import linprog
 
 from ..errors import DesignError
 from ..validate import per_channel
@@ -140,4 +141,18 @@ def shrink_rate_move(A: np.ndarray, up: np.ndarray, lo: Optional[np.ndarray],
     return base + max(t, 0.0) * d
 
 
-__all__ = ["InputLimits", "input_limits", "shrink_move", "shrink_rate_move"]
+def input_reach(A: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """Per input, the largest |u_i| with A u <= up (two LPs each; inf where the rows do not
+    bound it)."""
+    nu = A.shape[1]
+    out = np.zeros(nu)
+    for i in range(nu):
+        for sgn in (1.0, -1.0):
+            c = np.zeros(nu)
+            c[i] = -sgn
+            lp = linprog(c, A_ub=A, b_ub=up, bounds=[(None, None)] * nu, method="highs")
+            out[i] = max(out[i], abs(float(lp.x[i])) if lp.status == 0 else np.inf)
+    return out
+
+
+__all__ = ["InputLimits", "input_limits", "input_reach", "shrink_move", "shrink_rate_move"]

@@ -19,10 +19,10 @@ from dataclasses import dataclass, field
 from typing import Tuple
 
 import numpy as np
-from scipy.optimize import linprog
 
 from ..errors import DesignError
 from ..validate import per_channel
+from .limits import input_reach
 from .record import DesignRecord
 
 
@@ -129,16 +129,7 @@ def default_region(d: DesignRecord) -> Region:
 
 def input_box(d: DesignRecord) -> np.ndarray:
     """Per input, the largest |u_i| (deviation) the input limits allow."""
-    Gu, hu = d.limits.rows
-    nu = Gu.shape[1]
-    out = np.zeros(nu)
-    for i in range(nu):
-        for sgn in (1.0, -1.0):
-            c = np.zeros(nu)
-            c[i] = -sgn
-            lp = linprog(c, A_ub=Gu, b_ub=hu, bounds=[(None, None)] * nu, method="highs")
-            out[i] = max(out[i], abs(float(lp.x[i])) if lp.status == 0 else np.inf)
-    return out
+    return input_reach(*d.limits.rows)
 
 
 def parameter_map(d: DesignRecord) -> np.ndarray:

@@ -21,8 +21,7 @@ from typing import Dict, List, Tuple
 
 import numpy as np
 
-from scipy.optimize import linprog
-
+from ....design.limits import input_reach
 from ....errors import DesignError
 from ..spec import QpSolverSpec
 
@@ -252,16 +251,9 @@ def _shift_range(spec: QpSolverSpec) -> float:
     """Largest |u_prev_i| the input rows allow (what a shift can add to a bound)."""
     if not spec.has_rate:
         return 0.0
-    G, h = spec.G()[:spec.rows_per_move], spec.h()[:spec.rows_per_move]
-    best = 0.0
-    for i in range(spec.nu):
-        for sgn in (1.0, -1.0):
-            c = np.zeros(spec.nu)
-            c[i] = -sgn
-            lp = linprog(c, A_ub=G[:, :spec.nu], b_ub=h, bounds=[(None, None)] * spec.nu,
-                         method="highs")
-            best = max(best, abs(float(lp.x[i])) if lp.status == 0 else float(np.max(h)))
-    return best
+    h = spec.h()[:spec.rows_per_move]
+    reach = input_reach(spec.G_move(), h)
+    return float(np.max(np.where(np.isfinite(reach), reach, np.max(h))))
 
 
 def _rate_tightening(spec: QpSolverSpec, rate: np.ndarray) -> np.ndarray:
