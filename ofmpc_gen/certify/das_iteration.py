@@ -68,68 +68,82 @@ class IterState:
                    ktol=ref._key(np.array([ref.TOLV]))[0])
 
 
-
-
 class DasIteration:
     """The iteration of the das solver; mixed into DasReference, whose constants (dt, N, M,
     S, Sd, idx, TOLS, HUGE, thr0) and kernels (_primal, _symv, _key, _fval) it uses."""
 
     def _iteration(self, st: "IterState", ns: int, it: int) -> None:
         """One iteration on ``ns`` slots (das_iter_<ns> of the C), every instance at once:
-        the decision (:meth:`_decide`), then the update of the working set."""
+        the decision (:meth:`_decide`), the step's scalars (:meth:`_scalars`), the working
+        set's bookkeeping (:meth:`_bookkeep`), then its vectors and factor (:meth:`_vectors`)."""
         d = self._decide(st, ns)
-        dt, N, M = self.dt, self.N, self.M
-        ar, ni = st.ar, st.ar.size
+        c = self._scalars(st, d, ns)
+        self._bookkeep(st, d, c)
+        self._vectors(st, d, c, ns)
+        st.modes[:, it] = np.where(d.isadd, 0, np.where(d.isrem, 1, np.where(d.isexc, 2, 3)))
+        st.rows[:, it] = np.where(d.isadd, d.j, d.k)
+
+    def _scalars(self, st: "IterState", d: SimpleNamespace, ns: int) -> SimpleNamespace:
+        """Steps (4)-(5): the leaving slot's column and the step's scalars, branch-free with
+        0/1 masks (the C's order of operations)."""
+        dt, N = self.dt, self.N
+        ar = st.ar
         one, zero = dt(1.0), dt(0.0)
-        alpha, isadd, isexc, isin, isrem = d.alpha, d.isadd, d.isexc, d.isin, d.isrem
-        j, k, kk, sj, ischg, gam, xl = d.j, d.k, d.kk, d.sj, d.ischg, d.gam, d.xl
-        # (4) the leaving slot's column
+        kk = d.kk
         ix = self.idx[kk]
         for s in range(ns):
             st.col[:, s] = st.B[ar, ix[:, s]]
         bkk = st.B[ar, pk_index(kk, kk)]
         vk = st.v[ar, kk]
         lk = st.lams[ar, kk]
-        # (5) scalars with 0/1 masks
-        fch, fex, fin_, frem = (a.astype(dt) for a in (ischg, isexc, isin, isrem))
-        fsp = (sj > zero).astype(dt)
+        fch, fex, fin_, frem = (a.astype(dt) for a in (d.ischg, d.isexc, d.isin, d.isrem))
+        fsp = (d.sj > zero).astype(dt)
         bsafe = fch * bkk + (one - fch)
         c1 = -fch / bsafe
         om = fex * vk / bsafe
-        gam2 = gam + vk * om
-        xl2 = xl - lk * om
+        gam2 = d.gam + vk * om
+        xl2 = d.xl - lk * om
         gsafe = fin_ * gam2 + (one - fin_)
         c2 = fin_ / gsafe
-        rj = fsp * st.rup[ar, j] + (one - fsp) * st.rlo[ar, j]
-        tau1 = c1 * lk
-        tau2 = c2 * (xl2 - rj)
-        a1 = fin_ + frem * alpha
-        a2 = fex * alpha
-        lrs = fex * alpha
+        rj = fsp * st.rup[ar, d.j] + (one - fsp) * st.rlo[ar, d.j]
         top = st.fs[ar, st.nfree - (st.nfree > 0)]
-        rs = np.where(isadd, top, np.where(isexc, kk, N))
-        rz = np.where(isrem, kk, N)
-        oldc = st.cid[ar, kk]
-        # (6) bookkeeping
+        return SimpleNamespace(
+            ix=ix, c1=c1, c2=c2, om=om, tau1=c1 * lk, tau2=c2 * (xl2 - rj),
+            a1=fin_ + frem * d.alpha, a2=fex * d.alpha, lrs=fex * d.alpha,
+            rs=np.where(d.isadd, top, np.where(d.isexc, kk, N)), rz=np.where(d.isrem, kk, N))
+
+    def _bookkeep(self, st: "IterState", d: SimpleNamespace, c: SimpleNamespace) -> None:
+        """Step (6): thresholds, signs, row ids and the free-slot stack."""
+        ar, M, N = st.ar, self.M, self.N
+        zero = self.dt(0.0)
+        rs, rz = c.rs, c.rz
+        oldc = st.cid[ar, d.kk]
         st.lc[ar, oldc] = zero
         st.thr[ar, oldc] = self.thr0[oldc]
-        st.thr[ar, np.where(isin, j, M)] = self.HUGE
-        st.sg[ar, rs] = sj
-        st.cid[ar, rs] = np.where(rs < N, j, M)
+        st.thr[ar, np.where(d.isin, d.j, M)] = self.HUGE
+        st.sg[ar, rs] = d.sj
+        st.cid[ar, rs] = np.where(rs < N, d.j, M)
         st.sg[ar, rz] = zero
         st.cid[ar, rz] = M
         st.fs[ar, st.nfree] = rz
-        st.nfree = st.nfree + isrem.astype(int) - isadd.astype(int)
-        st.nwork += (ischg | isin).astype(int)
-        # (7) vectors
+        st.nfree = st.nfree + d.isrem.astype(int) - d.isadd.astype(int)
+        st.nwork += (d.ischg | d.isin).astype(int)
+
+    def _vectors(self, st: "IterState", d: SimpleNamespace, c: SimpleNamespace,
+                 ns: int) -> None:
+        """Step (7): the multipliers, their minimum, and the rank-2 update of the factor."""
+        dt, N, M = self.dt, self.N, self.M
+        ar, ni = st.ar, st.ar.size
+        one, zero = dt(1.0), dt(0.0)
+        rs, rz = c.rs, c.rz
         st.lmin = np.zeros(ni, dt)
         st.kmin = np.full(ni, N, int)
         for s in range(ns):
             vs, cs, ls, l0 = st.v[:, s].copy(), st.col[:, s].copy(), st.lams[:, s].copy(), \
                 st.lam[:, s].copy()
-            n2 = vs - om * cs
-            l1 = l0 + a1 * (ls - l0) - a2 * vs
-            ls1 = tau2 * n2 + (tau1 * cs + ls)
+            n2 = vs - c.om * cs
+            l1 = l0 + c.a1 * (ls - l0) - c.a2 * vs
+            ls1 = c.tau2 * n2 + (c.tau1 * cs + ls)
             st.nu2[:, s] = n2
             st.lam[:, s] = l1
             st.lams[:, s] = ls1
@@ -137,29 +151,27 @@ class DasIteration:
             st.lc[ar, st.cid[:, s]] = st.sg[:, s] * ls1
             st.kmin = np.where(ls1 < st.lmin, s, st.kmin)
             st.lmin = np.where(ls1 < st.lmin, ls1, st.lmin)
-        ls1 = st.lams[ar, rs] - tau2
+        ls1 = st.lams[ar, rs] - c.tau2
         st.lams[ar, rs] = ls1
         st.lc[ar, st.cid[ar, rs]] = st.sg[ar, rs] * ls1
         st.kmin = np.where(ls1 < st.lmin, rs, st.kmin)
         st.lmin = np.where(ls1 < st.lmin, ls1, st.lmin)
         st.lc[:, M] = zero
-        st.lam[ar, rs] = lrs
+        st.lam[ar, rs] = c.lrs
         st.lam[ar, rz] = zero
         st.lams[ar, rz] = zero
-        st.dl[ar, rs] = lrs - st.lams[ar, rs]
+        st.dl[ar, rs] = c.lrs - st.lams[ar, rs]
         st.dl[ar, rz] = zero
         st.nu2[ar, rs] = -one
         for i in range(ns):
-            ai = c1 * st.col[:, i]
-            ci = c2 * st.nu2[:, i]
+            ai = c.c1 * st.col[:, i]
+            ci = c.c2 * st.nu2[:, i]
             for jj in range(i + 1):
                 pk = pk_index(i, jj)
                 st.B[:, pk] = ai * st.col[:, jj] + (ci * st.nu2[:, jj] + st.B[:, pk])
-        qq = -c2 * isexc.astype(dt)
+        qq = -c.c2 * d.isexc.astype(dt)
         for s in range(ns):
-            st.B[ar, ix[:, s]] = qq * st.nu2[:, s]
-        st.modes[:, it] = np.where(isadd, 0, np.where(isrem, 1, np.where(isexc, 2, 3)))
-        st.rows[:, it] = np.where(isadd, j, k)
+            st.B[ar, c.ix[:, s]] = qq * st.nu2[:, s]
 
     def _decide(self, st: "IterState", ns: int) -> SimpleNamespace:
         """Steps (1)-(3) of an iteration: the most violated row or the negative multiplier,
