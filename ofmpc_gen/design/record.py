@@ -301,48 +301,34 @@ def _opt_arr(v) -> Optional[np.ndarray]:
     return None if v is None else np.array(v, dtype=float)
 
 
-def record_from_dict(data: dict) -> DesignRecord:
-    """Rebuild a :class:`DesignRecord` from the JSON object of :func:`record_to_dict`."""
-    if data.get("format") != FORMAT:
-        raise DesignError("design.json", f"layout {data.get('format')!r} is not {FORMAT}: "
-                                         "regenerate the folder with this version")
+def _model_from(data: dict):
+    """(model, aug, sync) of a design.json object."""
     A = _arr(data, "A")
     nx = A.shape[0]
-    B = _arr(data, "B", (nx, -1))
-    nu = B.shape[1]
     C = _arr(data, "C", (-1, nx))
     Bd = _arr(data, "Bd", (nx, -1))
     Cd = _arr(data, "Cd", (C.shape[0], Bd.shape[1]))
-    Ts = float(data["Ts"])
-    model = DiscreteModel(A=A, B=B, Bd=_arr(data, "Bd_plant", (nx, -1)), C=C, Ts=Ts,
-                          state_names=tuple(data["state_names"]))
+    model = DiscreteModel(A=A, B=_arr(data, "B", (nx, -1)), Bd=_arr(data, "Bd_plant", (nx, -1)),
+                          C=C, Ts=float(data["Ts"]), state_names=tuple(data["state_names"]))
     sync = SynchronousModel.from_dict(data["sync"]) if "sync" in data else None
     Aaug, Baug, Caug = augmented_matrices(model, Bd, Cd, None if sync is None else sync.Rs)
     aug = AugmentedModel(Aaug=Aaug, Baug=Baug, Caug=Caug, Bd=Bd, Cd=Cd, nx=nx, nd=Bd.shape[1],
                          ns=0 if sync is None else sync.ns)
-    est = Estimator(L=_arr(data, "L"), Lc=_arr(data, "Lc"), Pcov=_arr(data, "Pcov"),
-                    W=_arr(data, "W"), V=_arr(data, "V"), rho=float(data["rho"]),
-                    form=data["estimator"],
-                    spectral_radius=float(data["estimator_spectral_radius"]))
-    targets = TargetSelector(T=_arr(data, "target"), Hsel=_arr(data, "Hsel"), nx=nx, nu=nu)
+    return model, aug, sync
+
+
+def _qp_from(data: dict, nx: int, nu: int) -> CondensedQP:
+    """The condensed QP of a design.json object."""
     N, M = int(data["N"]), int(data["M"])
-    H = _arr(data, "H")
     G = _arr(data, "G", (-1, nu * M))
     E = _arr(data, "E") if "E" in data else np.zeros((G.shape[0], 0) if G.shape[0] else (0, 0))
-    qp = CondensedQP(H=H, F=_arr(data, "F", (nx, nu * M)), G=G, h=_arr(data, "h"), E=E,
-                     N=N, M=M, nu=nu)
-    coil = None
-    if "Ku" in data:
-        coil = CoilMap(Ku=_arr(data, "Ku"), i0=_arr(data, "i0"), i_max=float(data["i_max"]),
-                       i_min=None if data["i_min"] is None else float(data["i_min"]))
-    pd = dfilter = None
-    if "pd" in data:
-        p = data["pd"]
-        pd = PDGains(Kp=np.array(p["Kp"], float), Kd=np.array(p["Kd"], float),
-                     tau_inv=np.array(p["tau_inv"], float), coupling=float(p["dropped_coupling"]))
-    if "dfilter_a" in data:
-        dfilter = DerivativeFilter(a=_arr(data, "dfilter_a"), Ts=Ts)
-    info = PlantInfo(name=data["plant"], ref=data["plant_ref"], params=dict(data["params"]),
+    return CondensedQP(H=_arr(data, "H"), F=_arr(data, "F", (nx, nu * M)), G=G,
+                       h=_arr(data, "h"), E=E, N=N, M=M, nu=nu)
+
+
+def _info_from(data: dict) -> PlantInfo:
+    """The plant's :class:`PlantInfo` of a design.json object."""
+    return PlantInfo(name=data["plant"], ref=data["plant_ref"], params=dict(data["params"]),
                      state_names=tuple(data["plant_state_names"]),
                      input_names=tuple(data["input_names"]),
                      dist_names=tuple(data["disturbance_names"]),
@@ -353,18 +339,49 @@ def record_from_dict(data: dict) -> DesignRecord:
                      w0=_arr(data, "w0"), y0=_arr(data, "y0"),
                      input_units=tuple(data["input_units"]),
                      output_units=tuple(data["output_units"]))
-    limits = None
+
+
+def _limits_from(data: dict, nu: int):
+    """(coil, limits, pd, dfilter) of a design.json object: each None where absent."""
+    coil = pd = dfilter = limits = None
+    if "Ku" in data:
+        coil = CoilMap(Ku=_arr(data, "Ku"), i0=_arr(data, "i0"), i_max=float(data["i_max"]),
+                       i_min=None if data["i_min"] is None else float(data["i_min"]))
+    if "pd" in data:
+        p = data["pd"]
+        pd = PDGains(Kp=np.array(p["Kp"], float), Kd=np.array(p["Kd"], float),
+                     tau_inv=np.array(p["tau_inv"], float), coupling=float(p["dropped_coupling"]))
+    if "dfilter_a" in data:
+        dfilter = DerivativeFilter(a=_arr(data, "dfilter_a"), Ts=float(data["Ts"]))
     if "limits" in data:
         lm = data["limits"]
         limits = InputLimits(A=np.array(lm["A"], float).reshape(-1, nu),
                              up=np.array(lm["up"], float), lo=_opt_arr(lm["lo"]),
                              u_min=_opt_arr(lm["u_min"]), u_max=_opt_arr(lm["u_max"]))
-    return DesignRecord(name=data["name"], info=info, options=DesignOptions(**data["options"]),
+    return coil, limits, pd, dfilter
+
+
+def record_from_dict(data: dict) -> DesignRecord:
+    """Rebuild a :class:`DesignRecord` from the JSON object of :func:`record_to_dict`."""
+    if data.get("format") != FORMAT:
+        raise DesignError("design.json", f"layout {data.get('format')!r} is not {FORMAT}: "
+                                         "regenerate the folder with this version")
+    model, aug, sync = _model_from(data)
+    nx, nu = model.nx, model.nu
+    est = Estimator(L=_arr(data, "L"), Lc=_arr(data, "Lc"), Pcov=_arr(data, "Pcov"),
+                    W=_arr(data, "W"), V=_arr(data, "V"), rho=float(data["rho"]),
+                    form=data["estimator"],
+                    spectral_radius=float(data["estimator_spectral_radius"]))
+    targets = TargetSelector(T=_arr(data, "target"), Hsel=_arr(data, "Hsel"), nx=nx, nu=nu)
+    coil, limits, pd, dfilter = _limits_from(data, nu)
+    return DesignRecord(name=data["name"], info=_info_from(data),
+                        options=DesignOptions(**data["options"]),
                         overrides=dict(data["overrides"]), model=model, f0=_arr(data, "f0"),
                         aug=aug, est=est, targets=targets, Q=_arr(data, "Q"), R=_arr(data, "R"),
-                        P=_arr(data, "P"), qp=qp, K=_arr(data, "K"), pd=pd, dfilter=dfilter,
-                        coil=coil, limits=limits, y_scale=_arr(data, "y_scale"),
-                        y_range=_opt_arr(data["y_range"]), sync=sync)
+                        P=_arr(data, "P"), qp=_qp_from(data, nx, nu), K=_arr(data, "K"), pd=pd,
+                        dfilter=dfilter, coil=coil, limits=limits,
+                        y_scale=_arr(data, "y_scale"), y_range=_opt_arr(data["y_range"]),
+                        sync=sync)
 
 
 def load_record(folder: str) -> DesignRecord:
