@@ -11,7 +11,7 @@ import os
 import numpy as np
 import pytest
 
-from conftest import DC_MOTOR, SERVO, THERMAL
+from conftest import DC_MOTOR, MAGLEV, SERVO, THERMAL
 from ofmpc_gen.certify.targets import saturation_reference, targets_current
 from ofmpc_gen.codegen.controller import check_generatable
 from ofmpc_gen.design import build_design
@@ -55,6 +55,19 @@ def test_verify_checks_the_target_qp_and_a_saturating_run(thermal):
     assert rep["ok"], rep
     sr = rep["targets"]["saturation_run"]
     assert sr["periods_saturated"] > 100 and sr["max_du"] <= 1e-9 and not sr["stopped"]
+    assert sr["replay_max_du"] <= 1e-9 and sr["held"] and sr["limit_margin"] <= 1e-9
+
+
+def test_a_design_that_loses_its_saturation_run_is_reported_not_failed(tmp_path):
+    """maglev with constrained targets drops the ball under full-range references in Python
+    as in C; verify passes on the replay (the C matches) and says the design did not hold."""
+    from ofmpc_gen.certify.verify import verify
+    out = str(tmp_path / "maglev")
+    generate(MAGLEV, {"target": "constrained"}, out)
+    rep = verify(out, n=500)
+    sr = rep["targets"]["saturation_run"]
+    assert sr["stopped"] and sr["stopped_c"] and not sr["held"]
+    assert sr["replay_max_du"] <= 1e-9 and sr["max_dx"] <= 1e-9 and sr["ok"] and rep["ok"]
 
 
 def test_compiled_targets_stay_inside_the_limits_and_match_python(thermal):

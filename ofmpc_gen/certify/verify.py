@@ -125,21 +125,41 @@ def verify_targets(design: DesignRecord, out_dir: str, entry: dict) -> dict:
             out[prec] = {"iterations": k, "max_du0": c.max_du0, "tol_du0": tol,
                          "max_violation": c.max_violation,
                          "ok": bool(c.max_du0 <= tol and c.max_violation <= 1e-9)}
+    out["saturation_run"] = saturation_agreement(design, out_dir)
+    sr = out["saturation_run"]
+    out["ok"] = bool(out["double"]["ok"] and out["float"]["ok"] and sr["ok"])
+    return out
+
+
+def saturation_agreement(design: DesignRecord, out_dir: str) -> dict:
+    """The compiled controller against the Python one in :func:`saturation_run`: the
+    measurements of the compiled loop replayed into the reference (``replay_max_du``, the
+    verdict, as in :func:`closed_loop_agreement`), and the two independent loops (``max_du``,
+    ``max_dx`` relative to each state's size over the run, where they stop).  ``held``
+    says whether the design kept its outputs inside twice their range: a design that
+    leaves it under references its inputs cannot hold does so in Python too (amb_cone
+    with target_share 0.5 and du_max = 0.6 A: after 91 saturated periods, both loops
+    within 9e-13 A); that is reported, not a mismatch of the C."""
     rc = saturation_run(design, CController(out_dir))
     rp = saturation_run(design, ReferenceController(design))
     n = min(len(rc.u), len(rp.u))
     ref, tq = saturation_reference(design), design.target_qp
+    r0 = design.targets.Hsel @ design.info.y0
+    replay = ReferenceController(design)
+    du_replay = max(float(np.max(np.abs(replay.step(y, r0 + ref(t))[0] - u)))
+                    for y, u, t in zip(rc.y, rc.u, rc.t))
     saturated = int(sum(not tq.inside(design.targets(dh, ref(t))[1])
                         for dh, t in zip(rp.dhat[:n], rp.t[:n])))
-    out["saturation_run"] = {"steps": n, "stopped": bool(np.isfinite(rp.stopped_at)),
-                             "stopped_c": bool(np.isfinite(rc.stopped_at)),
-                             "max_du": float(np.max(np.abs(rc.u[:n] - rp.u[:n]))),
-                             "max_dx": float(np.max(np.abs(rc.x[:n] - rp.x[:n]))),
-                             "periods_saturated": saturated}
-    sr = out["saturation_run"]
-    sr["ok"] = bool(sr["max_du"] <= 1e-6 and sr["max_dx"] <= 1e-9
-                    and sr["stopped"] == sr["stopped_c"])
-    out["ok"] = bool(out["double"]["ok"] and out["float"]["ok"] and sr["ok"])
+    size = np.maximum(1.0, np.max(np.abs(rp.x[:n]), axis=0))
+    out = {"steps": n, "stopped": bool(np.isfinite(rp.stopped_at)),
+           "stopped_c": bool(np.isfinite(rc.stopped_at)),
+           "held": not bool(np.isfinite(rp.stopped_at)), "replay_max_du": du_replay,
+           "max_du": float(np.max(np.abs(rc.u[:n] - rp.u[:n]))),
+           "max_dx": float(np.max(np.abs(rc.x[:n] - rp.x[:n]) / size)),
+           "periods_saturated": saturated}
+    Gu, hu = design.limits.rows
+    out["limit_margin"] = float(np.max((rc.u - design.info.u0) @ Gu.T - hu))
+    out["ok"] = bool(du_replay <= 1e-9 and out["limit_margin"] <= 1e-9)
     return out
 
 

@@ -223,9 +223,14 @@ def _targets_line(t: dict, name: str, unit: str) -> str:
     return (f"target QP (the folder's own {name}_tq_qp.c) on {t['instances']} instances: {qp}: "
             f"{'ok' if t['double']['ok'] and t['float']['ok'] else 'FAILED'}\n"
             f"saturation run vs Python reference ({s['steps']} steps, {s['periods_saturated']} "
-            f"with the exact targets outside the limits{', left the range in both' if s['stopped'] else ''}): "
-            f"max |du| {s['max_du']:.3g}, max |dx| {s['max_dx']:.3g}: "
-            f"{'ok' if s['ok'] else 'FAILED'}")
+            f"with the exact targets outside the limits): replayed measurements max |du| "
+            f"{s['replay_max_du']:.3g}; independent runs max |du| {s['max_du']:.3g}, max |dx| "
+            f"{s['max_dx']:.3g} (relative): {'ok' if s['ok'] else 'FAILED'}"
+            + ("" if s["held"] else
+               f"\n  note: the design itself left twice its output range after {s['steps']} "
+               "periods, the Python reference too: a property of the design on the "
+               "nonlinear plant under full-range references (a rate limit makes it likelier), "
+               "not of the C"))
 
 
 def _verify_scheduled(args) -> int:
