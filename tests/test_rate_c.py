@@ -14,6 +14,8 @@ import shutil
 import numpy as np
 import pytest
 
+from conftest import CARTPOLE
+
 from ofmpc_gen.certify.instances import (exact_of, problem_from_design, sample_instances,
                                          violations)
 from ofmpc_gen.codegen.fallback import fallback_plan
@@ -320,6 +322,22 @@ def test_float_das_keeps_its_working_set_at_degenerate_vertices(tmp_path):
             solver.set_counts({"iterations": k})
             z, st, _ = solver.solve(p)
             assert np.max(np.abs(z[:spec.nu] - ref.z[:spec.nu])) <= 1e-3, (name, k)
+
+
+def test_float_das_ignores_the_leaving_slots_residue(tmp_path):
+    """cart-pole, du_max = 2 N, float: an exchange left the leaving slot's multiplier at
+    -3.8e-6 (rounding of ~100 down to 0), counted as the minimum; REMOVE-mode then dropped a
+    slot whose multiplier was 87 (0.028 N off, NOT_CONVERGED at every count)."""
+    d = build_design(CARTPOLE, {"du_max": 2.0})
+    spec = spec_from_record(d)
+    solver = build_solver(spec, str(tmp_path), "float", method=get_method("das"),
+                          tunable=True)
+    p = np.array([88.51204575, 83.82663513, 79.35340599, -14.08613777])
+    ref = exact_of(spec, p)
+    for k in (8, 16, 32):
+        solver.set_counts({"iterations": k})
+        z, st, _ = solver.solve(p)
+        assert st == 0 and np.max(np.abs(z[:1] - ref.z[:1])) <= 1e-3, k
 
 
 @pytest.fixture(scope="module")

@@ -149,8 +149,9 @@ class DasIteration:
             st.lams[:, s] = ls1
             st.dl[:, s] = l1 - ls1
             st.lc[ar, st.cid[:, s]] = st.sg[:, s] * ls1
-            st.kmin = np.where(ls1 < st.lmin, s, st.kmin)
-            st.lmin = np.where(ls1 < st.lmin, ls1, st.lmin)
+            neg = (ls1 < st.lmin) & (d.kk != s)     # not the leaving slot's residue
+            st.kmin = np.where(neg, s, st.kmin)
+            st.lmin = np.where(neg, ls1, st.lmin)
         ls1 = st.lams[ar, rs] - c.tau2
         st.lams[ar, rs] = ls1
         st.lc[ar, st.cid[ar, rs]] = st.sg[ar, rs] * ls1

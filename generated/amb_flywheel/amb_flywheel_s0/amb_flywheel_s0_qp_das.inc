@@ -259,12 +259,16 @@ DAS_NOINLINE static int RATIO(const real_t *restrict num, const real_t *restrict
 
 /* nu = v - om col - e_rs; lam += a1 (lams - lam) - a2 v; lams += t1 col + t2 nu;
  * dl = lam - lams; lc[cid] = sg lams; returns min lams (its slot in st->kmin, NV if none
- * is negative) */
+ * is negative) over the slots that keep their row: not the leaving slot kk, whose value
+ * here is the old row's multiplier stepped to zero (rounding leaves about eps |lams|,
+ * of either sign; a removal then clears the slot, an exchange puts row j's multiplier
+ * in it below).  Counting that residue set REMOVE-mode on a slot that had none (a
+ * cart-pole with a rate limit, float: -3.8e-6 against told = 3.2e-6, multipliers ~100) */
 DAS_NOINLINE static real_t VECUPD(QP_WORK *restrict st, const unsigned short *restrict ix, int rs,
-                                  real_t om, real_t a1, real_t a2, real_t t1, real_t t2)
+                                  int kk, real_t om, real_t a1, real_t a2, real_t t1, real_t t2)
 {
     real_t lmin = LIT(0);
-    int s, km = NV;
+    int s, neg, km = NV;
     DAS_UNROLL
     for (s = 0; s < NS; ++s) {
         real_t vs = st->v[s], cs = st->B[ix[s]], ls = st->lams[s], l0 = st->lam[s];
@@ -277,8 +281,9 @@ DAS_NOINLINE static real_t VECUPD(QP_WORK *restrict st, const unsigned short *re
         st->lams[s] = ls1;
         st->dl[s] = l1 - ls1;
         st->lc[st->cid[s]] = st->sg[s] * ls1;
-        km = (ls1 < lmin) ? s : km;
-        lmin = (ls1 < lmin) ? ls1 : lmin;
+        neg = (ls1 < lmin) & (s != kk);
+        km = neg ? s : km;
+        lmin = neg ? ls1 : lmin;
     }
     /* the -e_rs part of nu (nu[rs] = -1 exactly is set by the caller) */
     {
@@ -384,7 +389,7 @@ DAS_NOINLINE static void ITER(QP_WORK *restrict st, real_t *restrict z)
     st->nwork += ischg | isin;
 
     /* (7) vectors, lam, lams, lc; the rank-2 update; row kk rewritten exactly */
-    st->lmin = VECUPD(st, ix, rs, om, a1, a2, tau1, tau2);
+    st->lmin = VECUPD(st, ix, rs, kk, om, a1, a2, tau1, tau2);
     st->lc[NROW] = LIT(0);
     st->lam[rs] = lrs;
     st->lam[rz] = LIT(0);
