@@ -85,7 +85,7 @@ def sample_u_prev(spec: QpSolverSpec, rng, n: int) -> np.ndarray:
         return np.zeros((n, 0))
     return valid_u_prev(spec, np.array([_reach_direction(spec, rng, 1.0 if rng.random() < 1 / 3
                                                          else rng.random())
-                                        for _ in range(n)]))
+                                        for _ in range(n)]).reshape(n, spec.nu))
 
 
 def valid_u_prev(spec: QpSolverSpec, us: np.ndarray) -> np.ndarray:
@@ -94,7 +94,7 @@ def valid_u_prev(spec: QpSolverSpec, us: np.ndarray) -> np.ndarray:
     about 1e-6 of it), then rounded toward 0 to float32 values, so that both precisions
     read the same u_prev and it still meets every row exactly."""
     eps = 4.0 * float(np.finfo(np.float32).eps)
-    us = np.atleast_2d(np.asarray(us, float))
+    us = np.asarray(us, float).reshape(-1, spec.nu)
     return np.array([_float_inward(shrink_move(spec.Ku, spec.b_up, spec.b_lo, u, eps))
                      for u in us]).reshape(us.shape)
 
