@@ -87,6 +87,9 @@ def generate(plant: str, overrides: Mapping[str, object], out_dir: str, *,
     check_out_dir(out_dir)
     record = build_design(plant, overrides)
     check_generatable(record)
+    if default_float and record.options.precision == "double":
+        raise DesignError("--float", "precision=double certifies double alone: a float "
+                                     "default would not compile; drop --float")
     design_json = record.to_json()
     only = None if method == "auto" else [method]
     if only is not None:
@@ -114,6 +117,9 @@ def generate_pid(plant: str, overrides: Mapping[str, object], out_dir: str, *,
     record = build_design(plant, overrides)
     check_generatable(record)
     require_pd(record)
+    if record.options.precision != "both":
+        raise DesignError("precision", "the PID read-off has no QP to certify: it is built in "
+                                       "both precisions; drop precision=double")
     run = envelope_run(record, PidController(record))
     scale = run_scale(record)
     info = {"controller": record.name, "kind": "pid", "method": "none",

@@ -190,6 +190,9 @@ def bench_folder(ctrl_dir: str, steps: int = DEFAULT_STEPS, *,
                                             "gcc-arm-none-eabi libnewlib-arm-none-eabi "
                                             "qemu-system-arm)"}
     name, Ts, functions, inputs, desc, sched = _folder_inputs(ctrl_dir, steps, functions)
+    from ..toolchain.build import folder_precisions
+    certified = folder_precisions(ctrl_dir)      # precision=double: no float build
+    builds = [b for b in builds if b[1] in certified]
     with work_dir(work, "ofmpc_mcu_") as wd:
         rows, counts = _measure_rows(ctrl_dir, name, Ts, inputs, functions, builds, wd, cc, log,
                                      compact)

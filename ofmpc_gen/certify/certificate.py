@@ -34,8 +34,8 @@ from ..errors import DesignError
 from .cert_set import certification_set
 from .instances import active_fraction, problem_from_design
 from .targets import certify_targets, targets_current
-from .jobs import (CERT_ITERATIONS, CERT_STEPS, COST_PRECISION, job_summary, run_jobs,
-                   why_not)
+from .jobs import (CERT_ITERATIONS, CERT_STEPS, COST_PRECISION, cost_precision, job_summary,
+                   run_jobs, why_not)
 
 CERT_INSTANCES = 10000
 CERT_SEED = 2020
@@ -66,10 +66,18 @@ class Certification:
         """The certified QP method (the interior point for certificates that do not say)."""
         return get_method(self.data.get("method", "ipm"))
 
+    @property
+    def precisions(self) -> Tuple[str, ...]:
+        """The precisions certified: both, or ("double",) (``generate --precision double``:
+        the float build refuses with #error)."""
+        return tuple(self.data.get("precisions", PRECISIONS))
+
     def schedule(self) -> Schedule:
-        """The certified counts of both precisions."""
+        """The certified counts of both precisions (a double-only certificate renders its
+        double counts in the float branch too, which the header refuses to compile)."""
         m = self.method
-        return Schedule(m.name, *({c: int(self.data[p][c]) for c in m.counts} for p in PRECISIONS))
+        return Schedule(m.name, *({c: int(self.data[p if p in self.data else "double"][c])
+                                   for c in m.counts} for p in PRECISIONS))
 
     @property
     def digest(self) -> str:
@@ -107,6 +115,12 @@ def fixed_schedule(record: DesignRecord, iterations: int,
     return Certification.uncertified(record, sched, "fixed schedule, not certified")
 
 
+def precisions_of(record: DesignRecord) -> Tuple[str, ...]:
+    """The precisions a design is certified in: its ``precision`` option ("both": double
+    and float; "double": double alone)."""
+    return PRECISIONS if record.options.precision == "both" else ("double",)
+
+
 def certificate_digest(record: DesignRecord, design_json: str, method: QpMethod) -> str:
     """SHA-256 over the design.json text, :data:`CERT_SCHEME` and the rendered solver."""
     h = hashlib.sha256(design_json.encode())
@@ -133,9 +147,10 @@ def method_costs(spec: QpSolverSpec, data: dict) -> Dict[str, float]:
     out = {}
     entries = {data["method"]: data, **data.get("alternatives", {})}
     for name, entry in entries.items():
-        if entry.get("certified", True) and COST_PRECISION in entry:
+        prec = cost_precision(tuple(data.get("precisions", PRECISIONS)))
+        if entry.get("certified", True) and prec in entry:
             m = get_method(name)
-            out[name] = m.cost(spec, {c: int(entry[COST_PRECISION][c]) for c in m.counts})
+            out[name] = m.cost(spec, {c: int(entry[prec][c]) for c in m.counts})
     return out
 
 
@@ -148,6 +163,8 @@ def certificate_current(record: DesignRecord, design_json: str, data: dict) -> b
         if data.get("input_digest") != certificate_digest(record, design_json, method):
             return False
         if not targets_current(record, data):
+            return False
+        if tuple(data.get("precisions", PRECISIONS)) != precisions_of(record):
             return False
         if "method_request" in data:     # generate --method: the one asked for, certified
             return data["method_request"] == [method.name]
@@ -185,14 +202,16 @@ def choice_text(data: dict) -> str:
              + (f" (cost {data['cost']:.0f})" if "cost" in data else "")]
     for name, e in sorted(data.get("alternatives", {}).items()):
         if e.get("certified"):
-            parts.append(f"{name}: {schedule_text(e['double'])} / {schedule_text(e['float'])} "
-                         f"(double / float), cost {e['cost']:.0f}")
+            precs = [p for p in PRECISIONS if p in e]
+            parts.append(f"{name}: {' / '.join(schedule_text(e[p]) for p in precs)} "
+                         f"({' / '.join(precs)}), cost {e['cost']:.0f}")
         else:
             parts.append(f"{name}: not certified ({e.get('why', '?')})")
     return "; ".join(parts)
 
 
-def _method_entries(spec: QpSolverSpec, why: Dict[str, Optional[str]], results: dict
+def _method_entries(spec: QpSolverSpec, why: Dict[str, Optional[str]], results: dict,
+                    precisions: Tuple[str, ...] = PRECISIONS
                     ) -> Tuple[Dict[str, dict], Dict[str, float]]:
     """certificate.json's entry of every method (certified counts, or why not) and the
     cost of each certified one."""
@@ -205,12 +224,13 @@ def _method_entries(spec: QpSolverSpec, why: Dict[str, Optional[str]], results: 
             entry.update(certified=False, why=why[name])
         else:
             entry["solver_digest"] = m.digest(spec)
-            bad = [w for w in (why_not(results[(name, p)]) for p in PRECISIONS) if w]
+            bad = [w for w in (why_not(results[(name, p)]) for p in precisions) if w]
             if bad:
                 entry.update(certified=False, why="; ".join(bad))
             else:
-                entry.update({p: job_summary(results[(name, p)]) for p in PRECISIONS})
-                costs[name] = m.cost(spec, {c: int(entry[COST_PRECISION][c]) for c in m.counts})
+                entry.update({p: job_summary(results[(name, p)]) for p in precisions})
+                prec = cost_precision(precisions)
+                costs[name] = m.cost(spec, {c: int(entry[prec][c]) for c in m.counts})
                 entry.update(certified=True, cost=costs[name])
         entries[name] = entry
     return entries, costs
@@ -232,18 +252,25 @@ def run_certification(record: DesignRecord, design_json: Optional[str] = None,
         When no method certifies (the message has each method's reason).
     """
     design_json = record.to_json() if design_json is None else design_json
+    precisions = precisions_of(record)
     problem = problem_from_design(record)
     spec = problem.spec
     cs = certification_set(record, problem, n, seed)
     active = active_fraction(problem, cs.refs)
     why = {k: v for k, v in applicable_methods(spec).items() if only is None or k in only}
     names = [k for k, v in why.items() if v is None]
-    entries, costs = _method_entries(spec, why, run_jobs(names, problem, cs))
+    entries, costs = _method_entries(spec, why, run_jobs(names, problem, cs, precisions),
+                                     precisions)
     if not costs:
+        only_float = "float" in precisions and all(
+            "(float)" in e["why"] and "(double)" not in e["why"] for e in entries.values()
+            if e["why"] and "generated for" not in e["why"])
         raise DesignError("certificate", "no QP method certifies: " + "; ".join(
             f"{k}: {e['why']}" for k, e in entries.items()) + f" (remedies: fewer moves M "
             f"(NV = M x nu = {spec.nv}; das applies up to {NV_MAX}), a smaller declared region "
-            "(region_x / region_d / region_r), or a better conditioned design (R, alpha))")
+            "(region_x / region_d / region_r), or a better conditioned design (R, alpha)"
+            + ("; or, for a target with a double-precision FPU, precision=double "
+               "(certifies double alone)" if only_float else "") + ")")
     chosen = min(costs, key=lambda k: (costs[k], k))
     best = entries.pop(chosen)
     best.pop("solver_digest")
@@ -254,11 +281,12 @@ def run_certification(record: DesignRecord, design_json: Optional[str] = None,
            "active_fraction": active, "seed": seed, "reference": REFERENCE,
            "input_unit": record.info.input_unit(),
            "cost": best["cost"], "cost_unit": COST_UNIT,
-           "double": best["double"], "float": best["float"],
-           "alternatives": entries}
+           **{p: best[p] for p in precisions}, "alternatives": entries}
+    if precisions != PRECISIONS:
+        out["precisions"] = list(precisions)
     if only is not None:
         out["method_request"] = sorted(only)
-    targets = certify_targets(record, seed + TARGET_SEED_OFFSET)
+    targets = certify_targets(record, seed + TARGET_SEED_OFFSET, precisions)
     if targets is not None:
         out["targets"] = targets
     return Certification(out)
@@ -267,4 +295,4 @@ def run_certification(record: DesignRecord, design_json: Optional[str] = None,
 __all__ = ["CERT_INSTANCES", "CERT_ITERATIONS", "CERT_SCHEME", "CERT_SEED", "CERT_STEPS",
            "COST_PRECISION", "COST_UNIT", "Certification", "applicable_methods",
            "certificate_current", "certificate_digest", "fixed_schedule",
-           "method_costs", "run_certification"]
+           "method_costs", "precisions_of", "run_certification"]

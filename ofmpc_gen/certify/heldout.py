@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import tempfile
 from dataclasses import asdict, dataclass
-from typing import Dict, List, Sequence
+from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
@@ -84,14 +84,16 @@ def references(record: DesignRecord, gs: np.ndarray) -> List[tuple]:
 
 
 def held_out(out_dir: str, n: int = 20000, seed: int = HELD_OUT_SEED,
-             precisions: Sequence[str] = ("double", "float")) -> Dict[str, object]:
-    """Run the folder's shipped QP solver on ``n`` held-out region draws (module docstring)."""
+             precisions: Optional[Sequence[str]] = None) -> Dict[str, object]:
+    """Run the folder's shipped QP solver on ``n`` held-out region draws (module docstring),
+    in ``precisions`` (default: those its certificate covers)."""
     from ..codegen.manifest import folder_kind
     from .verify import load_certificate, shipped_solver
     if folder_kind(out_dir) == "pid":
         raise DesignError("--held-out", f"{out_dir!r} is a PID read-off: it has no QP to check")
     record = load_record(out_dir)
     cert = load_certificate(out_dir)
+    precisions = cert.precisions if precisions is None else tuple(precisions)
     problem = problem_from_design(record)
     draws = region_instances(record, n, seed)
     refs = references(record, draws.g)

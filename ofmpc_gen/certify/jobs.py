@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import tempfile
 from dataclasses import dataclass
-from typing import Dict, List, Optional, Tuple, Union
+from typing import Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
@@ -228,17 +228,23 @@ def why_not(res) -> Optional[str]:
 CERT_ORDER = ("das", "ipm")
 
 
-def run_jobs(names: List[str], problem, cs) -> dict:
+def cost_precision(precisions: Sequence[str]) -> str:
+    """The precision whose counts price a method: the Cortex-M4F's float build, or double
+    in a double-only certification."""
+    return COST_PRECISION if COST_PRECISION in precisions else precisions[0]
+
+
+def run_jobs(names: List[str], problem, cs, precisions: Sequence[str] = PRECISIONS) -> dict:
     """Every (method, precision) job: the methods of :data:`CERT_ORDER` one after the other
-    (both precisions in parallel), each later one capped at the cost of the cheapest
-    method certified before it."""
+    (the precisions in parallel, each cross-checked on the other's search when both run),
+    each later one capped at the cost of the cheapest method certified before it."""
     order = [n for n in CERT_ORDER if n in names] + [n for n in names if n not in CERT_ORDER]
     results: dict = {}
     cap: Optional[float] = None
     for name in order:
-        jobs = [(name, p) for p in PRECISIONS]
+        jobs = [(name, p) for p in precisions]
         results.update(zip(jobs, parallel_map(run_job, jobs, problem, cs, cap, min_chunk=1)))
-        if all(isinstance(results[j], JobResult) for j in jobs):   # each on the other's finds
+        if len(jobs) == 2 and all(isinstance(results[j], JobResult) for j in jobs):
             d, f = (results[(name, p)] for p in PRECISIONS)
             results[(name, "double")] = cross_check((name, "double"), problem, cs, d,
                                                     f.search.g, cap)
@@ -246,11 +252,12 @@ def run_jobs(names: List[str], problem, cs) -> dict:
                                                    d.search.g, cap)
         if all(why_not(results[j]) is None for j in jobs):
             m = get_method(name)
-            cost = m.cost(problem.spec, counts_of(name, results[(name, COST_PRECISION)].cert))
+            cost = m.cost(problem.spec, counts_of(
+                name, results[(name, cost_precision(precisions))].cert))
             cap = cost if cap is None else min(cap, cost)
     return results
 
 
 __all__ = ["CERT_ITERATIONS", "CERT_ORDER", "CERT_STEPS", "COST_PRECISION", "JobResult",
-           "certify_counts", "counts_of", "cross_check", "job_summary", "run_job", "run_jobs",
+           "certify_counts", "cost_precision", "counts_of", "cross_check", "job_summary", "run_job", "run_jobs",
            "validate", "why_not"]

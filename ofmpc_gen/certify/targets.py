@@ -12,7 +12,7 @@ certificate.json's ``"targets"`` entry.
 """
 from __future__ import annotations
 
-from typing import Optional
+from typing import Optional, Sequence
 
 import numpy as np
 
@@ -59,8 +59,10 @@ def target_set(record: DesignRecord, seed: int, n: int = N_TARGET,
                    validation_refs=refs[n:], seed=seed, unit=record.info.input_unit())
 
 
-def certify_targets(record: DesignRecord, seed: int) -> Optional[dict]:
-    """certificate.json's ``"targets"`` entry (None without ``target=constrained``).
+def certify_targets(record: DesignRecord, seed: int,
+                    precisions: Sequence[str] = PRECISIONS) -> Optional[dict]:
+    """certificate.json's ``"targets"`` entry (None without ``target=constrained``), in
+    ``precisions`` (those of the MPC's certificate).
 
     Raises
     ------
@@ -71,8 +73,8 @@ def certify_targets(record: DesignRecord, seed: int) -> Optional[dict]:
         return None
     problem = target_problem(record)
     cs = target_set(record, seed)
-    results = run_jobs(["das"], problem, cs)
-    bad = [w for w in (why_not(results[("das", p)]) for p in PRECISIONS) if w]
+    results = run_jobs(["das"], problem, cs, precisions)
+    bad = [w for w in (why_not(results[("das", p)]) for p in precisions) if w]
     if bad:
         raise DesignError("target", "the constrained target QP does not certify: "
                                     + "; ".join(bad) + " (use target=exact, or a smaller "
@@ -83,7 +85,7 @@ def certify_targets(record: DesignRecord, seed: int) -> Optional[dict]:
             "instances": len(cs.gs), "instance_kinds": cs.counts(),
             "region": {"dhat": cs.region.d.tolist(), "r": cs.region.r.tolist()},
             "active_fraction": active,
-            **{p: job_summary(results[("das", p)]) for p in PRECISIONS}}
+            **{p: job_summary(results[("das", p)]) for p in precisions}}
 
 
 #: Periods of the target-saturation run of ``verify`` and its reference corners.

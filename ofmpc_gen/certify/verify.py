@@ -112,12 +112,13 @@ def verify_targets(design: DesignRecord, out_dir: str, entry: dict) -> dict:
     the compiled controller against the Python one in :func:`saturation_run`."""
     problem = target_problem(design)
     cs = target_set(design, int(entry["seed"]))
-    found = [np.asarray(entry[p]["search"]["worst_g"], float) for p in PRECISIONS]
+    precs = [p for p in PRECISIONS if p in entry]
+    found = [np.asarray(entry[p]["search"]["worst_g"], float) for p in precs]
     gs = np.vstack([cs.gs, cs.validation_g, np.array(found)])
     refs = exact_solutions(problem, gs)
     out: dict = {"instances": len(gs)}
     with tempfile.TemporaryDirectory() as wd:
-        for prec in PRECISIONS:
+        for prec in precs:
             k = int(entry[prec]["iterations"])
             c = compare(shipped_solver(out_dir, problem.spec, prec, wd, get_method("das"),
                                        owner=design.name), problem, gs, refs, iterations=k)
@@ -127,7 +128,7 @@ def verify_targets(design: DesignRecord, out_dir: str, entry: dict) -> dict:
                          "ok": bool(c.max_du0 <= tol and c.max_violation <= 1e-9)}
     out["saturation_run"] = saturation_agreement(design, out_dir)
     sr = out["saturation_run"]
-    out["ok"] = bool(out["double"]["ok"] and out["float"]["ok"] and sr["ok"])
+    out["ok"] = bool(all(out[p]["ok"] for p in precs) and sr["ok"])
     return out
 
 
@@ -169,20 +170,21 @@ def verify(out_dir: str, *, n: Optional[int] = None) -> dict:
         return verify_pid(out_dir)
     design = load_record(out_dir)
     cert = load_certificate(out_dir)
+    precs = cert.precisions
     report = {"controller": design.name, "method": cert.method.name, "builds": {},
-              "unit": design.info.input_unit()}
-    for prec in ("double", "float"):
+              "unit": design.info.input_unit(), "precisions": list(precs)}
+    for prec in precs:
         b = build_controller(out_dir, prec)
         report["builds"][prec] = {"imports": b.imports, "library": b.library.static_lib}
     problem = problem_from_design(design)
     n = int(cert.data["instances"]) if n is None else n
     cs = certification_set(design, problem, n, int(cert.data["seed"]))
-    found = [np.asarray(cert.data[p]["search"]["worst_g"], float) for p in ("double", "float")
+    found = [np.asarray(cert.data[p]["search"]["worst_g"], float) for p in precs
              if "search" in cert.data[p]]
     gs = np.vstack([cs.gs[:n], cs.validation_g] + ([np.array(found)] if found else []))
     refs = exact_solutions(problem, gs)
     with tempfile.TemporaryDirectory() as wd:
-        for prec in ("double", "float"):
+        for prec in precs:
             cp = cert.data[prec]
             k = int(cp["iterations"])
             c = compare(shipped_solver(out_dir, problem.spec, prec, wd, cert.method), problem,
@@ -195,7 +197,7 @@ def verify(out_dir: str, *, n: Optional[int] = None) -> dict:
     report["closed_loop"] = closed_loop_agreement(design, out_dir)
     cl = report["closed_loop"]
     cl["ok"] = _closed_loop_ok(cl)
-    report["ok"] = all(report[p]["ok"] for p in ("double", "float")) and cl["ok"]
+    report["ok"] = all(report[p]["ok"] for p in precs) and cl["ok"]
     if "targets" in cert.data:
         report["targets"] = verify_targets(design, out_dir, cert.data["targets"])
         report["ok"] = report["ok"] and report["targets"]["ok"]

@@ -132,20 +132,23 @@ def schedule_summary(label: str, data: dict) -> str:
 def _print_certificate(label: str, c: dict) -> None:
     from ..certify.certificate import choice_text, schedule_text
     unit = c.get("input_unit", "A")
+    precs = tuple(c.get("precisions", ("double", "float")))
+    both = " / ".join(precs)
     parts = [f"{label}: {c['instances']} QP instances ({100 * c['active_fraction']:.0f} % active)"]
-    for prec in ("double", "float"):
+    for prec in precs:
         p = c[prec]
         parts.append(f"{prec}: {schedule_text(p)}, max |du0| {p['max_du0_A']:.3g} {unit}, "
                      f"max violation {p['max_violation_A']:.3g} {unit}")
-    print("; ".join(parts))
+    print("; ".join(parts) + ("" if len(precs) == 2 else " (precision=double: float not "
+                                                         "certified)"))
     if "validation" in c["double"]:
-        v = {p: c[p]["validation"] for p in ("double", "float")}
-        s = {p: c[p]["search"] for p in ("double", "float")}
-        print(f"  region: fresh draws beyond tolerance {v['double']['failures']} / "
-              f"{v['float']['failures']} of {v['double']['draws']} (double / float), flagged "
-              f"correct {v['double']['false_alarms']} / {v['float']['false_alarms']}; "
-              f"adversarial worst ({s['double']['score']}) {s['double']['worst']:.3g} / "
-              f"{s['float']['worst']:.3g}")
+        v = {p: c[p]["validation"] for p in precs}
+        s = {p: c[p]["search"] for p in precs}
+        each = lambda f: " / ".join(f(p) for p in precs)  # noqa: E731
+        print(f"  region: fresh draws beyond tolerance {each(lambda p: str(v[p]['failures']))} "
+              f"of {v['double']['draws']} ({both}), flagged correct "
+              f"{each(lambda p: str(v[p]['false_alarms']))}; adversarial worst "
+              f"({s['double']['score']}) {each(lambda p: format(s[p]['worst'], '.3g'))}")
     print(f"  {choice_text(c)}")
     t = c.get("targets")
     if t:
@@ -153,7 +156,7 @@ def _print_certificate(label: str, c: dict) -> None:
               f"({100 * t['active_fraction']:.0f} % active); " + "; ".join(
                   f"{p}: {schedule_text(t[p])}, max |du| {t[p]['max_du0_A']:.3g} {unit}, "
                   f"validation {t[p]['validation']['failures']} of "
-                  f"{t[p]['validation']['draws']} beyond tolerance" for p in ("double", "float")))
+                  f"{t[p]['validation']['draws']} beyond tolerance" for p in precs))
 
 
 def _cmd_build(args) -> int:
@@ -170,7 +173,8 @@ def _cmd_build(args) -> int:
     if args.target != "host":
         from .bench import mcu_command
         return mcu_command(args.dir, args.target)
-    for prec in ("double", "float"):
+    from ..toolchain.build import folder_precisions
+    for prec in folder_precisions(args.dir):
         b = build_controller(args.dir, prec, cc=args.cc)
         print(f"{prec}: {b.library.static_lib} (imports: {', '.join(b.imports) or 'none'}); "
               f"example: {b.example}")
@@ -195,7 +199,7 @@ def _cmd_verify(args) -> int:
         print(json.dumps(rep, sort_keys=True, indent=1))
     else:
         unit = rep.get("unit", "A")
-        for prec in ("double", "float") if rep.get("kind") != "pid" else ():
+        for prec in rep.get("precisions", ("double", "float")) if rep.get("kind") != "pid" else ():
             r = rep[prec]
             counts = f"{r['iterations']} iterations" + (
                 f" + {r['polish_steps']} polish steps" if r.get("polish_steps") is not None else "")
@@ -218,10 +222,10 @@ def _cmd_verify(args) -> int:
 def _targets_line(t: dict, name: str, unit: str) -> str:
     """verify's lines on the target QP (target=constrained)."""
     qp = ", ".join(f"{p} {t[p]['iterations']} iterations max |du| {t[p]['max_du0']:.3g} "
-                   f"{unit} (tol {t[p]['tol_du0']:g})" for p in ("double", "float"))
+                   f"{unit} (tol {t[p]['tol_du0']:g})" for p in ("double", "float") if p in t)
     s = t["saturation_run"]
     return (f"target QP (the folder's own {name}_tq_qp.c) on {t['instances']} instances: {qp}: "
-            f"{'ok' if t['double']['ok'] and t['float']['ok'] else 'FAILED'}\n"
+            f"{'ok' if all(t[p]['ok'] for p in ('double', 'float') if p in t) else 'FAILED'}\n"
             f"saturation run vs Python reference ({s['steps']} steps, {s['periods_saturated']} "
             f"with the exact targets outside the limits): replayed measurements max |du| "
             f"{s['replay_max_du']:.3g}; independent runs max |du| {s['max_du']:.3g}, max |dx| "

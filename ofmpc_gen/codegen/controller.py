@@ -330,22 +330,28 @@ def region_doc(record, certificate: dict) -> List[str]:
                 line = "      "
             line += piece
         lines.append(line.rstrip())
-    v = {p: certificate[p].get("validation") for p in ("double", "float")}
-    if v["double"] and v["float"]:
-        lines.append(f"Validation: {v['double']['failures']} (double) / {v['float']['failures']} "
-                     f"(float) of {v['double']['draws']} fresh region draws beyond tolerance")
-        lines.append(f"(1e-6 / 1e-3 {unit}); outside the region u is still inside the limits but "
-                     f"its accuracy is not")
+    precs = [p for p in ("double", "float") if p in certificate]
+    v = {p: certificate[p].get("validation") for p in precs}
+    tols = {"double": "1e-6", "float": "1e-3"}
+    if precs and all(v.values()):
+        lines.append(f"Validation: {' / '.join(str(v[p]['failures']) for p in precs)} "
+                     f"({' / '.join(precs)}) of {v[precs[0]]['draws']} fresh region draws "
+                     "beyond tolerance")
+        lines.append(f"({' / '.join(tols[p] for p in precs)} {unit}); outside the region u is "
+                     "still inside the limits but its accuracy is not")
         lines.append("certified: the status NOT_CONVERGED says when the solver cannot vouch "
                      "for it.")
+    if precs == ["double"]:
+        lines.append("Certified in double only (precision=double): a float build stops with "
+                     "#error.")
     t = certificate.get("targets")
     if t:
-        tv = {p: t[p]["validation"] for p in ("double", "float")}
+        tv = {p: t[p]["validation"] for p in precs}
         lines.append(f"Target QP (target=constrained, {record.name}_tq_qp.h): certified over the "
                      f"same dhat and r boxes,")
-        lines.append(f"{t['double']['iterations']} / {t['float']['iterations']} iterations "
-                     f"(double / float); {tv['double']['failures']} / {tv['float']['failures']} "
-                     f"of {tv['double']['draws']} fresh draws beyond tolerance.")
+        lines.append(f"{' / '.join(str(t[p]['iterations']) for p in precs)} iterations "
+                     f"({' / '.join(precs)}); {' / '.join(str(tv[p]['failures']) for p in precs)} "
+                     f"of {tv[precs[0]]['draws']} fresh draws beyond tolerance.")
     return lines
 
 

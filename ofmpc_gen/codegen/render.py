@@ -76,6 +76,7 @@ def render_folder(design_json: str, method: Optional[QpMethod], schedule: Option
     entries = manifest(record.name, tuple(sorted(qp_files)))
     ctx = {**controller_context(record, design_json, pid), **pctx, **_example_context(record),
            "default_float": 1 if default_float else 0,
+           "double_only": 0 if pid else int(record.options.precision == "double"),
            "qp_method": "none" if pid else method.name,
            "qp_title": "" if pid else method.title,
            "qp_entry": "" if pid else method.entry(record.name),
@@ -113,7 +114,8 @@ def render_solver(spec, method: QpMethod, schedule: Optional[Schedule] = None, *
     files = method.render(spec, schedule or method.default_schedule(), digest=digest)
     files[f"{spec.name}_config.h"] = render("config.h.j2", {"name": spec.name,
                                                           "NAME": spec.name.upper(),
-                                                          "default_float": 0})
+                                                          "default_float": 0,
+                                                          "double_only": 0})
     return files
 
 

@@ -25,6 +25,7 @@ EstimatorForm = Literal["predictor", "current"]
 ObserverKind = Literal["full", "reduced"]
 TargetMode = Literal["exact", "constrained"]
 Formulation = Literal["ofmpc", "delta_u"]
+CertPrecision = Literal["both", "double"]
 
 
 def _opt(default, help_text: str, unit: str = "", group: str = "design"):
@@ -125,6 +126,10 @@ class DesignOptions:
                                           group="certification")
     cert_pulse: float = _opt(1.0, "certification run: disturbance pulses, as a fraction of "
                                   "the actuators' static reach", group="certification")
+    precision: CertPrecision = _opt("both", "precisions certified: 'both' (double and float) "
+                                            "or 'double' (for a double-precision FPU, when "
+                                            "float cannot be certified; a float build stops "
+                                            "with #error)", group="certification")
     Bd: Optional[Matrix] = _opt(None, "disturbance input matrix of the augmented model "
                                       "(default: the plant's)", group="estimator")
     Cd: Optional[Matrix] = _opt(None, "disturbance output matrix of the augmented model "

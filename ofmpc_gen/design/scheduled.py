@@ -64,6 +64,11 @@ class ScheduleSettings:
     hysteresis: float = 0.02
     default_float: bool = False
 
+    def __post_init__(self):
+        if self.overrides.get("precision", "both") != "both":
+            raise DesignError("precision", "a speed-scheduled controller is certified in both "
+                                           "precisions; drop precision=double or --schedule")
+
     @property
     def name(self) -> str:
         """The scheduled controller's name (the C prefix of the scheduler)."""

@@ -8,11 +8,12 @@ code is not -Wextra clean).
 """
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
 from dataclasses import dataclass
-from typing import List, Optional, Sequence
+from typing import List, Optional, Sequence, Tuple
 
 from ..codegen.abi import precision_macro
 from ..codegen.manifest import files_of, folder_manifest
@@ -65,6 +66,16 @@ def undefined_symbols(static_lib: str) -> List[str]:
         elif len(parts) == 3:
             defined.add(parts[-1])
     return sorted(undefined - defined - {"_GLOBAL_OFFSET_TABLE_"})
+
+
+def folder_precisions(out_dir: str) -> Tuple[str, ...]:
+    """The precisions the folder's certificate covers (both, or ("double",) for a
+    precision=double folder, whose float build stops with #error); both without one."""
+    path = os.path.join(out_dir, "certificate.json")
+    if not os.path.isfile(path):
+        return ("double", "float")
+    with open(path, encoding="utf-8") as fh:
+        return tuple(json.load(fh).get("precisions", ("double", "float")))
 
 
 def build_controller(out_dir: str, precision: str = "double", *, cc: Optional[str] = None,

@@ -120,6 +120,10 @@ def build_fuzzer(out_dir: str, precision: str = "double", *, cc: Optional[str] =
     if folder_kind(out_dir) == "pid":
         raise DesignError("DIR", f"{out_dir!r} is a PID read-off: the fuzz harness drives the "
                                  "QP solver, which it does not have (check DIR covers it)")
+    from .build import folder_precisions
+    if precision not in folder_precisions(out_dir):
+        raise DesignError("--float", f"{out_dir!r} is certified in double only "
+                                     "(precision=double): fuzz the double build")
     compiler = cc or find_clang()
     if compiler is None:
         raise BuildError(["clang"], "", "clang not found (libFuzzer needs clang)")

@@ -21,11 +21,10 @@ from collections import Counter
 import tempfile
 from typing import Dict, List, Optional, Sequence, Tuple
 
+from .build import folder_precisions
 from .compile import STRICT_FLAGS
 from ..codegen.abi import precision_macro
 from ..codegen.manifest import files_of, folder_manifest
-
-PRECISIONS = ("double", "float")
 
 #: gcc: the project's strict set plus the analyzer, no VLAs, stack reports.
 GCC_FLAGS = STRICT_FLAGS + ("-O2", "-Wvla", "-fanalyzer", "-fstack-usage",
@@ -331,7 +330,8 @@ def _worst(stacks: Dict[str, Dict[str, dict]]) -> Dict[str, dict]:
 
 def run_static_checks(out_dir: str, *, work_dir: Optional[str] = None,
                       tools: Sequence[str] = ("gcc", "clang", "cppcheck")) -> dict:
-    """All static checks of the controller library in ``out_dir``, both precisions.
+    """All static checks of the controller library in ``out_dir``, in every precision its
+    certificate covers (both, or double alone: precision=double).
 
     Returns {controller, ok, findings, skipped, deviations (MISRA rule -> count), accepted
     (cppcheck id -> count, :data:`CPPCHECK_SCOPED`),
@@ -357,7 +357,7 @@ def run_static_checks(out_dir: str, *, work_dir: Optional[str] = None,
             result["skipped"].append(f"{tool} (not installed)")
             continue
         result["tools"][tool] = _version(exe[tool])
-        for prec in PRECISIONS if not missing else ():
+        for prec in folder_precisions(out_dir) if not missing else ():
             work = os.path.join(root, f"{tool}-{prec}")
             if os.path.isdir(work):   # cppcheck too: its cache outlived a change of -D
                 shutil.rmtree(work)

@@ -268,20 +268,20 @@ DAS_NOINLINE static real_t VECUPD(QP_WORK *restrict st, const unsigned short *re
                                   int kk, real_t om, real_t a1, real_t a2, real_t t1, real_t t2)
 {
     real_t lmin = LIT(0);
-    int s, neg, km = NV;
+    int s, km = NV;
     DAS_UNROLL
     for (s = 0; s < NS; ++s) {
         real_t vs = st->v[s], cs = st->B[ix[s]], ls = st->lams[s], l0 = st->lam[s];
         real_t n2 = vs - om * cs;
         real_t l1 = l0 + a1 * (ls - l0) - a2 * vs;
         real_t ls1 = t2 * n2 + (t1 * cs + ls);
+        int neg = (ls1 < lmin) & (s != kk);
         st->col[s] = cs;
         st->nu2[s] = n2;
         st->lam[s] = l1;
         st->lams[s] = ls1;
         st->dl[s] = l1 - ls1;
         st->lc[st->cid[s]] = st->sg[s] * ls1;
-        neg = (ls1 < lmin) & (s != kk);
         km = neg ? s : km;
         lmin = neg ? ls1 : lmin;
     }

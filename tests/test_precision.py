@@ -1,0 +1,107 @@
+"""precision=double: a design whose float build cannot be certified is generated in double
+alone, for a part with a double-precision FPU (issue 13: a cart-pole with a rate limit).
+
+The float das loses its working set on such QPs (cond(S_W) ~ 3e4 on the chain of rate
+rows of tests/plants/dc_motor.py: float gets the multipliers to 1e-2), so the certificate
+refuses float, and says how to get double; with ``precision=double`` only double is
+certified, verified and built, and the float build stops with #error.
+"""
+import json
+import os
+import subprocess
+
+import pytest
+
+from conftest import CARTPOLE
+from ofmpc_gen.design.scheduled import ScheduleSettings
+from ofmpc_gen.errors import DesignError
+from ofmpc_gen.pipeline import generate, generate_pid
+from ofmpc_gen.toolchain.build import build_controller, folder_precisions
+from ofmpc_gen.toolchain.compile import BuildError
+
+RATE = {"du_max": 2.0}
+
+
+@pytest.fixture(scope="module")
+def double_only(tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("prec") / "cartpole")
+    _, cert = generate(CARTPOLE, {**RATE, "precision": "double"}, out)
+    return out, cert
+
+
+def test_float_failure_names_precision_double(tmp_path):
+    with pytest.raises(DesignError) as exc:
+        generate(CARTPOLE, RATE, str(tmp_path / "cp"))
+    msg = str(exc.value)
+    assert exc.value.field == "certificate" and "(float)" in msg
+    assert "precision=double" in msg
+
+
+def test_double_only_certificate_and_header(double_only):
+    out, cert = double_only
+    assert cert.precisions == ("double",) and "float" not in cert.data
+    assert cert.data["precisions"] == ["double"]
+    assert cert.data["double"]["validation"]["failures"] == 0
+    assert folder_precisions(out) == ("double",)
+    header = open(os.path.join(out, "cartpole.h"), encoding="utf-8").read()
+    assert "Certified in double only" in header
+    build_controller(out, "double")
+    with pytest.raises(BuildError) as exc:
+        build_controller(out, "float")
+    assert "certified in double only" in str(exc.value)
+
+
+def test_double_only_folder_verifies_in_double(double_only):
+    from ofmpc_gen.certify.heldout import held_out
+    from ofmpc_gen.certify.verify import verify
+    out, _ = double_only
+    rep = verify(out, n=1000)
+    assert rep["ok"] and rep["precisions"] == ["double"] and "float" not in rep
+    h = held_out(out, 300)
+    assert [r["precision"] for r in h["rows"]] == ["double"] and h["ok"]
+
+
+def test_cli_prints_and_checks_a_double_only_folder(double_only):
+    out, _ = double_only
+    run = lambda *a: subprocess.run(["python", "cli.py", *a], capture_output=True, text=True,  # noqa: E731
+                                    cwd=os.path.dirname(os.path.dirname(__file__)))
+    r = run("build", out)
+    assert r.returncode == 0 and r.stdout.startswith("double:") and "float:" not in r.stdout
+    r = run("fuzz", out, "--float", "--runs", "10")
+    assert r.returncode == 2 and "precision=double" in r.stderr
+
+
+def test_the_static_checks_cover_the_certified_precision_only(double_only):
+    from ofmpc_gen.toolchain.staticcheck import run_static_checks
+    out, _ = double_only
+    rep = run_static_checks(out, tools=("gcc",))
+    assert rep["ok"], rep
+    assert set(rep["stack"]) == {"double"}
+
+
+def test_precision_double_is_refused_where_it_cannot_apply(tmp_path):
+    with pytest.raises(DesignError) as exc:
+        generate(CARTPOLE, {**RATE, "precision": "double"}, str(tmp_path / "f"),
+                 default_float=True)
+    assert exc.value.field == "--float"
+    with pytest.raises(DesignError) as exc:
+        ScheduleSettings("amb_cone", {"precision": "double"}, "omega", 0.0, 1000.0)
+    assert exc.value.field == "precision"
+    with pytest.raises(DesignError) as exc:
+        generate_pid("amb_1dof", {"precision": "double"}, str(tmp_path / "p"))
+    assert exc.value.field == "precision"
+    with pytest.raises(DesignError) as exc:
+        generate(CARTPOLE, {"precision": "single"}, str(tmp_path / "s"))
+    assert exc.value.field == "precision" and "both, double" in str(exc.value)
+
+
+def test_a_both_precision_certificate_is_not_reused_for_double(double_only, tmp_path):
+    """Switching precision re-certifies (the certificate records what it covers)."""
+    from ofmpc_gen.certify.certificate import certificate_current
+    from ofmpc_gen.design import build_design
+    out, cert = double_only
+    rec = build_design(CARTPOLE, {**RATE, "precision": "double"})
+    assert certificate_current(rec, rec.to_json(), cert.data)
+    other = json.loads(json.dumps(cert.data))
+    other.pop("precisions")
+    assert not certificate_current(rec, rec.to_json(), other)
