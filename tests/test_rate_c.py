@@ -390,3 +390,12 @@ def test_unbalance_rejection_takes_a_rate_limit():
         du = u - d.info.u0
         assert np.all(np.abs(du - prev) <= 1.0 + 1e-9)
         prev = du
+
+
+def test_no_stress_draws_give_an_empty_rate_set():
+    """n = 0 stress instances of a rate-limited design (a certification set that the
+    closed loop and the region fill) is an empty (0, nv + nu) array, not a crash."""
+    d = build_design(CARTPOLE, {"du_max": 2.0})
+    p = problem_from_design(d)
+    assert sample_instances(p, 0, 1).shape == (0, p.spec.n_param)
+    assert sample_instances(p, 3, 1).shape == (3, p.spec.n_param)
