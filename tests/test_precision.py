@@ -105,3 +105,17 @@ def test_a_both_precision_certificate_is_not_reused_for_double(double_only, tmp_
     other = json.loads(json.dumps(cert.data))
     other.pop("precisions")
     assert not certificate_current(rec, rec.to_json(), other)
+
+
+def test_verify_fails_a_design_that_drops_the_plant_in_its_own_run(tmp_path):
+    """cart-pole, du_max = 2 N, M = 1: the certificate's lift-up (seed 1) holds, verify's
+    (seed 4) drops the pole in the Python loop at 6.8 s while the replayed controllers agree
+    to 1e-12: verify reports the closed loop FAILED (it raised a cert_offset error before)."""
+    from ofmpc_gen.certify.verify import _closed_loop_ok, closed_loop_agreement
+    from ofmpc_gen.design.record import load_record
+    out = str(tmp_path / "cp1")
+    generate(CARTPOLE, {**RATE, "precision": "double", "M": 1}, out)
+    build_controller(out, "double", example=False)
+    cl = closed_loop_agreement(load_record(out), out)
+    assert cl["replay_max_du_A"] <= 1e-9 and not cl["held"] and cl["left_at_s"] > 0
+    assert not _closed_loop_ok(cl)

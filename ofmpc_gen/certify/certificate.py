@@ -259,12 +259,11 @@ def run_certification(record: DesignRecord, design_json: Optional[str] = None,
     active = active_fraction(problem, cs.refs)
     why = {k: v for k, v in applicable_methods(spec).items() if only is None or k in only}
     names = [k for k, v in why.items() if v is None]
-    entries, costs = _method_entries(spec, why, run_jobs(names, problem, cs, precisions),
-                                     precisions)
+    results = run_jobs(names, problem, cs, precisions)
+    entries, costs = _method_entries(spec, why, results, precisions)
     if not costs:
-        only_float = "float" in precisions and all(
-            "(float)" in e["why"] and "(double)" not in e["why"] for e in entries.values()
-            if e["why"] and "generated for" not in e["why"])
+        only_float = "float" in precisions and any(   # a method double certifies alone
+            why_not(results[(k, "double")]) is None for k in names)
         raise DesignError("certificate", "no QP method certifies: " + "; ".join(
             f"{k}: {e['why']}" for k, e in entries.items()) + f" (remedies: fewer moves M "
             f"(NV = M x nu = {spec.nv}; das applies up to {NV_MAX}), a smaller declared region "

@@ -30,8 +30,10 @@ def _offset_state(design: DesignRecord, y_off: np.ndarray) -> np.ndarray:
     return np.linalg.lstsq(C, y_off, rcond=None)[0]
 
 
-def envelope_run(design: DesignRecord, controller, steps: int = 1500, seed: int = 1):
-    """The certification run: a lift-up and impacts on the nonlinear plant.
+def envelope_run(design: DesignRecord, controller, steps: int = 1500, seed: int = 1, *,
+                 strict: bool = True):
+    """The certification run: a lift-up and impacts on the nonlinear plant (``strict``
+    False: a run that leaves twice the range ends there, ``stopped_at`` set, no error).
 
     Every output starts ``cert_offset`` (default 40 %) of its range off the operating point,
     all to the same (random) side as when resting on a backup bearing, with measurement
@@ -60,7 +62,7 @@ def envelope_run(design: DesignRecord, controller, steps: int = 1500, seed: int 
                    disturbance=lambda t: pulse[min(int(round(t / design.Ts)), steps - 1)],
                    noise=0.01 * float(np.min(scale)), seed=seed,
                    stop=lambda t, y, x: bool(np.any(np.abs(y - y0) > 2.0 * scale)))
-    if not np.isnan(res.stopped_at):
+    if strict and not np.isnan(res.stopped_at):
         raise DesignError("cert_offset", f"the certification run (every output "
                                          f"{o.cert_offset:g} of its range off the operating "
                                          f"point, pulses at {o.cert_pulse:g} of the actuators' "

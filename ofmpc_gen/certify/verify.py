@@ -57,15 +57,21 @@ def closed_loop_agreement(design, out_dir: str, steps: int = 1200, seed: int = 4
     (amb_cone with a reduced observer and du_max = 0.6 A: the rate limit active in 1,167
     of 1,200 periods, the runs 6.5e-5 A apart at the end, the replay 2.4e-13 A)."""
     make = reference or (lambda: ReferenceController(design))
-    rc = envelope_run(design, CController(out_dir), steps, seed)
-    rp = envelope_run(design, make(), steps, seed)
+    rc = envelope_run(design, CController(out_dir), steps, seed, strict=False)
+    rp = envelope_run(design, make(), steps, seed, strict=False)
     replay = make()
     du_replay = max(float(np.max(np.abs(replay.step(y)[0] - u))) for y, u in zip(rc.y, rc.u))
     Gu, hu = design.limits.rows
     margin = float(np.max((rc.u - design.info.u0) @ Gu.T - hu))
-    out = {"steps": steps, "max_du_A": float(np.max(np.abs(rc.u - rp.u))),
-           "max_dx": float(np.max(np.abs(rc.x - rp.x))), "replay_max_du_A": du_replay,
-           "max_abs_y": float(np.max(np.abs(rc.y))), "limit_margin": margin}
+    n = min(len(rc.u), len(rp.u))
+    out = {"steps": steps, "max_du_A": float(np.max(np.abs(rc.u[:n] - rp.u[:n]))),
+           "max_dx": float(np.max(np.abs(rc.x[:n] - rp.x[:n]))), "replay_max_du_A": du_replay,
+           "max_abs_y": float(np.max(np.abs(rc.y))), "limit_margin": margin,
+           "held_c": bool(np.isnan(rc.stopped_at)),
+           "held_python": bool(np.isnan(rp.stopped_at)),
+           "left_at_s": min((float(r.stopped_at) for r in (rc, rp)
+                             if not np.isnan(r.stopped_at)), default=None)}
+    out["held"] = out["held_c"] and out["held_python"]
     if design.coil is not None:
         coil = rc.coil_currents(design.coil)
         out.update({"coil_min_A": float(coil.min()), "coil_max_A": float(coil.max())})
@@ -85,9 +91,12 @@ def shipped_solver(out_dir: str, spec, precision: str, work: str, method=None,
 
 
 def _closed_loop_ok(cl: dict) -> bool:
-    """The replayed controllers agree and the compiled loop stays inside its limits (the
-    independent runs are reported: they may drift apart where the loop amplifies rounding)."""
-    return bool(cl["replay_max_du_A"] <= 1e-9 and cl["limit_margin"] <= 1e-9)
+    """The replayed controllers agree, the compiled loop stays inside its limits, and both
+    loops hold the plant (inside twice the range: verify's run has another seed than the
+    certificate's, so a design that held that one only fails here; one loop of the two
+    dropping it means the design sits on the edge, where rounding decides); the independent
+    runs are reported: they may drift apart where the loop amplifies rounding."""
+    return bool(cl["replay_max_du_A"] <= 1e-9 and cl["limit_margin"] <= 1e-9 and cl["held"])
 
 
 def verify_pid(out_dir: str) -> dict:

@@ -214,6 +214,13 @@ def _cmd_verify(args) -> int:
               f"max |du| {cl['replay_max_du_A']:.3g}; independent runs max |du| "
               f"{cl['max_du_A']:.3g}, max |dx| {cl['max_dx']:.3g}; {limits}: "
               f"{'ok' if cl['ok'] else 'FAILED'}")
+        if not cl.get("held", True):
+            who = {(False, False): "both loops", (False, True): "the compiled loop",
+                   (True, False): "the Python loop"}[(cl["held_c"], cl["held_python"])]
+            print(f"  {who} left twice the output range (first at t = {cl['left_at_s']:.4g} s): "
+                  "the design does not reliably hold this lift-up (seed 4; the certificate's "
+                  "run is seed 1); lower cert_offset / cert_pulse only if the plant never "
+                  "starts there, else retune (alpha, N, M, du_max)")
         if "targets" in rep:
             print(_targets_line(rep["targets"], rep["controller"], rep.get("unit", "A")))
     return 0 if rep["ok"] else 1
