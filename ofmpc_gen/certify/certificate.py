@@ -68,8 +68,8 @@ class Certification:
 
     @property
     def precisions(self) -> Tuple[str, ...]:
-        """The precisions certified: both, or ("double",) (``generate --precision double``:
-        the float build refuses with #error)."""
+        """The precisions certified: both, or ("double",) (``--set precision=double``: the
+        float build stops with #error)."""
         return tuple(self.data.get("precisions", PRECISIONS))
 
     def schedule(self) -> Schedule:
@@ -146,8 +146,8 @@ def method_costs(spec: QpSolverSpec, data: dict) -> Dict[str, float]:
     its counts with the present cost models)."""
     out = {}
     entries = {data["method"]: data, **data.get("alternatives", {})}
+    prec = cost_precision(tuple(data.get("precisions", PRECISIONS)))
     for name, entry in entries.items():
-        prec = cost_precision(tuple(data.get("precisions", PRECISIONS)))
         if entry.get("certified", True) and prec in entry:
             m = get_method(name)
             out[name] = m.cost(spec, {c: int(entry[prec][c]) for c in m.counts})
