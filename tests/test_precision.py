@@ -9,6 +9,7 @@ certified, verified and built, and the float build stops with #error.
 import json
 import os
 import subprocess
+import sys
 
 import pytest
 
@@ -63,8 +64,9 @@ def test_double_only_folder_verifies_in_double(double_only):
 
 def test_cli_prints_and_checks_a_double_only_folder(double_only):
     out, _ = double_only
-    run = lambda *a: subprocess.run(["python", "cli.py", *a], capture_output=True, text=True,  # noqa: E731
-                                    cwd=os.path.dirname(os.path.dirname(__file__)))
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    run = lambda *a: subprocess.run([sys.executable, os.path.join(root, "cli.py"), *a],  # noqa: E731
+                                    capture_output=True, text=True, cwd=root)
     r = run("build", out)
     assert r.returncode == 0 and r.stdout.startswith("double:") and "float:" not in r.stdout
     r = run("fuzz", out, "--float", "--runs", "10")
