@@ -17,6 +17,7 @@ from ..errors import DesignError
 from .abi import STEP_FLAGS
 from .fallback import fallback_code
 from .literals import CArray, c_array, c_literal
+from .qp import PRECISIONS
 from .qp.spec import spec_from_record
 from .sparse import nonzeros, product_body
 from .targets import has_target_qp, target_kernels, target_prefix
@@ -330,7 +331,7 @@ def region_doc(record, certificate: dict) -> List[str]:
                 line = "      "
             line += piece
         lines.append(line.rstrip())
-    precs = [p for p in ("double", "float") if p in certificate]
+    precs = [p for p in PRECISIONS if p in certificate]
     v = {p: certificate[p].get("validation") for p in precs}
     tols = {"double": "1e-6", "float": "1e-3"}
     if precs and all(v.values()):

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from typing import List, Optional, Sequence, Tuple
 
 from ..codegen.abi import precision_macro
+from ..codegen.qp import PRECISIONS
 from ..codegen.manifest import files_of, folder_manifest
 from ..errors import DesignError
 from .compile import BuildError, BuildResult, compile_library, find_compiler, _run
@@ -73,9 +74,9 @@ def folder_precisions(out_dir: str) -> Tuple[str, ...]:
     precision=double folder, whose float build stops with #error); both without one."""
     path = os.path.join(out_dir, "certificate.json")
     if not os.path.isfile(path):
-        return ("double", "float")
+        return PRECISIONS
     with open(path, encoding="utf-8") as fh:
-        return tuple(json.load(fh).get("precisions", ("double", "float")))
+        return tuple(json.load(fh).get("precisions", PRECISIONS))
 
 
 def build_controller(out_dir: str, precision: str = "double", *, cc: Optional[str] = None,
@@ -89,7 +90,7 @@ def build_controller(out_dir: str, precision: str = "double", *, cc: Optional[st
         With the command and the compiler's message; also when the library imports a
         symbol other than sqrt (and the copies compilers emit).
     """
-    if precision not in ("double", "float"):
+    if precision not in PRECISIONS:
         raise DesignError("precision", f"must be 'double' or 'float', got {precision!r}")
     name = controller_name(out_dir)
     srcs = library_sources(out_dir)
