@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from conftest import CARTPOLE, DC_MOTOR, MAGLEV, ROOT, SERVO
+from conftest import CARTPOLE, DC_MOTOR, MAGLEV, ROOT, SERVO, THERMAL
 
 CLI = [sys.executable, os.path.join(ROOT, "cli.py")]
 
@@ -117,6 +117,12 @@ BAD = [
     (["design", "amb_cone", "--set", "target=constrained", "--set", "target_share=0"],
      "target_share"),
     (["design", "amb_cone", "--set", "target_share=1.5"], "target_share"),
+    (["design", "amb_1dof", "--set", "formulation=delta_u", "--set", "Bd=[[1],[0]]"],
+     "formulation"),
+    (["design", THERMAL, "--set", "formulation=delta_u"], "formulation"),
+    (["design", "amb_cone", "--set", "formulation=delta_u", "--set", "P=Q", "--set", "N=10",
+      "--set", "M=3", "--set", "alpha=0.3"],
+     "P"),
     (["bench", "--compact"], "--compact"),
     (["simulate", "no_such_plant_or_scenario"], "SCENARIO"),
     (["plants", "missing/plant.py"], "plant"),

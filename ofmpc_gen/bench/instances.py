@@ -17,7 +17,7 @@ import numpy as np
 
 from ..certify.instances import QpProblem, exact_solutions, problem_from_design, sample_instances
 from ..design.reference import ReferenceController
-from ..certify.closed_loop import envelope_run
+from ..certify.closed_loop import envelope_run, run_gradients
 from ..design.build import build_design
 from ..design.record import DesignRecord
 
@@ -74,10 +74,7 @@ def closed_loop(design: DesignRecord, steps: int, seed: int = 1):
     lift-up from 40 % of the clearance, impacts at full reach, noise) with the reference
     controller, cut at the first period whose measurement leaves the physical range."""
     res = envelope_run(design, ReferenceController(design), steps, seed)
-    nr = design.targets.Hsel.shape[0]
-    xt = np.array([design.targets(dh, np.zeros(nr))[0] for dh in res.dhat])
-    gs = np.array([design.gradient(x - t, u, dh)
-                   for x, t, u, dh in zip(res.xhat, xt, res.ut, res.dhat)])
+    gs = run_gradients(design, res)[0]
     ys = np.asarray(res.y, float)
     scale = design.plant.output_scale if design.plant.output_scale is not None \
         else np.full(ys.shape[1], np.inf)

@@ -6,6 +6,8 @@ gives the QP linear terms the reference controller meets in it.
 """
 from __future__ import annotations
 
+from typing import Tuple
+
 import numpy as np
 
 from ..errors import DesignError
@@ -73,20 +75,26 @@ def envelope_run(design: DesignRecord, controller, steps: int = 1500, seed: int 
     return res
 
 
+def run_gradients(design: DesignRecord, res) -> Tuple[np.ndarray, np.ndarray]:
+    """(g rows, u_prev rows) of the QPs a reference-controller run ``res`` met: u_prev the
+    command of the period before as a deviation from u0 (0 at the start), inside the input
+    limits as the certification reads it."""
+    nr = design.targets.Hsel.shape[0]
+    du = np.asarray(res.u, float) - design.info.u0
+    u_prev = valid_u_prev(spec_from_record(design),
+                          np.vstack([np.zeros((1, du.shape[1])), du[:-1]]))
+    xt = np.array([design.targets(dh, np.zeros(nr))[0] for dh in res.dhat])
+    gs = np.array([design.gradient(x - t, u, dh, up)
+                   for x, t, u, dh, up in zip(res.xhat, xt, res.ut, res.dhat, u_prev)])
+    return gs, u_prev
+
+
 def scenario_gradients(design: DesignRecord, steps: int = 1500, seed: int = 1) -> np.ndarray:
     """QP instances met in :func:`envelope_run` with the reference controller: the linear
-    terms g, and with a rate limit also u_prev, the input of the period before (as a
-    deviation from u0; 0 at the start), rows [g; u_prev]."""
-    res = envelope_run(design, ReferenceController(design), steps, seed)
-    nr = design.targets.Hsel.shape[0]
-    xt = np.array([design.targets(dh, np.zeros(nr))[0] for dh in res.dhat])
-    gs = np.array([design.gradient(x - t, u, dh)
-                   for x, t, u, dh in zip(res.xhat, xt, res.ut, res.dhat)])
-    if design.options.du_max is None:
-        return gs
-    du = np.asarray(res.u, float) - design.info.u0
-    u_prev = np.vstack([np.zeros((1, du.shape[1])), du[:-1]])
-    return np.hstack([gs, valid_u_prev(spec_from_record(design), u_prev)])
+    terms g, and with a rate limit also u_prev (:func:`run_gradients`), rows [g; u_prev]."""
+    gs, u_prev = run_gradients(design, envelope_run(design, ReferenceController(design),
+                                                    steps, seed))
+    return gs if design.options.du_max is None else np.hstack([gs, u_prev])
 
 
-__all__ = ["envelope_run", "scenario_gradients"]
+__all__ = ["envelope_run", "run_gradients", "scenario_gradients"]

@@ -1,9 +1,10 @@
 """QP instances over a design's declared region, and the search for its worst one.
 
 Every QP the controller meets inside the region is g = Gt theta with theta = [xhat; dhat; r]
-in the box of :func:`ofmpc_gen.design.region.default_region` (with rate rows theta also
-holds u_prev, kept inside the input limits by :func:`feasible_theta`, and the instance is
-p = [g; u_prev] = P theta).  :func:`region_instances` draws theta (its seed fixes them):
+in the box of :func:`ofmpc_gen.design.region.default_region` (where the QP depends on the
+previous input, rate rows or the delta-u form, theta also holds u_prev, kept inside the
+input limits by :func:`feasible_theta`; with rate rows the instance is p = [g; u_prev] =
+P theta).  :func:`region_instances` draws theta (its seed fixes them):
 
 - uniformly in the box;
 - at vertices (every coordinate at a bound) and on faces (some at a bound);
@@ -50,15 +51,15 @@ class RegionInstances:
     region: Region
 
 
-def feasible_theta(spec: QpSolverSpec, theta: np.ndarray) -> np.ndarray:
-    """``theta`` (rows) with its u_prev part (the last n_shift entries) shrunk toward 0 into
-    the input rows and rounded toward 0 to float32 (a previous input the controller can
-    have applied, the same in both precisions); unchanged without rate rows."""
+def feasible_theta(spec: QpSolverSpec, theta: np.ndarray, region: Region) -> np.ndarray:
+    """``theta`` (rows) with its u_prev part (the last nu entries, where ``region`` has one)
+    shrunk toward 0 into the input rows and rounded toward 0 to float32 (a previous input
+    the controller can have applied, the same in both precisions); else unchanged."""
     theta = np.array(theta, float)
-    if not spec.has_rate:
+    if not region.u.size:
         return theta
     flat = theta.reshape(-1, theta.shape[-1])
-    flat[:, -spec.n_shift:] = valid_u_prev(spec, flat[:, -spec.n_shift:])
+    flat[:, -spec.nu:] = valid_u_prev(spec, flat[:, -spec.nu:])
     return flat.reshape(theta.shape)
 
 
@@ -104,10 +105,11 @@ def draw_instances(P: np.ndarray, region: Region, spec: QpSolverSpec, n: int,
     face = rng.uniform(-1.0, 1.0, (counts[2], w.size))
     on = rng.random(face.shape) < 0.3
     face = np.where(on, np.sign(face), face) * w
-    ends = feasible_theta(spec, rng.uniform(-1.0, 1.0, (counts[3], 2, w.size)) * w)
+    ends = feasible_theta(spec, rng.uniform(-1.0, 1.0, (counts[3], 2, w.size)) * w, region)
     bnd = np.array(parallel_map(_boundary, list(ends), P, spec, min_chunk=50)) \
         if counts[3] else np.zeros((0, w.size))
-    theta = feasible_theta(spec, np.vstack([uni, vert, face, bnd.reshape(-1, w.size)]))
+    theta = feasible_theta(spec, np.vstack([uni, vert, face, bnd.reshape(-1, w.size)]),
+                           region)
     kind = np.repeat(np.arange(4), counts)
     return RegionInstances(theta=theta, g=theta @ P.T, kind=kind, region=region)
 
@@ -128,7 +130,7 @@ def worst_search(Gt: np.ndarray, region: Region, score: Callable[[np.ndarray], n
                  starts: np.ndarray, budget: int, seed: int,
                  spec: Optional[QpSolverSpec] = None) -> Worst:
     """Climb from ``starts`` (theta rows) on ``score`` (instances theta Gt' rows -> scores)
-    inside ``region`` (and, with ``spec``'s rate rows, u_prev inside the input limits).
+    inside ``region`` (and, with ``spec``, its u_prev inside the input limits).
 
     Each round perturbs every current point by a random step (a fraction of the box, halved
     after :data:`PATIENCE` rounds without a new best, back to a quarter when it reaches
@@ -142,7 +144,7 @@ def worst_search(Gt: np.ndarray, region: Region, score: Callable[[np.ndarray], n
     used, step, stale, best = len(pts), 0.25, 0, float(np.max(vals))
     while used + len(pts) <= budget:
         trial = np.clip(pts + step * w * rng.uniform(-1.0, 1.0, pts.shape), -w, w)
-        trial = feasible_theta(spec, trial) if spec is not None else trial
+        trial = feasible_theta(spec, trial, region) if spec is not None else trial
         tv = np.asarray(score(trial @ Gt.T), float)
         used += len(trial)
         keep = tv >= vals

@@ -128,7 +128,14 @@ def kernels(design: DesignRecord, pid: bool = False) -> dict:
                              product_body("du", [(-Kpd, "dx"), (np.eye(nu), "ut")])))
         mats.append(Kpd)
     else:
-        if design.sync is None:
+        if qp.Gp is not None:
+            fns.append(_function("g = F'(x - xt) - H [I; ...; I] ut + Gp (u_prev - ut): the "
+                                 "delta-u form's move 0 (design.json F, H, Gp)",
+                                 "gradient(const real_t *dx, const real_t *ut, const real_t *dp, "
+                                 "real_t *g)",
+                                 product_body("g", [(qp.F.T, "dx"), (-Hu, "ut"), (qp.Gp, "dp")])))
+            mats.append(qp.Gp)
+        elif design.sync is None:
             fns.append(_function("g = F'(x - xt) - H [I; ...; I] ut (design.json F, H)",
                                  "gradient(const real_t *dx, const real_t *ut, real_t *g)",
                                  product_body("g", [(qp.F.T, "dx"), (-Hu, "ut")])))
@@ -231,9 +238,7 @@ def controller_context(design: DesignRecord, design_json: str, pid: bool = False
         "estimator": design.est.form, "current_form": 1 if design.est.form == "current" else 0,
         "nx": m.nx, "nu": m.nu, "ny": m.ny, "nd": design.aug.nd,
         "nr": design.targets.Hsel.shape[0],
-        "gradient_call": ("gradient(dx, ws->ut, ws->g);" if design.sync is None else
-                          f"gradient(dx, ws->ut, &xa_now[NX + ND - {design.sync.ns}], ws->g);"
-                          "   /* the last states of dhat: the rotating ones */"),
+        "gradient_call": _gradient_call(design),
         "nxa": design.aug.Aaug.shape[0], "nm": design.M, "nv": design.qp.nv,
         "nc": design.qp.nc, "ncoil": design.limits.A.shape[0],
         "state_names": _names(m.state_names), "input_names": _names(design.info.input_names),
@@ -241,7 +246,8 @@ def controller_context(design: DesignRecord, design_json: str, pid: bool = False
         "dist_names": _names(design.disturbance_state_names),
         "arrays": data_arrays(design, pid), "has_offsets": 1 if has_offsets(design) else 0,
         "reduced": 1 if design.options.observer == "reduced" or pid else 0,
-        "pid": 1 if pid else 0, "rate": 1 if design.options.du_max is not None and not pid else 0,
+        "pid": 1 if pid else 0, "delta_u": 0 if pid or design.qp.Gp is None else 1,
+        "rate": 1 if design.options.du_max is not None and not pid else 0,
         "tg": "targets_and_pd" if pid else "targets_and_gradient",
         **kernels(design, pid), **speed_context(design),
         "fallback": fallback_code(spec_from_record(design), design.name.upper(),
@@ -258,6 +264,20 @@ def controller_context(design: DesignRecord, design_json: str, pid: bool = False
                     "get_estimate", "get_targets",
                     *(["set_speed"] if design.sync is not None else [])],
     }
+
+
+def _gradient_call(design: DesignRecord) -> str:
+    """The step's call of ``gradient`` (its extra argument: the rotating states, or the
+    delta-u form's u_prev - ut)."""
+    if design.qp.Gp is not None:
+        return ("{\n        real_t dp[NU];   /* u_prev - ut (delta-u form) */\n"
+                "        for (i = 0; i < NU; ++i) {\n"
+                "            dp[i] = ws->u_prev[i] - ws->ut[i];\n        }\n"
+                "        gradient(dx, ws->ut, dp, ws->g);\n    }")
+    if design.sync is not None:
+        return (f"gradient(dx, ws->ut, &xa_now[NX + ND - {design.sync.ns}], ws->g);"
+                "   /* the last states of dhat: the rotating ones */")
+    return "gradient(dx, ws->ut, ws->g);"
 
 
 def _target_context(design: DesignRecord, pid: bool) -> dict:
@@ -319,10 +339,14 @@ def region_doc(record, certificate: dict) -> List[str]:
     ctrl = list(np.array(info.output_names)[np.argmax(record.targets.Hsel, axis=1)])[:nr]
     parts = ([f"{n} {v:.3g}" for n, v in zip(m.state_names, reg["xhat"])],
              [f"{n} {v:.3g}" for n, v in zip(record.disturbance_state_names, reg["dhat"])],
-             [f"{n} {v:.3g}" for n, v in zip(ctrl, reg["r"])])
+             [f"{n} {v:.3g}" for n, v in zip(ctrl, reg["r"])],
+             [f"{n} {v:.3g}" for n, v in zip(info.input_names, reg.get("u_prev", ()))])
     lines = ["Certified region (certificate.json \"region\"; deviations from the operating "
              "point):"]
-    for label, items in zip(("|xhat| <=", "|dhat| <=", "|r - r0| <="), parts):
+    labels = ("|xhat| <=", "|dhat| <=", "|r - r0| <=", "|u_prev - u0| <= (inside the limits)")
+    for label, items in zip(labels, parts):
+        if not items:
+            continue
         line = f"  {label} "
         for k, it in enumerate(items):
             piece = it + (", " if k + 1 < len(items) else "")

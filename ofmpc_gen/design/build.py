@@ -15,7 +15,7 @@ import numpy as np
 from ..errors import DesignError
 from ..validate import per_channel
 from .augment import AugmentedModel, augment
-from .condense import condense, first_move_gain, pd_gains
+from .condense import condense, first_move_gain, loop_matrix, pd_gains, previous_input_gain
 from .region import default_region
 from .estimator import Estimator, block_covariance, derivative_filter, kalman
 from .linear import DiscreteModel, discretise, linearise, transform
@@ -27,7 +27,7 @@ from .limits import input_limits
 from .synchronous import (SynchronousModel, regulator, rotating_input, rotation_gradient,
                           synchronous_pairs)
 from .targets import TargetSelector, selection, target_selector
-from .weights import alpha_weights, check_weights, terminal_weight
+from .weights import alpha_weights, check_weights, delta_u_terminal, terminal_weight
 
 #: Derivative-filter bandwidth 1/tau_f of the PD read-off when none is given [1/s].
 DEFAULT_TAU_INV = 2500.0
@@ -58,6 +58,8 @@ def _weights(model: DiscreteModel, plant: PlantModel, o: DesignOptions, y_scale,
         Q = Qa if o.Q is None else o.Q
         R = Ra if o.R is None else o.R
     Q, R = check_weights(model, Q, R)
+    if o.formulation == "delta_u":
+        return Q, R, delta_u_terminal(model, Q, R, o.P)
     return Q, R, terminal_weight(model, Q, R, o.P)
 
 
@@ -112,19 +114,25 @@ def has_pd_structure(model: DiscreteModel) -> bool:
                                         atol=1e-12)
 
 
-def check_stabilising(model: DiscreteModel, K: np.ndarray, o: DesignOptions) -> None:
+def check_stabilising(model: DiscreteModel, K: np.ndarray, o: DesignOptions,
+                      Kp: Optional[np.ndarray] = None) -> None:
     """Refuse a design whose unconstrained first-move law does not stabilise the model.
 
     With the estimator's own poles this is the whole nominal loop (separation principle):
-    if A - B K has an eigenvalue on or outside the unit circle the controller cannot work,
-    whatever the QP does.
+    if A - B K (with the delta-u form's gain ``Kp`` on the previous input, the loop of
+    :func:`~.condense.loop_matrix`) has an eigenvalue on or outside the unit circle the
+    controller cannot work, whatever the QP does.
     """
-    radius = float(max(abs(np.linalg.eigvals(model.A - model.B @ K))))
+    with np.errstate(all="ignore"):
+        loop = loop_matrix(model.A, model.B, K, Kp)
+        radius = float(max(abs(np.linalg.eigvals(loop)))) if np.all(np.isfinite(loop)) \
+            else np.inf
     if not o.check_stability or (np.isfinite(radius) and radius < 1.0 - STABILITY_MARGIN):
         return
     field = "P" if isinstance(o.P, str) and o.P.lower() == "q" else "N"
+    what = "A - B K" if Kp is None else "on [x; u_prev] (delta_u)"
     raise DesignError(field, f"the MPC does not stabilise the plant: the unconstrained closed "
-                             f"loop A - B K has spectral radius {radius:.6g} >= 1; use "
+                             f"loop {what} has spectral radius {radius:.6g} >= 1; use "
                              f"P=dare, a longer horizon (N = {o.N}) or more moves (M = {o.M}), "
                              "or weigh the outputs more (larger alpha, smaller R)")
 
@@ -133,10 +141,23 @@ def _spec(plant: "str | PlantSpec") -> PlantSpec:
     return plant if isinstance(plant, PlantSpec) else get_plant(plant)
 
 
-#: Why ``formulation=delta_u`` is not built here.
-DELTA_U_ELSEWHERE = ("'delta_u' (seed section 2.6) is designed from Python only "
-                     "(ofmpc_gen.design.deltau.build_delta_u_design) and has no C; the CLI "
-                     "designs and generates 'ofmpc'")
+def _delta_u_model(model: DiscreteModel, o: DesignOptions) -> AugmentedModel:
+    """The delta-u form's disturbance model (seed 2.6: Bd = B, Cd = 0, u-hat = u_prev +
+    dhat), or DesignError naming the option that rules it out."""
+    for key, bad, fix in (("Bd", o.Bd is not None, "drop Bd"),
+                          ("Cd", o.Cd is not None, "drop Cd"),
+                          ("unbalance", o.unbalance, "set unbalance=false"),
+                          ("target", o.target != "exact", "set target=exact")):
+        if bad:
+            raise DesignError("formulation", f"delta_u lumps every mismatch into the inputs "
+                                             f"(Bd = B, Cd = 0) with exact targets, so {key} "
+                                             f"does not apply: {fix}, or use formulation=ofmpc")
+    try:
+        return augment(model, model.B)
+    except DesignError as exc:
+        raise DesignError("formulation", f"delta_u needs a detectable [x; u] model, at most "
+                                         f"as many inputs as measurements (seed 2.6): "
+                                         f"{exc.message}; use formulation=ofmpc") from None
 
 
 def build_design(plant: "str | PlantSpec", overrides: Optional[Mapping[str, Any]] = None
@@ -163,14 +184,13 @@ def build_design(plant: "str | PlantSpec", overrides: Optional[Mapping[str, Any]
     spec = _spec(plant)
     ro = resolve(spec, overrides)
     o = ro.options
-    if o.formulation != "ofmpc":
-        raise DesignError("formulation", DELTA_U_ELSEWHERE)
+    delta_u = o.formulation == "delta_u"
     pm = spec.instantiate(ro.plant_overrides)
     lin = linearise(pm)
     model = discretise(lin, o.Ts)
     if pm.state_transform is not None:
         model = transform(model, pm.state_transform, pm.transformed_state_names, pm.dist_transform)
-    aug = augment(model, o.Bd, o.Cd)
+    aug = _delta_u_model(model, o) if delta_u else augment(model, o.Bd, o.Cd)
     rot = _rotating(pm, lin, o) if o.unbalance else None
     if rot is not None:
         aug_c, aug = aug, augment(model, o.Bd, o.Cd, rot[1], rot[2])
@@ -183,13 +203,16 @@ def build_design(plant: "str | PlantSpec", overrides: Optional[Mapping[str, Any]
                           selection(pm.output_names, o.controlled, model.nu, pm.controlled), R)
     y0 = operating_output(pm)
     qp = condense(model, Q, R, P, o.N, o.M, limits, _minus("y_min", o.y_min, y0),
-                  _minus("y_max", o.y_max, y0), o.du_max)
+                  _minus("y_max", o.y_max, y0), o.du_max, Bd=aug.Bd[:, :aug.nd_const],
+                  Cd=aug.Cd[:, :aug.nd_const], delta_u=delta_u)
     sync = None
     if rot is not None:
         sync, sel = _synchronous(model, sel, qp, aug, rot, float(pm.w0[pm.spin_input]))
     K = first_move_gain(qp)
-    check_stabilising(model, K, o)
+    check_stabilising(model, K, o, previous_input_gain(qp))
     pd, dfilt = _pd_read_off(model, K, o)
+    if delta_u:    # its first move also acts on u_prev: no decentralised PD read-off
+        pd = None
     ref = plant if isinstance(plant, str) else spec.name
     record = DesignRecord(name=o.name, info=PlantInfo.of(pm, ref, y0), options=o,
                           overrides=dict(overrides or {}), model=model, f0=lin.f0, aug=aug,

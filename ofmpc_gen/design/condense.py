@@ -11,6 +11,18 @@ are *not* accumulated into the last column of Su (as getHF does):
 
 Constraints G z <= h + E theta, theta = [xhat; dhat; u_t; u_prev]; with only
 the coil limits (the default) E = 0 and h is constant.
+
+The delta-u form (seed section 2.6, ``delta_u=True``) is the same QP in the same z with
+another cost: R weighs the moves du_k = u_k - u_{k-1} (u_{-1} the input applied last
+period, du_k = 0 for k >= M: inputs after move M-1 hold u_{M-1}) and no input level,
+
+    J = 1/2 sum_{k=1..N-1} (x_k - x_t)' Q (x_k - x_t) + 1/2 e_N' P e_N + 1/2 sum_{k<M} du_k' R du_k
+
+with e_N = x_N - x_t (P n_x square) or [x_N - x_t; u_{N-1} - u_t] (P square of n_x + n_u,
+the delta-u model's Riccati solution, ``P=dare``).  Its gradient gains a term in the
+previous input, g = F'(x - x_t) - H [u_t; ...; u_t] + Gp (u_prev - u_t), Gp = -[R; 0; ...].
+With the disturbance model Bd = B, Cd = 0 and exact targets this is the seed's (2.27) -
+(2.31): u-hat(t) of (2.28) is u(t-1) + d-hat.
 """
 from __future__ import annotations
 
@@ -37,6 +49,7 @@ class CondensedQP:
     N: int
     M: int
     nu: int
+    Gp: Optional[np.ndarray] = None   # (nv, nu): g's term in u_prev - u_t (delta-u form)
 
     @property
     def nv(self) -> int:
@@ -48,9 +61,16 @@ class CondensedQP:
         """Constraint rows."""
         return self.G.shape[0]
 
-    def gradient(self, dx: np.ndarray, ut: np.ndarray) -> np.ndarray:
-        """g = F'(x - x_t) - H [u_t; ...; u_t]."""
-        return self.F.T @ dx - self.H @ np.tile(ut, self.M)
+    def gradient(self, dx: np.ndarray, ut: np.ndarray,
+                 u_prev: Optional[np.ndarray] = None) -> np.ndarray:
+        """g = F'(x - x_t) - H [u_t; ...; u_t] (+ Gp (u_prev - u_t) in the delta-u form,
+        u_prev the input applied last period)."""
+        g = self.F.T @ dx - self.H @ np.tile(ut, self.M)
+        if self.Gp is None:
+            return g
+        if u_prev is None:
+            raise ValueError("the delta-u form's gradient needs the previous input")
+        return g + self.Gp @ (np.asarray(u_prev, float) - ut)
 
     def rhs(self, theta: np.ndarray) -> np.ndarray:
         """Right-hand side h + E theta for theta = [xhat; dhat; u_t; u_prev] (h when the bounds
@@ -58,8 +78,9 @@ class CondensedQP:
         return self.h + self.E @ theta if self.E.size else self.h
 
 
-def prediction_matrices(A: np.ndarray, B: np.ndarray, N: int, M: int):
-    """Sx = [A; A^2; ...; A^N] and Su (blocked, nx N x nu M) as in getHF."""
+def prediction_matrices(A: np.ndarray, B: np.ndarray, N: int, M: int, hold_last: bool = False):
+    """Sx = [A; A^2; ...; A^N] and Su (blocked, nx N x nu M) as in getHF; ``hold_last``:
+    inputs after move M-1 hold u_{M-1} (the delta-u form) instead of being frozen at 0."""
     nx, nu = B.shape
     powers = [np.eye(nx)]
     for _ in range(N):
@@ -67,13 +88,14 @@ def prediction_matrices(A: np.ndarray, B: np.ndarray, N: int, M: int):
     Sx = np.vstack(powers[1:])
     Su = np.zeros((nx * N, nu * M))
     for k in range(1, N + 1):          # x_k
-        for j in range(min(k, M)):     # u_j
-            Su[(k - 1) * nx:k * nx, j * nu:(j + 1) * nu] = powers[k - 1 - j] @ B
+        for j in range(k if hold_last else min(k, M)):     # u_j
+            col = min(j, M - 1)
+            Su[(k - 1) * nx:k * nx, col * nu:(col + 1) * nu] += powers[k - 1 - j] @ B
     return Sx, Su, powers
 
 
-def _state_rows(model: DiscreteModel, Sx, Su, powers, N, M, y_min, y_max):
-    """Output constraints y_min <= C x_k <= y_max, k = 1..N, as rows in z with E."""
+def _state_rows(model: DiscreteModel, Su, powers, N, M, y_min, y_max, Bd, Cd, hold_last):
+    """Output constraints y_min <= C x_k + Cd dhat <= y_max, k = 1..N, as rows in z with E."""
     nx, nu = model.nx, model.nu
     ny = model.ny
     C = model.C
@@ -81,9 +103,10 @@ def _state_rows(model: DiscreteModel, Sx, Su, powers, N, M, y_min, y_max):
     for k in range(1, N + 1):
         Ck = C @ Su[(k - 1) * nx:k * nx]
         Ax = C @ powers[k]
-        Ad = C @ sum(powers[i] for i in range(k)) @ model.Bd
-        Au = C @ sum((powers[k - 1 - j] for j in range(M, k)), np.zeros((nx, nx))) @ model.B
-        # C x_k = Ck z + Ax xhat + Ad dhat + Au ut
+        Ad = C @ sum(powers[i] for i in range(k)) @ Bd + Cd
+        frozen = () if hold_last else range(M, k)     # inputs frozen at ut after move M-1
+        Au = C @ sum((powers[k - 1 - j] for j in frozen), np.zeros((nx, nx))) @ model.B
+        # y_k = Ck z + Ax xhat + Ad dhat + Au ut
         for sign, bound in ((1.0, y_max), (-1.0, y_min)):
             if bound is None:
                 continue
@@ -125,12 +148,16 @@ def _input_rows(limits: InputLimits, nu: int, M: int, ntheta: int):
 
 def condense(model: DiscreteModel, Q, R, P, N: int, M: int,
              limits: Optional[InputLimits] = None, y_min=None, y_max=None,
-             du_max=None) -> CondensedQP:
+             du_max=None, *, Bd=None, Cd=None, delta_u: bool = False) -> CondensedQP:
     """The condensed QP of ``model`` with weights Q, R, P, horizon N, M moves (inputs frozen at
     u_t after move M-1), the input rows of ``limits`` and optional output (deviation
-    coordinates) and rate rows; raises DesignError when H is not positive definite or the
-    prediction overflows."""
+    coordinates) and rate rows; ``delta_u``: the cost of the delta-u form (module docstring:
+    R on the moves, inputs after move M-1 held).  ``Bd``, ``Cd``: the disturbance model the
+    output rows predict with (default the plant's Bd, Cd = 0).  Raises DesignError when H
+    is not positive definite or the prediction overflows."""
     nx, nu, nd = model.nx, model.nu, model.nd
+    Bd = model.Bd if Bd is None else np.asarray(Bd, float)
+    Cd = np.zeros((model.ny, Bd.shape[1])) if Cd is None else np.asarray(Cd, float)
     y_min = None if y_min is None else per_channel("y_min", y_min, model.ny)
     y_max = None if y_max is None else per_channel("y_max", y_max, model.ny)
     if y_min is not None and y_max is not None and np.any(y_min >= y_max):
@@ -138,20 +165,15 @@ def condense(model: DiscreteModel, Q, R, P, N: int, M: int,
     du_max = None if du_max is None else per_channel("du_max", du_max, nu, lower=0.0,
                                                      lower_open=True)
     with np.errstate(over="ignore", invalid="ignore"):
-        Sx, Su, powers = prediction_matrices(model.A, model.B, N, M)
-    growth = float(np.max(np.abs(powers[-1]))) if np.all(np.isfinite(powers[-1])) else np.inf
-    if growth > 1e12:
-        rho = float(max(abs(np.linalg.eigvals(model.A))))
-        raise DesignError("N", f"the prediction over N Ts = {N * model.Ts:g} s grows by "
-                               f"{growth:.3g} (open-loop spectral radius {rho:.6g} per period): "
-                               "the condensed QP would lose all precision; shorten the horizon "
-                               "N or sample faster (smaller Ts)")
-    Qbar = np.kron(np.eye(N), Q)
-    Qbar[-nx:, -nx:] = P
-    Rbar = np.kron(np.eye(M), R)
-    H = Su.T @ Qbar @ Su + Rbar
+        Sx, Su, powers = prediction_matrices(model.A, model.B, N, M, hold_last=delta_u)
+    _check_growth(model, N, powers[-1])
+    if delta_u:
+        H, F, Gp = _delta_u_cost(Sx, Su, Q, R, P, N, M, nu)
+    else:
+        Qbar = np.kron(np.eye(N), Q)
+        Qbar[-nx:, -nx:] = P
+        H, F, Gp = Su.T @ Qbar @ Su + np.kron(np.eye(M), R), Sx.T @ Qbar @ Su, None
     H = 0.5 * (H + H.T)
-    F = Sx.T @ Qbar @ Su
     ev = np.linalg.eigvalsh(H)
     if ev[0] <= 1e-12 * max(1.0, ev[-1]):
         raise DesignError("R", f"QP Hessian is not positive definite (smallest eigenvalue "
@@ -159,26 +181,75 @@ def condense(model: DiscreteModel, Q, R, P, N: int, M: int,
     ntheta = nx + nd + 2 * nu
     G_rows, h_rows, E_rows = _input_rows(limits, nu, M, ntheta) if limits else ([], [], [])
     if y_min is not None or y_max is not None:
-        g, hh, e = _state_rows(model, Sx, Su, powers, N, M, y_min, y_max)
-        G_rows += g
-        h_rows += hh
-        E_rows += e
+        for acc, part in zip((G_rows, h_rows, E_rows),
+                             _state_rows(model, Su, powers, N, M, y_min, y_max, Bd, Cd,
+                                         delta_u)):
+            acc += part
     if du_max is not None:
-        g, hh, e = _rate_rows(nu, nx, nd, M, du_max)
-        G_rows += g
-        h_rows += hh
-        E_rows += e
+        for acc, part in zip((G_rows, h_rows, E_rows), _rate_rows(nu, nx, nd, M, du_max)):
+            acc += part
     G = np.vstack(G_rows) if G_rows else np.zeros((0, nu * M))
     h = np.concatenate(h_rows) if h_rows else np.zeros(0)
     E = np.vstack(E_rows) if E_rows else np.zeros((0, ntheta))
     if not np.any(E):
         E = np.zeros((G.shape[0], 0)) if G.shape[0] else np.zeros((0, 0))
-    return CondensedQP(H=H, F=F, G=G, h=h, E=E, N=N, M=M, nu=nu)
+    return CondensedQP(H=H, F=F, G=G, h=h, E=E, N=N, M=M, nu=nu, Gp=Gp)
+
+
+def _check_growth(model: DiscreteModel, N: int, last_power: np.ndarray) -> None:
+    """Refuse a horizon over which the open-loop prediction overflows double's precision."""
+    growth = float(np.max(np.abs(last_power))) if np.all(np.isfinite(last_power)) else np.inf
+    if growth > 1e12:
+        rho = float(max(abs(np.linalg.eigvals(model.A))))
+        raise DesignError("N", f"the prediction over N Ts = {N * model.Ts:g} s grows by "
+                               f"{growth:.3g} (open-loop spectral radius {rho:.6g} per period): "
+                               "the condensed QP would lose all precision; shorten the horizon "
+                               "N or sample faster (smaller Ts)")
+
+
+def _delta_u_cost(Sx, Su, Q, R, P, N: int, M: int, nu: int):
+    """(H, F, Gp) of the delta-u cost (module docstring) in deviations from the targets."""
+    nx = Q.shape[0]
+    Qbar = np.kron(np.eye(N), Q)
+    Qbar[-nx:, -nx:] = P[:nx, :nx]
+    H = Su.T @ Qbar @ Su
+    F = Sx.T @ Qbar @ Su
+    if P.shape[0] > nx:                # P on [x_N; u_{N-1}], u_{N-1} = u_{M-1} (held)
+        last = np.zeros((nu, nu * M))
+        last[:, (M - 1) * nu:] = np.eye(nu)
+        SuN, SxN = Su[-nx:], Sx[-nx:]
+        cross = SuN.T @ P[:nx, nx:] @ last
+        H = H + cross + cross.T + last.T @ P[nx:, nx:] @ last
+        F = F + SxN.T @ P[:nx, nx:] @ last
+    D = np.eye(nu * M) - np.eye(nu * M, k=-nu)      # du = D (u - ut) - [I; 0; ...] (u_prev - ut)
+    Rbar = np.kron(np.eye(M), R)
+    H = H + D.T @ Rbar @ D
+    Gp = -(D.T @ Rbar)[:, :nu]
+    return H, F, Gp
 
 
 def first_move_gain(qp: CondensedQP) -> np.ndarray:
-    """K: the first nu rows of H^-1 F' (eq. 2.22 / 4.27); u_0 = -K (x - x_t) + u_t."""
+    """K: the first nu rows of H^-1 F' (eq. 2.22 / 4.27); u_0 = -K (x - x_t) + u_t (less
+    :func:`previous_input_gain` (u_prev - u_t) in the delta-u form)."""
     return np.linalg.solve(qp.H, qp.F.T)[:qp.nu]
+
+
+def previous_input_gain(qp: CondensedQP) -> Optional[np.ndarray]:
+    """Kp, the unconstrained first move's gain on u_prev - u_t (the first nu rows of
+    H^-1 Gp); None outside the delta-u form (no such term)."""
+    if qp.Gp is None:
+        return None
+    return np.linalg.solve(qp.H, qp.Gp)[:qp.nu]
+
+
+def loop_matrix(A: np.ndarray, B: np.ndarray, K: np.ndarray,
+                Kp: Optional[np.ndarray] = None) -> np.ndarray:
+    """The nominal unconstrained loop: A - B K, or with the delta-u form's ``Kp`` the loop on
+    [x - x_t; u_prev - u_t] with u - u_t = -K (x - x_t) - Kp (u_prev - u_t),
+    [[A - B K, -B Kp], [-K, -Kp]]."""
+    if Kp is None:
+        return A - B @ K
+    return np.block([[A - B @ K, -B @ Kp], [-K, -Kp]])
 
 
 @dataclass(frozen=True)

@@ -44,6 +44,8 @@ def controller_ss(d, kind: str = "ofmpc"):
     a, ny, nx = d.aug, d.model.ny, d.model.nx
     Kp, Kv, Gd, K = _gains(d, kind)
     n = a.Aaug.shape[0]
+    if d.qp.Gp is not None:
+        return _delta_u_ss(d, K, Gd)
     if kind == "ofmpc" and d.options.observer == "full":
         Gx = np.hstack([-K, Gd])
         if d.est.form == "current":
@@ -64,6 +66,26 @@ def controller_ss(d, kind: str = "ofmpc"):
     Ak[:n] += a.Baug @ Ck
     Bk = np.vstack([d.est.L + a.Baug @ Dk, fb, np.eye(ny)])
     return Ak, Bk, Ck, Dk
+
+
+def _delta_u_ss(d, K, Gd):
+    """The delta-u form's controller: state [xa; u_prev], u = Gx xa - Kp u_prev with
+    Gx = [-K, Gd + Kp Tu] (predictor form, full observer)."""
+    if d.options.observer != "full" or d.est.form != "predictor":
+        raise DesignError("formulation", "the sensitivity of the delta-u form is implemented "
+                                         "for the full observer in predictor form")
+    from .condense import previous_input_gain
+    a, nu, ny = d.aug, d.model.nu, d.model.ny
+    Kp = previous_input_gain(d.qp)
+    Tu = d.targets.T[d.model.nx:, :a.nd]
+    Gx = np.hstack([-K, Gd + Kp @ Tu])
+    Ck = np.hstack([Gx, -Kp])
+    Ak = np.block([[a.Aaug - d.est.L @ a.Caug, np.zeros((a.Aaug.shape[0], nu))],
+                   [np.zeros((nu, a.Aaug.shape[0] + nu))]])
+    Ak[:a.Aaug.shape[0]] += a.Baug @ Ck
+    Ak[a.Aaug.shape[0]:] += Ck
+    Bk = np.vstack([d.est.L, np.zeros((nu, ny))])
+    return Ak, Bk, Ck, np.zeros((nu, ny))
 
 
 def _control():

@@ -138,7 +138,9 @@ class DesignOptions:
                                        "not stable (false: for analysis only; such a design "
                                        "cannot be generated)")
     formulation: Formulation = _opt("ofmpc", "'ofmpc' (targets + input disturbance) or "
-                                             "'delta_u' (section 2.6)")
+                                             "'delta_u' (section 2.6: R weighs the moves "
+                                             "u_k - u_(k-1), Bd = B, Cd = 0; P=dare is the "
+                                             "delta-u model's Riccati weight)")
 
     def __post_init__(self):
         for f in fields(self):

@@ -24,7 +24,12 @@ from .reference import ReferenceController
 
 
 def require_pd(design: DesignRecord) -> None:
-    """Refuse a design whose PD read-off does not exist (states not [y; dy/dt])."""
+    """Refuse a design whose PD read-off does not exist (states not [y; dy/dt], or the
+    delta-u form, whose first move also acts on the last command)."""
+    if design.options.formulation == "delta_u":
+        raise DesignError("formulation", "the PID read-off is of the OF-MPC's first-move gain; "
+                                         "the delta-u form's also acts on the last command: "
+                                         "use formulation=ofmpc, or --controller mpc")
     if design.pd is None or design.dfilter is None:
         raise DesignError("controller", "the PID read-off needs states [y; dy/dt] with y the "
                                         "measured positions (C = [I 0]) and one input per "

@@ -18,88 +18,18 @@ import numpy as np
 
 from ..errors import DesignError
 from .augment import AugmentedModel, augmented_matrices
-from .condense import CondensedQP, PDGains
+from .condense import CondensedQP, PDGains, loop_matrix, previous_input_gain
 from .estimator import DerivativeFilter, Estimator
 from .limits import InputLimits
 from .linear import DiscreteModel
 from .options import DesignOptions
+from .plant_info import PlantInfo
 from .plants.base import CoilMap, PlantModel
 from .synchronous import SynchronousModel
 from .targets import TargetQp, TargetSelector, target_qp
 
 #: Version of the design.json layout (bump when a key changes meaning).
 FORMAT = 3
-
-
-@dataclass(frozen=True, eq=False)
-class PlantInfo:
-    """What later stages need to know of the nonlinear plant without building it.
-
-    Attributes
-    ----------
-    name : str
-        Plant name.
-    ref : str
-        How to rebuild it: a registry name, a ``.py`` path or ``module:ATTR``.
-    params : mapping
-        Every plant parameter value (SI units, see ``cli.py plants``).
-    state_names, input_names, dist_names, output_names : tuple of str
-        Names of the plant's x, u, d and y.
-    output_scale : (ny,) array or None
-        Physical range of each output (the air gap of a bearing) [output units].
-    state_transform : (nx, nx) array or None
-        Plant coordinates -> design coordinates (e.g. sensor coordinates).
-    x0, u0, d0, w0 : arrays
-        The operating point the design linearised at.
-    y0 : array
-        h(x0): the controller works with y - y0 and returns u0 + du.
-    input_units, output_units : tuple of str
-        Units of u and y ("" when the plant does not say).
-    """
-
-    name: str
-    ref: str
-    params: Mapping[str, float]
-    state_names: Tuple[str, ...]
-    input_names: Tuple[str, ...]
-    dist_names: Tuple[str, ...]
-    output_names: Tuple[str, ...]
-    output_scale: Optional[np.ndarray]
-    state_transform: Optional[np.ndarray]
-    x0: np.ndarray
-    u0: np.ndarray
-    d0: np.ndarray
-    w0: np.ndarray
-    y0: np.ndarray
-    input_units: Tuple[str, ...]
-    output_units: Tuple[str, ...]
-
-    @classmethod
-    def of(cls, plant: PlantModel, ref: str, y0) -> "PlantInfo":
-        """The info of a built plant model (``y0`` = h(x0))."""
-        return cls(name=plant.name, ref=ref, params={k: float(v) for k, v in plant.params.items()},
-                   state_names=tuple(plant.state_names), input_names=tuple(plant.input_names),
-                   dist_names=tuple(plant.dist_names), output_names=tuple(plant.output_names),
-                   output_scale=None if plant.output_scale is None
-                   else np.asarray(plant.output_scale, float),
-                   state_transform=None if plant.state_transform is None
-                   else np.asarray(plant.state_transform, float),
-                   x0=np.asarray(plant.x0, float), u0=np.asarray(plant.u0, float),
-                   d0=np.asarray(plant.d0, float), w0=np.asarray(plant.w0, float),
-                   y0=np.asarray(y0, float),
-                   input_units=tuple(plant.input_units or ("",) * plant.nu),
-                   output_units=tuple(plant.output_units or ("",) * plant.ny))
-
-    def input_unit(self) -> str:
-        """The inputs' unit when they share one (for messages), else 'input units'."""
-        units = set(self.input_units)
-        return units.pop() if len(units) == 1 and "" not in units else "input units"
-
-    def build(self) -> PlantModel:
-        """Rebuild the CasADi plant model from :attr:`ref` and :attr:`params`."""
-        from .plants import get_plant
-        spec = get_plant(self.ref)
-        return spec.instantiate(dict(self.params))
 
 
 @dataclass(frozen=True, eq=False)
@@ -145,6 +75,10 @@ class DesignRecord:
         """Names of every disturbance state of dhat: the plant's channels, then the rotating
         unbalance states (``F_x~``, ...)."""
         names = tuple(self.info.dist_names)
+        if self.options.formulation == "delta_u":    # Bd = B: one per input (u-hat - u_prev)
+            names = tuple(f"d_{u}" for u in self.info.input_names)
+        elif len(names) != self.aug.nd_const:          # a Bd of the user's
+            names = tuple(f"d{i + 1}" for i in range(self.aug.nd_const))
         if self.sync is None:
             return names
         from .synchronous import state_names
@@ -170,10 +104,12 @@ class DesignRecord:
         return target_qp(self.model, self.targets, self.limits, self.R, self.y_scale,
                          self.options.target_share)
 
-    def gradient(self, dx: np.ndarray, ut: np.ndarray, dhat: np.ndarray) -> np.ndarray:
+    def gradient(self, dx: np.ndarray, ut: np.ndarray, dhat: np.ndarray,
+                 u_prev: Optional[np.ndarray] = None) -> np.ndarray:
         """The QP's linear term g = F'(x - xt) - H [ut; ...; ut] (+ Gs s with unbalance
-        rejection, s the rotating states at the end of ``dhat``)."""
-        g = self.qp.gradient(dx, ut)
+        rejection, s the rotating states at the end of ``dhat``; + Gp (u_prev - ut) in the
+        delta-u form, u_prev the last command as a deviation from u0)."""
+        g = self.qp.gradient(dx, ut, u_prev)
         if self.sync is not None:
             g = g + self.sync.Gs @ np.asarray(dhat, float)[-self.sync.ns:]
         return g
@@ -206,9 +142,18 @@ class DesignRecord:
         return self.model.Ts
 
     @property
+    def uses_u_prev(self) -> bool:
+        """Whether the QP depends on the last command (rate rows, or the delta-u form's
+        gradient): then theta and the certificate's region hold u_prev."""
+        return self.options.du_max is not None or self.qp.Gp is not None
+
+    @property
     def closed_loop_radius(self) -> float:
-        """Spectral radius of A - B K (nominal unconstrained loop, full state)."""
-        return float(max(abs(np.linalg.eigvals(self.model.A - self.model.B @ self.K))))
+        """Spectral radius of the nominal unconstrained loop, full state: A - B K (on
+        [x; u_prev] in the delta-u form, :func:`~.condense.loop_matrix`)."""
+        m = self.model
+        return float(max(abs(np.linalg.eigvals(
+            loop_matrix(m.A, m.B, self.K, previous_input_gain(self.qp))))))
 
     def to_dict(self) -> dict:
         """DESIGN.md section 4 keys plus what rebuilds the record (floats round-trip exact)."""
@@ -273,6 +218,8 @@ def record_to_dict(d: DesignRecord) -> dict:
     }
     if d.qp.E.size:
         out["E"] = _mat(d.qp.E)
+    if d.qp.Gp is not None:
+        out["Gp"] = _mat(d.qp.Gp)
     if d.coil is not None:
         out.update({"Ku": _mat(d.coil.Ku), "i0": _mat(d.coil.i0), "i_max": d.coil.i_max,
                     "i_min": d.coil.i_min})
@@ -322,8 +269,9 @@ def _qp_from(data: dict, nx: int, nu: int) -> CondensedQP:
     N, M = int(data["N"]), int(data["M"])
     G = _arr(data, "G", (-1, nu * M))
     E = _arr(data, "E") if "E" in data else np.zeros((G.shape[0], 0) if G.shape[0] else (0, 0))
+    Gp = _arr(data, "Gp", (nu * M, nu)) if "Gp" in data else None
     return CondensedQP(H=_arr(data, "H"), F=_arr(data, "F", (nx, nu * M)), G=G,
-                       h=_arr(data, "h"), E=E, N=N, M=M, nu=nu)
+                       h=_arr(data, "h"), E=E, N=N, M=M, nu=nu, Gp=Gp)
 
 
 def _info_from(data: dict) -> PlantInfo:

@@ -172,7 +172,7 @@ class ReferenceController:
     def _command(self, xq, dhat, xt, ut):
         """(du, status, z) of one period: the QP from state ``xq`` and the targets."""
         d = self.d
-        g = d.gradient(xq - xt, ut, dhat)
+        g = d.gradient(xq - xt, ut, dhat, self.u_prev)
         # the QP rows' theta = [x; d; u_t; u_prev]: the rotating states of unbalance
         # rejection (last in dhat) enter g only
         dq = dhat if d.sync is None else dhat[:dhat.size - d.sync.ns]

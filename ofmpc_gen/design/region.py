@@ -5,8 +5,9 @@ The region is the set of controller states a certificate speaks for: boxes of th
 estimate xhat (design coordinates, deviations from the operating point), of the disturbance
 estimate dhat and of the reference r (controlled outputs, deviations).  Every QP the
 controller meets is then min 1/2 z'Hz + g(theta)'z, G z <= h, with g affine in
-theta = [xhat; dhat; r] (:func:`gradient_map`).  With a rate limit (``du_max``) theta also
-holds the previous input u_prev, over the input limits' box, and the QP's instance is
+theta = [xhat; dhat; r] (:func:`gradient_map`).  Where the QP depends on the previous input
+u_prev (rate limits ``du_max``: rows centred on it; the delta-u form: g holds it) theta also
+holds u_prev, over the input limits' box; with rate rows the QP's instance is
 p = [g; u_prev] = P theta (:func:`parameter_map`).  By default the region follows from the plant
 (:func:`default_region`): measured positions over their physical range, their rates over the
 range times the fastest open-loop rate, the disturbances up to what the actuators can hold,
@@ -122,7 +123,7 @@ def default_region(d: DesignRecord) -> Region:
         raise DesignError("region_x", "the derived region is not finite: give region_x and "
                                       "region_d")
     u = np.zeros(0)
-    if o.du_max is not None:
+    if d.uses_u_prev:
         u, src["u_prev"] = input_box(d), "derived: the input limits (draws kept inside them)"
     return Region(x=x, d=dd, r=r, source=src, u=u)
 
@@ -139,15 +140,16 @@ def parameter_map(d: DesignRecord) -> np.ndarray:
     if d.options.du_max is None:
         return Gt
     nu = d.model.nu
-    return np.block([[Gt, np.zeros((Gt.shape[0], nu))],
-                     [np.zeros((nu, Gt.shape[1])), np.eye(nu)]])
+    return np.vstack([Gt, np.hstack([np.zeros((nu, Gt.shape[1] - nu)), np.eye(nu)])])
 
 
 def gradient_map(d: DesignRecord) -> Tuple[np.ndarray, np.ndarray]:
-    """(Gt, Ut) with g = Gt theta and u_t = Ut theta for theta = [xhat; dhat; r].
+    """(Gt, Ut) with g = Gt theta and u_t = Ut theta for theta = [xhat; dhat; r], and
+    u_prev last where the QP depends on it (:attr:`DesignRecord.uses_u_prev`).
 
-    g = F'(xhat - xt) - H [ut; ...; ut] (+ Gs s), [xt; ut] = T [dhat; r]; dhat holds every
-    disturbance state (the rotating ones of unbalance rejection last).
+    g = F'(xhat - xt) - H [ut; ...; ut] (+ Gs s; + Gp (u_prev - ut) in the delta-u form),
+    [xt; ut] = T [dhat; r]; dhat holds every disturbance state (the rotating ones of
+    unbalance rejection last).
     """
     nx, nu, nd = d.model.nx, d.model.nu, d.aug.nd
     nr = d.targets.Hsel.shape[0]
@@ -158,6 +160,11 @@ def gradient_map(d: DesignRecord) -> Tuple[np.ndarray, np.ndarray]:
     Gt = d.qp.F.T @ (np.hstack([np.eye(nx), np.zeros((nx, nd + nr))]) - Xt) - Hu @ Ut
     if d.sync is not None:
         Gt[:, nx + nd - d.sync.ns:nx + nd] += d.sync.Gs
+    if d.qp.Gp is not None:
+        Gt = Gt - d.qp.Gp @ Ut
+    if d.uses_u_prev:
+        Gt = np.hstack([Gt, np.zeros((Gt.shape[0], nu)) if d.qp.Gp is None else d.qp.Gp])
+        Ut = np.hstack([Ut, np.zeros((nu, nu))])
     return Gt, Ut
 
 

@@ -40,6 +40,7 @@ def design_summary(d: DesignRecord) -> str:
     L and the PD read-off."""
     m, qp = d.model, d.qp
     cond_h = float(np.linalg.cond(qp.H))
+    du = qp.Gp is not None
     lines = [
         f"controller {d.name!r} for plant {d.info.name}",
         f"  Ts = {d.Ts:g} s, N = {d.N}, M = {d.M}, nx = {m.nx}, nu = {m.nu}, "
@@ -48,12 +49,15 @@ def design_summary(d: DesignRecord) -> str:
                                        f"{d.sync.omega:.6g} rad/s)"),
         f"  states: {', '.join(m.state_names)}",
         f"  open-loop spectral radius {max(abs(np.linalg.eigvals(m.A))):.6f}, "
-        f"closed loop (A - BK) {d.closed_loop_radius:.6f}",
+        f"closed loop ({'on [x; u_prev]' if du else 'A - BK'}) {d.closed_loop_radius:.6f}",
         f"  estimator: {d.est.form} form, rho = {d.est.rho:g}, spectral radius "
         f"{d.est.spectral_radius:.6f}, observer = {d.options.observer}",
         f"  QP: {qp.nv} variables, {qp.nc} constraints, cond(H) = {cond_h:.4g}, "
         f"terminal weight P = {d.options.P if isinstance(d.options.P, str) else 'given'}",
     ]
+    if du:
+        lines.append("  formulation delta_u (seed 2.6): R weighs the moves u_k - u_(k-1), "
+                     "Bd = B, Cd = 0")
     if d.coil is not None:
         lo = "none (coil switches off)" if d.coil.i_min is None else f"{d.coil.i_min:g} A"
         lines.append(f"  coil limits: {lo} <= i0 + Ku u <= {d.coil.i_max:g} A, "
@@ -74,8 +78,15 @@ def design_summary(d: DesignRecord) -> str:
                  + ", ".join(f"{v:.3g}" for v in reg.x) + "; dhat "
                  + ", ".join(f"{v:.3g}" for v in reg.d) + "; r "
                  + ", ".join(f"{v:.3g}" for v in reg.r))
-    lines.append("  first-move gain K (du0 = -K (x - xt) + ut):")
-    lines.append(_fmt_matrix(d.K))
+    if du:
+        from .condense import previous_input_gain
+        lines.append("  first-move gains (du0 = -K (x - xt) - Kp (u_prev - ut) + ut): K")
+        lines.append(_fmt_matrix(d.K))
+        lines.append("  Kp")
+        lines.append(_fmt_matrix(previous_input_gain(qp)))
+    else:
+        lines.append("  first-move gain K (du0 = -K (x - xt) + ut):")
+        lines.append(_fmt_matrix(d.K))
     lines.append("  predictor gain L (rows [x; d]):")
     lines.append(_fmt_matrix(d.est.L))
     if d.pd is not None:

@@ -72,3 +72,24 @@ def terminal_weight(model: DiscreteModel, Q: np.ndarray, R: np.ndarray, P) -> np
                                        "use P=Q or make R positive definite") from None
         raise DesignError("P", f"must be 'Q', 'dare' or a matrix, got {P!r}")
     return psd("P", matrix("P", P, (model.nx, model.nx)))
+
+
+def delta_u_terminal(model: DiscreteModel, Q: np.ndarray, R: np.ndarray, P) -> np.ndarray:
+    """The delta-u form's terminal weight: P = Q on x_N (the seed's (2.29): every output
+    alike), 'dare' the delta-u model's Riccati solution on [x_N; u_{N-1}] (model (2.27) with
+    state weight blkdiag(Q, 0) and R on the moves), or a matrix (n_x or n_x + n_u square)."""
+    nx, nu = model.nx, model.nu
+    if isinstance(P, str) and P.lower() == "dare":
+        Axi = np.block([[model.A, model.B], [np.zeros((nu, nx)), np.eye(nu)]])
+        Bxi = np.vstack([model.B, np.eye(nu)])
+        Qxi = np.block([[Q, np.zeros((nx, nu))], [np.zeros((nu, nx)), np.zeros((nu, nu))]])
+        try:
+            return solve_discrete_are(Axi, Bxi, Qxi, R)
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            raise DesignError("P", f"the delta-u model's Riccati equation has no solution "
+                                   f"({exc}); use P=Q") from None
+    if isinstance(P, str):
+        return terminal_weight(model, Q, R, P)
+    P = np.asarray(P, float)
+    n = nx + nu if P.ndim == 2 and P.shape[0] == nx + nu else nx
+    return psd("P", matrix("P", P, (n, n)))
