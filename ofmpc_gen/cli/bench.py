@@ -40,7 +40,8 @@ def add_parsers(subparsers) -> None:
                         "step over a run-up, against its cells alone)")
     p.add_argument("--compact", action="store_true",
                    help="with --mcu --dir: build the QP with -D<NAME>_QP_COMPACT (das: rolled "
-                        "loops, the same results; less flash, more instructions)")
+                        "loops on one phase, the same results; less flash, more "
+                        "instructions)")
     p.add_argument("--steps", type=int, default=None,
                    help="closed-loop periods replayed on the MCU (default 300, --quick 20)")
 

@@ -99,8 +99,12 @@
 #endif
 
 /* full unrolling of the fixed-size loops (all trip counts are compile-time constants);
- * QP_COMPACT keeps them rolled: the same operations in the same order (the same results,
- * bit for bit), about half the flash and 1.5x the instructions (docs/benchmark.md) */
+ * QP_COMPACT keeps them rolled and runs one phase (NPH 1, every iteration on all NV
+ * slots, one copy of the kernels): the slots a phase leaves out are free, and free slots
+ * add only signed zeros that no decision tells apart (keys clamp negatives to 0, -0 < 0
+ * is false, additions need a violation above tolp > 0), so the results are the same bit
+ * for bit (tested), in about a third of the flash and 1.5 - 2x the instructions
+ * (docs/benchmark.md) */
 #if defined(__GNUC__) && !defined(__clang__) && !defined(QP_COMPACT)
 #define DAS_UNROLL _Pragma("GCC unroll 128")
 #else
