@@ -128,28 +128,33 @@ def kernels(design: DesignRecord, pid: bool = False) -> dict:
                              product_body("du", [(-Kpd, "dx"), (np.eye(nu), "ut")])))
         mats.append(Kpd)
     else:
-        if qp.Gp is not None:
-            fns.append(_function("g = F'(x - xt) - H [I; ...; I] ut + Gp (u_prev - ut): the "
-                                 "delta-u form's move 0 (design.json F, H, Gp)",
-                                 "gradient(const real_t *dx, const real_t *ut, const real_t *dp, "
-                                 "real_t *g)",
-                                 product_body("g", [(qp.F.T, "dx"), (-Hu, "ut"), (qp.Gp, "dp")])))
-            mats.append(qp.Gp)
-        elif design.sync is None:
-            fns.append(_function("g = F'(x - xt) - H [I; ...; I] ut (design.json F, H)",
-                                 "gradient(const real_t *dx, const real_t *ut, real_t *g)",
-                                 product_body("g", [(qp.F.T, "dx"), (-Hu, "ut")])))
-        else:
-            Gs = design.sync.Gs
-            fns.append(_function("g = F'(x - xt) - H [I; ...; I] ut + Gs s, s the rotating "
-                                 "unbalance states (design.json F, H, sync.Gs)",
-                                 "gradient(const real_t *dx, const real_t *ut, const real_t *s, "
-                                 "real_t *g)",
-                                 product_body("g", [(qp.F.T, "dx"), (-Hu, "ut"), (Gs, "s")])))
-            mats.append(Gs)
+        fn, extra = _gradient_kernel(design, Hu)
+        fns.append(fn)
+        mats += extra
         mats += [qp.F.T, Hu]
     fns.append(update)
     return {"kernels": "\n".join(fns), "macs": nonzeros(*mats)}
+
+
+def _gradient_kernel(design: DesignRecord, Hu: np.ndarray):
+    """(C function, its matrices beyond F' and Hu) of the QP term g = F'(x - xt) - Hu ut,
+    plus Gp (u_prev - ut) in the delta-u form or Gs s with the rotating unbalance states."""
+    qp = design.qp
+    base = [(qp.F.T, "dx"), (-Hu, "ut")]
+    if qp.Gp is not None:
+        return _function("g = F'(x - xt) - H [I; ...; I] ut + Gp (u_prev - ut): the delta-u "
+                         "form's move 0 (design.json F, H, Gp)",
+                         "gradient(const real_t *dx, const real_t *ut, const real_t *dp, "
+                         "real_t *g)", product_body("g", base + [(qp.Gp, "dp")])), [qp.Gp]
+    if design.sync is not None:
+        Gs = design.sync.Gs
+        return _function("g = F'(x - xt) - H [I; ...; I] ut + Gs s, s the rotating unbalance "
+                         "states (design.json F, H, sync.Gs)",
+                         "gradient(const real_t *dx, const real_t *ut, const real_t *s, "
+                         "real_t *g)", product_body("g", base + [(Gs, "s")])), [Gs]
+    return _function("g = F'(x - xt) - H [I; ...; I] ut (design.json F, H)",
+                     "gradient(const real_t *dx, const real_t *ut, real_t *g)",
+                     product_body("g", base)), []
 
 
 def rotation_lines(first: int, ns: int) -> List[str]:

@@ -211,8 +211,6 @@ def build_design(plant: "str | PlantSpec", overrides: Optional[Mapping[str, Any]
     K = first_move_gain(qp)
     check_stabilising(model, K, o, previous_input_gain(qp))
     pd, dfilt = _pd_read_off(model, K, o)
-    if delta_u:    # its first move also acts on u_prev: no decentralised PD read-off
-        pd = None
     ref = plant if isinstance(plant, str) else spec.name
     record = DesignRecord(name=o.name, info=PlantInfo.of(pm, ref, y0), options=o,
                           overrides=dict(overrides or {}), model=model, f0=lin.f0, aug=aug,
@@ -233,11 +231,14 @@ def _check_late(record: DesignRecord) -> None:
 
 
 def _pd_read_off(model: DiscreteModel, K: np.ndarray, o: DesignOptions):
-    """(PD gains, derivative filter) where the states are [y; dy/dt], else (None, None);
+    """(PD gains, derivative filter) where the states are [y; dy/dt] (no gains in the
+    delta-u form), else (None, None);
     DesignError for the reduced observer without that structure."""
     if has_pd_structure(model):
         tau = DEFAULT_TAU_INV if o.pid_tau_inv is None else o.pid_tau_inv
         dfilt = derivative_filter(tau, model.ny, model.Ts)
+        if o.formulation == "delta_u":     # its first move also acts on u_prev: no PD
+            return None, dfilt
         return pd_gains(K, model, -np.log(dfilt.a) / model.Ts), dfilt
     if o.observer == "reduced":
         raise DesignError("observer", "the reduced observer needs states [y; dy/dt] with "
