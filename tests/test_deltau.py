@@ -166,3 +166,10 @@ def test_generated_delta_u_controller_verifies(tmp_path):
     assert "u_prev - ut (delta-u form)" in src
     rep = verify(out, n=1000)
     assert rep["ok"], rep
+
+
+def test_a_scheduled_delta_u_controller_is_refused_by_name():
+    from ofmpc_gen.design.scheduled import ScheduleSettings
+    with pytest.raises(DesignError) as exc:
+        ScheduleSettings("amb_flywheel", DU, "omega", 0.0, 1000.0)
+    assert exc.value.field == "formulation" and "formulation=ofmpc" in exc.value.message

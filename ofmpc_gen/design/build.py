@@ -129,12 +129,14 @@ def check_stabilising(model: DiscreteModel, K: np.ndarray, o: DesignOptions,
             else np.inf
     if not o.check_stability or (np.isfinite(radius) and radius < 1.0 - STABILITY_MARGIN):
         return
-    field = "P" if isinstance(o.P, str) and o.P.lower() == "q" else "N"
+    on_q = isinstance(o.P, str) and o.P.lower() == "q"
+    dare = isinstance(o.P, str) and o.P.lower() == "dare"
     what = "A - B K" if Kp is None else "on [x; u_prev] (delta_u)"
-    raise DesignError(field, f"the MPC does not stabilise the plant: the unconstrained closed "
-                             f"loop {what} has spectral radius {radius:.6g} >= 1; use "
-                             f"P=dare, a longer horizon (N = {o.N}) or more moves (M = {o.M}), "
-                             "or weigh the outputs more (larger alpha, smaller R)")
+    raise DesignError("P" if on_q else "N",
+                      f"the MPC does not stabilise the plant: the unconstrained closed loop "
+                      f"{what} has spectral radius {radius:.6g} >= 1; use "
+                      f"{'' if dare else 'P=dare, '}a longer horizon (N = {o.N}) or more moves "
+                      f"(M = {o.M}), or weigh the outputs more (larger alpha, smaller R)")
 
 
 def _spec(plant: "str | PlantSpec") -> PlantSpec:

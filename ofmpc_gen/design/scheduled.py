@@ -68,6 +68,13 @@ class ScheduleSettings:
         if self.overrides.get("precision", "both") != "both":
             raise DesignError("precision", "a speed-scheduled controller is certified in both "
                                            "precisions; drop precision=double or --schedule")
+        if self.overrides.get("formulation", "ofmpc") != "ofmpc":
+            raise DesignError("formulation", "a speed-scheduled controller is generated for "
+                                             "the OF-MPC (the delta-u form's cells hand over "
+                                             "u_prev, but none certified in float to verify "
+                                             "it: amb_flywheel's cell 1 does not); use "
+                                             "formulation=ofmpc, or one delta-u design "
+                                             "without --schedule")
 
     @property
     def name(self) -> str:
