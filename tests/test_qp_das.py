@@ -137,7 +137,7 @@ def test_one_sided_and_scaled_rows(workdir):
 
 
 def test_wide_refinement_of_an_ill_conditioned_float_build(workdir):
-    """dc_motor at M = 4 (cond(H) 1.2e3, limits 24 V): the float build refines in double.
+    """dc_motor at M = 4 (cond(H) 1.2e3, limits 24 V): the float build refines in double-float.
     The C equals its reference bit for bit (gcc and clang, strict flags), and the
     refinement cuts the first-move error against the exact solution."""
     p = reference_problem(os.path.join(os.path.dirname(__file__), "plants", "dc_motor.py"),

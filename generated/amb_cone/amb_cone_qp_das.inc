@@ -419,29 +419,61 @@ DAS_NOINLINE static void ITER(QP_WORK *restrict st, real_t *restrict z)
 #if QP_DAS_PART == 3
 #if WIDE_REFINE
 /* Float builds of ill-conditioned QPs: z -= H^-1 rd with the stationarity residual
- * rd = H z + g + A' lc accumulated in double (the explicit H^-1 in float leaves an error
- * of about cond(H) eps |b| in z; the residual in double removes it).  Fixed work. */
+ * rd = H z + g + A' lc accumulated in double-float (the explicit H^-1 in float leaves an
+ * error of about cond(H) eps |b| in z; the residual to twice float's precision removes
+ * it).  Each sum is Dot2 (Ogita, Rump and Oishi 2005): every product split exactly into
+ * x + e (TwoProd by Veltkamp's split, 4097 = 2^12 + 1), every addition into t + q
+ * (TwoSum), the errors summed in float: as accurate as the sum in twice the precision,
+ * rounded.  Float operations only, a fixed count: no software double on an FPU without
+ * it.  H = HWH + HWL.  A residual that does not come out finite (a huge instance:
+ * the split overflows) is dropped: z then stays unrefined. */
+typedef struct {
+    real_t p; /* the sum so far */
+    real_t s; /* the sum of its rounding errors */
+} das_dot;
+
+static real_t das_hi(real_t a)
+{
+    real_t c = LIT(4097) * a;
+    return c - (c - a);
+}
+
+/* d += a b, error-free up to the final p + s */
+static void das_dot_add(das_dot *restrict d, real_t a, real_t b)
+{
+    real_t x = a * b;
+    real_t ah = das_hi(a), bh = das_hi(b);
+    real_t al = a - ah, bl = b - bh;
+    real_t e = ((ah * bh - x) + ah * bl + al * bh) + al * bl; /* a b = x + e */
+    real_t t = d->p + x;
+    real_t bv = t - d->p;
+    real_t q = (d->p - (t - bv)) + (x - bv);                  /* p + x = t + q */
+    d->p = t;
+    d->s = d->s + (q + e);
+}
+
 static void das_wide_refine(QP_WORK *restrict st, real_t *restrict z)
 {
-    double rd[NV];
+    das_dot rd[NV];
     int i, j, c, k;
     for (i = 0; i < NV; ++i) {
-        double acc = (double)st->gg[i];   /* g (0 when g was not finite) */
+        rd[i].p = st->gg[i];   /* g (0 when g was not finite) */
+        rd[i].s = LIT(0);
         for (j = 0; j < NV; ++j) {
-            acc += HW[i * NV + j] * (double)z[j];
+            das_dot_add(&rd[i], HWH[i * NV + j], z[j]);
+            rd[i].s = rd[i].s + HWL[i * NV + j] * z[j];
         }
-        rd[i] = acc;
     }
     for (c = 0; c < NROW; ++c) {
-        double l = (double)st->lc[c];
         for (k = 0; k < NNZ; ++k) {
-            rd[ACOL[c * NNZ + k]] += (double)AVAL[c * NNZ + k] * l;
+            das_dot_add(&rd[ACOL[c * NNZ + k]], AVAL[c * NNZ + k], st->lc[c]);
         }
     }
     for (i = 0; i < NV; ++i) {
         real_t t0 = z[i];
+        real_t r = rd[i].p + rd[i].s;
         DAS_OPAQUE_R(t0); /* no memcpy */
-        st->w[i] = (real_t)rd[i];
+        st->w[i] = (r - r == LIT(0)) ? r : LIT(0);
         st->gg[i] = t0;
     }
     k_hiw(st->gg, st->w, z);   /* z = z - H^-1 rd */

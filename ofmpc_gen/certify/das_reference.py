@@ -51,6 +51,21 @@ class DasResult:
     rows: np.ndarray
 
 
+def _dot_add(p, s, a, b):
+    """One term of the C's das_dot_add (float32): (p, s) += a b, error-free to p + s."""
+    x = a * b
+    c = np.float32(4097.0) * a
+    ah = c - (c - a)
+    c = np.float32(4097.0) * b
+    bh = c - (c - b)
+    al, bl = a - ah, b - bh
+    e = ((ah * bh - x) + ah * bl + al * bh) + al * bl
+    t = p + x
+    bv = t - p
+    q = (p - (t - bv)) + (x - bv)
+    return t, s + (q + e)
+
+
 class DasReference(DasIteration):
     """The solver of one QP in one precision with K iterations.
 
@@ -195,21 +210,23 @@ class DasReference(DasIteration):
                          rows=st.rows)
 
     def _wide_refine(self, z, gg, lc):
-        """das_wide_refine: z - H^-1 rd, rd = H z + g + A' lc accumulated in float64 in
-        the C's order."""
-        z64, rd = z.astype(np.float64), np.empty(z.shape, np.float64)
-        HW = np.asarray(self.model.spec.H, float)
+        """das_wide_refine: z - H^-1 rd, rd = H z + g + A' lc in double-float (Dot2: the
+        C's TwoProd and TwoSum, float32 operations in the C's order); a residual that is
+        not finite is dropped."""
+        dt = self.dt
+        hi, lo = (v.astype(dt) for v in self.model.hw_pair())
+        p, s = gg.astype(dt).copy(), np.zeros(z.shape, dt)
         for i in range(self.N):
-            acc = gg[:, i].astype(np.float64)
             for j in range(self.N):
-                acc = acc + HW[i, j] * z64[:, j]
-            rd[:, i] = acc
+                p[:, i], s[:, i] = _dot_add(p[:, i], s[:, i], hi[i * self.N + j], z[:, j])
+                s[:, i] = s[:, i] + lo[i * self.N + j] * z[:, j]
         for c in range(self.M):
-            lv = lc[:, c].astype(np.float64)
             for k in range(self.NNZ):
                 col = int(self.acol[c * self.NNZ + k])
-                rd[:, col] = rd[:, col] + self.aval[c * self.NNZ + k].astype(np.float64) * lv
-        return self._hiw(z.copy(), rd.astype(self.dt))
+                p[:, col], s[:, col] = _dot_add(p[:, col], s[:, col],
+                                                self.aval[c * self.NNZ + k], lc[:, c])
+        r = p + s
+        return self._hiw(z.copy(), np.where(r - r == 0, r, dt(0.0)))
 
     def _finish(self, G, zu, lc, thr, B, sg, lams, x, v, cid, ar, fin, tolp, told, infeas,
                 gg):

@@ -87,9 +87,16 @@ def solver_context(model: DasModel, counts: Mapping[str, Mapping[str, object]],
         "du_max_lit": _reals(spec.du_max) if spec.has_rate else [],
         "d": _precision(model, "double"), "f": _precision(model, "float"),
         "wide": 1 if model.wide_refine else 0,
-        "hw": _lines(literals(np.asarray(model.spec.H, float).reshape(-1)))
-        if model.wide_refine else [],
+        **_wide_tables(model),
     }
+
+
+def _wide_tables(model: DasModel) -> Dict[str, List[str]]:
+    """HWH and HWL (H as float pairs) of a float build that refines wide, else empty."""
+    if not model.wide_refine:
+        return {"hwh": [], "hwl": []}
+    hi, lo = model.hw_pair()
+    return {"hwh": _reals(hi), "hwl": _reals(lo)}
 
 
 __all__ = ["PER_LINE", "packed_index", "solver_context"]

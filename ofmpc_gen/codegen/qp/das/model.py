@@ -47,9 +47,10 @@ TOL = {
 #: that cap alone (TOLDC: a negative multiplier matters by the move of z it stands for;
 #: the instance's told, far smaller, flagged 0.175 % of a float cell's correct answers).
 ACC_SHARE = 0.25
-#: A float build refines in double (the stationarity residual H z + g + A' l, the few
-#: operations float cannot afford) when cond(H) eps_float max|b| exceeds this share of the
-#: float accuracy: the explicit H^-1 then loses more than a tenth of the tolerance.
+#: A float build refines in double-float (the stationarity residual H z + g + A' l to
+#: twice float's precision, error-free transformations) when cond(H) eps_float max|b|
+#: exceeds this share of the float accuracy: the explicit H^-1 then loses more than a
+#: tenth of the tolerance.
 WIDE_REFINE_SHARE = 0.1
 #: Largest number of variables the method is generated for: every kernel is unrolled per
 #: phase (amb_cone M = 5, NV = 25: 107 KB of Cortex-M4 flash), so beyond this the code
@@ -172,12 +173,19 @@ class DasModel:
     m_h: float
     prec: Dict[str, Precision]
     shift: np.ndarray
-    wide_refine: bool = False   # float build: the refinement's residual in double
+    wide_refine: bool = False   # float build: the refinement's residual in double-float
 
     @property
     def n_shift(self) -> int:
         """Run-time bound entries (u_prev): the spec's n_shift."""
         return self.spec.n_shift
+
+    def hw_pair(self) -> Tuple[np.ndarray, np.ndarray]:
+        """H as float pairs hi + lo (row-major; each part a float32 value, as float64): the
+        float build's wide refinement reads H to about 48 bits."""
+        H = np.asarray(self.spec.H, float).reshape(-1)
+        hi = H.astype(np.float32).astype(float)
+        return hi, (H - hi).astype(np.float32).astype(float)
 
     @property
     def npk(self) -> int:
