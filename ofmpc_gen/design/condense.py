@@ -27,7 +27,7 @@ With the disturbance model Bd = B, Cd = 0 and exact targets this is the seed's (
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
+from typing import Optional, Tuple
 
 import numpy as np
 
@@ -50,6 +50,7 @@ class CondensedQP:
     M: int
     nu: int
     Gp: Optional[np.ndarray] = None   # (nv, nu): g's term in u_prev - u_t (delta-u form)
+    y_rows: Tuple[int, int] = (0, 0)   # rows [start, stop) of G: the output rows (y_min/y_max)
 
     @property
     def nv(self) -> int:
@@ -180,11 +181,13 @@ def condense(model: DiscreteModel, Q, R, P, N: int, M: int,
                                f"{ev[0]:.3g}); make R positive definite (alpha < 1)")
     ntheta = nx + nd + 2 * nu
     G_rows, h_rows, E_rows = _input_rows(limits, nu, M, ntheta) if limits else ([], [], [])
+    y0 = sum(r.shape[0] for r in G_rows)
     if y_min is not None or y_max is not None:
         for acc, part in zip((G_rows, h_rows, E_rows),
                              _state_rows(model, Su, powers, N, M, y_min, y_max, Bd, Cd,
                                          delta_u)):
             acc += part
+    y_rows = (y0, sum(r.shape[0] for r in G_rows))
     if du_max is not None:
         for acc, part in zip((G_rows, h_rows, E_rows), _rate_rows(nu, nx, nd, M, du_max)):
             acc += part
@@ -193,7 +196,8 @@ def condense(model: DiscreteModel, Q, R, P, N: int, M: int,
     E = np.vstack(E_rows) if E_rows else np.zeros((0, ntheta))
     if not np.any(E):
         E = np.zeros((G.shape[0], 0)) if G.shape[0] else np.zeros((0, 0))
-    return CondensedQP(H=H, F=F, G=G, h=h, E=E, N=N, M=M, nu=nu, Gp=Gp)
+    return CondensedQP(H=H, F=F, G=G, h=h, E=E, N=N, M=M, nu=nu, Gp=Gp,
+                       y_rows=y_rows if y_rows[1] > y_rows[0] else (0, 0))
 
 
 def _check_growth(model: DiscreteModel, N: int, last_power: np.ndarray) -> None:

@@ -177,5 +177,31 @@ class ReferenceController:
         # rejection (last in dhat) enter g only
         dq = dhat if d.sync is None else dhat[:dhat.size - d.sync.ns]
         theta = np.concatenate([xq, dq, ut, self.u_prev])
-        sol = self.qp_solver.solve(g, d.qp.rhs(theta))
+        h = d.qp.rhs(theta)
+        sol = self.qp_solver.solve(g, h)
+        if sol.status != "Solved" and d.qp.y_rows != (0, 0):
+            sol = self._relaxed(g, h)
         return sol.z[:d.model.nu].copy(), sol.status, sol.z
+
+    def _relaxed(self, g: np.ndarray, h: np.ndarray) -> QPSolution:
+        """The QP when its output rows (y_min / y_max) cannot all be met: every output row
+        relaxed by the least uniform violation eps the input (and rate) rows allow, then
+        solved (status 'OutputRowsRelaxed'); the hard rows' answer wherever one exists."""
+        from scipy.optimize import linprog
+        qp = self.d.qp
+        a, b = qp.y_rows
+        nv = qp.nv
+        G = np.hstack([qp.G, np.zeros((qp.nc, 1))])
+        G[a:b, nv] = -1.0                       # y rows: G_y z - eps <= h_y
+        c = np.zeros(nv + 1)
+        c[nv] = 1.0
+        lp = linprog(c, A_ub=G, b_ub=h, bounds=[(None, None)] * nv + [(0.0, None)],
+                     method="highs")
+        if lp.status != 0:                      # the input rows alone: cannot happen
+            return QPSolution(z=np.zeros(nv), status="Infeasible", polished=False)
+        eps = float(lp.x[nv])
+        h2 = h.copy()
+        h2[a:b] += eps + 1e-9 * max(1.0, eps, float(np.max(np.abs(h[a:b]))))
+        sol = self.qp_solver.solve(g, h2)
+        return QPSolution(z=sol.z, status="OutputRowsRelaxed" if sol.status == "Solved"
+                          else sol.status, polished=sol.polished)
