@@ -173,3 +173,16 @@ def test_a_scheduled_delta_u_controller_is_refused_by_name():
     with pytest.raises(DesignError) as exc:
         ScheduleSettings("amb_flywheel", DU, "omega", 0.0, 1000.0)
     assert exc.value.field == "formulation" and "formulation=ofmpc" in exc.value.message
+
+
+@pytest.mark.parametrize("M", [1, 5, 12])
+def test_delta_u_compiles_strictly_at_any_number_of_moves(M, tmp_path):
+    from ofmpc_gen.certify.certificate import fixed_schedule
+    from ofmpc_gen.codegen.writer import write_tree
+    from ofmpc_gen.pipeline import render_all
+    from ofmpc_gen.toolchain.build import build_controller
+    d = build_design("amb_1dof", {**DU, "M": M})
+    out = str(tmp_path / f"m{M}")
+    write_tree(out, render_all(d, fixed_schedule(d, 4)))
+    for prec in ("double", "float"):
+        build_controller(out, prec, example=False)
