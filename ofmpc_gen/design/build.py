@@ -15,7 +15,7 @@ import numpy as np
 from ..errors import DesignError
 from ..validate import per_channel
 from .augment import AugmentedModel, augment
-from .condense import condense, first_move_gain, loop_matrix, pd_gains, previous_input_gain
+from .condense import condense, first_move_gain, loop_radius, pd_gains, previous_input_gain
 from .region import default_region
 from .estimator import Estimator, block_covariance, derivative_filter, kalman
 from .linear import DiscreteModel, discretise, linearise, transform
@@ -123,10 +123,7 @@ def check_stabilising(model: DiscreteModel, K: np.ndarray, o: DesignOptions,
     :func:`~.condense.loop_matrix`) has an eigenvalue on or outside the unit circle the
     controller cannot work, whatever the QP does.
     """
-    with np.errstate(all="ignore"):
-        loop = loop_matrix(model.A, model.B, K, Kp)
-        radius = float(max(abs(np.linalg.eigvals(loop)))) if np.all(np.isfinite(loop)) \
-            else np.inf
+    radius = loop_radius(model.A, model.B, K, Kp)
     if not o.check_stability or (np.isfinite(radius) and radius < 1.0 - STABILITY_MARGIN):
         return
     on_q = isinstance(o.P, str) and o.P.lower() == "q"

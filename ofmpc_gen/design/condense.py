@@ -256,6 +256,16 @@ def loop_matrix(A: np.ndarray, B: np.ndarray, K: np.ndarray,
     return np.block([[A - B @ K, -B @ Kp], [-K, -Kp]])
 
 
+def loop_radius(A: np.ndarray, B: np.ndarray, K: np.ndarray,
+                Kp: Optional[np.ndarray] = None) -> float:
+    """Spectral radius of :func:`loop_matrix` (inf when the gains are not finite)."""
+    with np.errstate(all="ignore"):
+        loop = loop_matrix(A, B, K, Kp)
+        if not np.all(np.isfinite(loop)):
+            return float("inf")
+        return float(max(abs(np.linalg.eigvals(loop))))
+
+
 @dataclass(frozen=True)
 class PDGains:
     """Decentralised PD per output read off K (Table 4.4), with derivative filter."""

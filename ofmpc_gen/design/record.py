@@ -18,7 +18,7 @@ import numpy as np
 
 from ..errors import DesignError
 from .augment import AugmentedModel, augmented_matrices
-from .condense import CondensedQP, PDGains, loop_matrix, previous_input_gain
+from .condense import CondensedQP, PDGains, loop_radius, previous_input_gain
 from .estimator import DerivativeFilter, Estimator
 from .limits import InputLimits
 from .linear import DiscreteModel
@@ -150,10 +150,8 @@ class DesignRecord:
     @property
     def closed_loop_radius(self) -> float:
         """Spectral radius of the nominal unconstrained loop, full state: A - B K (on
-        [x; u_prev] in the delta-u form, :func:`~.condense.loop_matrix`)."""
-        m = self.model
-        return float(max(abs(np.linalg.eigvals(
-            loop_matrix(m.A, m.B, self.K, previous_input_gain(self.qp))))))
+        [x; u_prev] in the delta-u form, :func:`~.condense.loop_radius`)."""
+        return loop_radius(self.model.A, self.model.B, self.K, previous_input_gain(self.qp))
 
     def to_dict(self) -> dict:
         """DESIGN.md section 4 keys plus what rebuilds the record (floats round-trip exact)."""
