@@ -155,9 +155,12 @@ def test_bad_measurement_is_flagged_and_output_stays_feasible(built):
     assert c.statuses[-1] & 4
 
 
-@pytest.mark.parametrize("sets, field", [({"y_min": -1e-4}, "y_min"),
-                                         ({"y_max": 1e-4}, "y_max")])
+@pytest.mark.parametrize("sets, field", [({"y_min": -1e-4}, "y_max"),
+                                         ({"y_max": 1e-4}, "y_min"),
+                                         ({"y_max": 1e-4, "y_min": -1e-4}, "y_horizon")])
 def test_unsupported_options_are_refused(sets, field):
+    """A one-sided output band names the missing side; the cone's 30 constrained steps
+    (150 row pairs) outgrow the solver's slots and name y_horizon."""
     with pytest.raises(DesignError) as exc:
         check_generatable(build_design("amb_cone", sets))
     assert exc.value.field == field

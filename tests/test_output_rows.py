@@ -1,43 +1,95 @@
-"""Output constraints (y_min / y_max) of the Python design: rows of their own in the QP,
-relaxed by the least uniform violation when the state makes them impossible."""
+"""Output constraints (y_min / y_max) of the Python design: soft rows of their own in the
+QP, on the predictions k = 1..y_horizon, feasible from every state."""
 import collections
 
 import numpy as np
+import pytest
 
 from ofmpc_gen.design.build import build_design
+from ofmpc_gen.design.exact_qp import soften, solve_exact, solve_soft
 from ofmpc_gen.design.record import DesignRecord
 from ofmpc_gen.design.reference import ReferenceController
+from ofmpc_gen.errors import DesignError
 from ofmpc_gen.sim.simulate import simulate
 
 BAND = {"y_max": 1e-4, "y_min": -1e-4, "N": 12, "M": 4}
 
 
-def test_the_output_rows_are_marked_and_survive_design_json():
+def test_the_output_rows_are_marked_soft_and_survive_design_json():
     d = build_design("amb_1dof", BAND)
     a, b = d.qp.y_rows
     assert (a, b) == (2 * d.M, 2 * d.M + 2 * d.N)     # after the input rows: 2 per output step
-    assert DesignRecord.from_json(d.to_json()).qp.y_rows == (a, b)
+    back = DesignRecord.from_json(d.to_json()).qp
+    assert back.y_rows == (a, b)
+    np.testing.assert_array_equal(back.soft, d.qp.soft)
+    assert np.all(d.qp.soft[:a] == 0.0) and np.all(d.qp.soft[a:b] > 0.0)
+    # one softness per output: y_soft times the largest row diagonal of G H^-1 G'
+    G = d.qp.G[a:b]
+    diag = np.einsum("ij,ji->i", G, np.linalg.solve(d.qp.H, G.T))
+    np.testing.assert_allclose(d.qp.soft[a:b], d.options.y_soft * diag.max(), rtol=1e-12)
     assert build_design("amb_1dof").qp.y_rows == (0, 0)
+    assert build_design("amb_1dof", {**BAND, "y_horizon": 5}).qp.y_rows == (a, a + 10)
 
 
-def test_a_rotor_outside_the_band_is_brought_back_not_dropped():
-    """Starting at 3e-4 m with |y| <= 1e-4 m asked, no input can meet the rows at once: the
-    hard QP is infeasible (before: the controller applied its garbage, u ~ 1e-13 A, and the
-    rotor fell to 1 m).  Relaxed, the rotor comes back and then stays inside the band."""
+def test_a_lone_active_soft_row_gives_way_by_the_stated_share():
+    """The semantics y_soft names: one active row yields y_soft / (1 + y_soft) of the
+    violation the unconstrained minimiser has (its own softness: delta = y_soft a'H^-1 a)."""
+    rng = np.random.default_rng(3)
+    A = rng.standard_normal((4, 4))
+    H = A @ A.T + 4 * np.eye(4)
+    g, a = rng.standard_normal(4), rng.standard_normal(4)
+    zu = -np.linalg.solve(H, g)
+    b = float(a @ zu) - 0.5                    # the unconstrained point violates by 0.5
+    for y_soft in (0.01, 0.05, 0.5):
+        delta = y_soft * float(a @ np.linalg.solve(H, a))
+        z = solve_soft(H, g, a[None, :], np.array([b]), np.array([delta])).z
+        assert float(a @ z) - b == pytest.approx(0.5 * y_soft / (1 + y_soft), rel=1e-9)
+    # the augmented hard QP is what is solved: its first entries are the soft minimiser
+    Ha, ga, Ga, ha = soften(H, g, a[None, :], np.array([b]), np.array([delta]))
+    np.testing.assert_allclose(solve_exact(Ha, ga, Ga, ha).z[:4], z, atol=1e-12)
+
+
+def test_a_rotor_outside_the_band_is_brought_back_every_qp_solved():
+    """Starting at 3e-4 m with |y| <= 1e-4 m asked, no input can meet the rows at once: a
+    hard QP would be infeasible.  The soft rows keep every QP solvable; the rotor comes
+    back and stays inside the band."""
     d = build_design("amb_1dof", BAND)
     res = simulate(d.plant, ReferenceController(d), d.Ts, 300, x0=np.array([3e-4, 0.0]))
-    count = collections.Counter(res.qp_status)
-    assert count["OutputRowsRelaxed"] > 0 and set(count) <= {"Solved", "OutputRowsRelaxed"}
+    assert set(collections.Counter(res.qp_status)) == {"Solved"}
     assert np.max(np.abs(res.y)) <= 3.01e-4
-    assert np.max(np.abs(res.y[-100:])) <= 1e-4
-    last = max(i for i, s in enumerate(res.qp_status) if s == "OutputRowsRelaxed")
-    assert np.max(np.abs(res.y[last + 10:])) <= 1e-4 + 1e-7    # hard again once feasible
+    inside = int(np.argmax(np.abs(res.y) <= 1e-4))
+    assert 0 < inside < 100 and np.max(np.abs(res.y[inside + 10:])) <= 1e-4
 
 
-def test_the_relaxation_is_not_used_where_the_rows_can_be_met():
+def test_a_reference_beyond_the_band_is_held_at_the_band():
+    """r = 1.5e-4 m beyond y_max = 1e-4 m: without output rows y goes to r; with them it
+    settles at the band, giving way by under 1 % of it."""
+    ref = lambda t: np.array([1.5e-4])    # noqa: E731
+    free = build_design("amb_1dof", {"N": 12, "M": 4})
+    res = simulate(free.plant, ReferenceController(free), free.Ts, 600, reference=ref)
+    assert res.y[-1, 0] == pytest.approx(1.5e-4, rel=1e-3)
     d = build_design("amb_1dof", BAND)
-    c = ReferenceController(d)
+    res = simulate(d.plant, ReferenceController(d), d.Ts, 600, reference=ref)
+    assert 0.99e-4 <= res.y[-1, 0] <= 1e-4 and np.max(res.y) <= 1.01e-4
+
+
+def test_rows_that_are_met_do_not_change_the_command():
+    d, free = build_design("amb_1dof", BAND), build_design("amb_1dof", {"N": 12, "M": 4})
+    c, cf = ReferenceController(d), ReferenceController(free)
     rng = np.random.default_rng(1)
     for _ in range(50):
-        _, info = c.step(2e-5 * rng.standard_normal(1))
+        y = 2e-6 * rng.standard_normal(1)
+        (u, info), (uf, _) = c.step(y), cf.step(y)
         assert info.qp_status == "Solved"
+        assert np.max(np.abs(u - uf)) <= 1e-9
+    np.testing.assert_allclose(d.qp.h[:2 * d.M], 1.5)
+
+
+@pytest.mark.parametrize("sets, field", [({"y_soft": 0.0}, "y_soft"),
+                                         ({"y_soft": 2.0}, "y_soft"),
+                                         ({"y_horizon": 13}, "y_horizon"),
+                                         ({"y_horizon": 0}, "y_horizon")])
+def test_bad_output_row_settings_name_themselves(sets, field):
+    with pytest.raises(DesignError) as e:
+        build_design("amb_1dof", {**BAND, **sets})
+    assert e.value.field == field

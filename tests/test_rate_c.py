@@ -177,7 +177,7 @@ def test_rate_limited_single_input_compiles_strictly(M, tmp_path):
 
 
 @pytest.mark.parametrize("overrides,field", [
-    ({"du_max": 0.2, "y_max": 1e-4}, "y_max"),
+    ({"du_max": 0.2, "y_max": 1e-4}, "y_min"),     # a one-sided output band
 ])
 def test_what_is_still_refused_names_the_setting(overrides, field):
     from ofmpc_gen.codegen.controller import check_generatable

@@ -89,12 +89,27 @@ def run_gradients(design: DesignRecord, res) -> Tuple[np.ndarray, np.ndarray]:
     return gs, u_prev
 
 
+def run_free_responses(design: DesignRecord, res, u_prev: np.ndarray) -> np.ndarray:
+    """The output rows' free responses f = F theta of every period of run ``res`` (rows;
+    theta = [xhat; dhat; u_t; u_prev] as the QP's E reads it), (n, 0) without output rows."""
+    F = design.qp.free_response_map(design.model.ny)
+    theta = np.hstack([np.asarray(res.xhat, float), np.asarray(res.dhat, float),
+                       np.asarray(res.ut, float), u_prev])
+    return theta @ F.T
+
+
 def scenario_gradients(design: DesignRecord, steps: int = 1500, seed: int = 1) -> np.ndarray:
-    """QP instances met in :func:`envelope_run` with the reference controller: the linear
-    terms g, and with a rate limit also u_prev (:func:`run_gradients`), rows [g; u_prev]."""
-    gs, u_prev = run_gradients(design, envelope_run(design, ReferenceController(design),
-                                                    steps, seed))
-    return gs if design.options.du_max is None else np.hstack([gs, u_prev])
+    """QP instances met in :func:`envelope_run` with the reference controller: rows
+    [g; u_prev; f], the linear terms g (:func:`run_gradients`), with a rate limit u_prev,
+    with output rows their free responses f (:func:`run_free_responses`)."""
+    res = envelope_run(design, ReferenceController(design), steps, seed)
+    gs, u_prev = run_gradients(design, res)
+    parts = [gs]
+    if design.options.du_max is not None:
+        parts.append(u_prev)
+    if design.qp.y_rows != (0, 0):
+        parts.append(run_free_responses(design, res, u_prev))
+    return np.hstack(parts)
 
 
-__all__ = ["envelope_run", "run_gradients", "scenario_gradients"]
+__all__ = ["envelope_run", "run_free_responses", "run_gradients", "scenario_gradients"]

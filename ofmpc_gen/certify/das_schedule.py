@@ -71,8 +71,9 @@ def certify_das(problem: QpProblem, gs: np.ndarray, refs: Sequence[ExactSolution
                 solver: Optional[CompiledQp] = None) -> Certificate:
     """The smallest certified iteration count K of the das solver of ``problem``.
 
-    The first run is at ``k_max`` (default 2 NV + 10), doubled while an instance still
-    changes its working set there, up to ``k_cap`` (default 8 NV + 40); an instance still
+    The first run is at ``k_max`` (default 2 NSL + 10, NSL the slots: NV plus the output
+    row pairs), doubled while an instance still changes its working set there, up to
+    ``k_cap`` (default 8 NSL + 40); an instance still
     changing at ``k_cap`` is run at every count scanned (``unsettled``, module docstring),
     and the method is uncertified (``iterations`` None) if the cap itself fails.  The scan
     of the result holds the failing count below K (if any) and K .. K + confirm;
@@ -81,8 +82,9 @@ def certify_das(problem: QpProblem, gs: np.ndarray, refs: Sequence[ExactSolution
     """
     tol_du0 = _tolerance(precision, tol_du0)
     spec = problem.spec
-    k_max = int(k_max) if k_max is not None else 2 * spec.nv + 10
-    k_cap = int(k_cap) if k_cap is not None else max(k_max, 8 * spec.nv + 40)
+    slots = spec.nv + spec.n_out             # the working set's room (soft rows add slots)
+    k_max = int(k_max) if k_max is not None else 2 * slots + 10
+    k_cap = int(k_cap) if k_cap is not None else max(k_max, 8 * slots + 40)
     refs = list(refs)
     rr = list(refs_rounded) if refs_rounded is not None else None
     with _workdir(workdir) as wd:

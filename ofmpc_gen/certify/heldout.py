@@ -26,7 +26,7 @@ from ..design.record import DesignRecord, load_record
 from ..errors import DesignError
 from ..workers import parallel_map
 from ..codegen.qp.spec import QpSolverSpec, spec_from_record
-from .instances import problem_from_design, violations
+from .instances import exact_data, problem_from_design, violations
 from .region import region_instances
 
 #: Seed of the held-out draws (the certificate uses CERT_SEED; this one it never sees).
@@ -61,20 +61,21 @@ class HeldOutRow:
 
 def _reference(p: np.ndarray, spec: QpSolverSpec, G: np.ndarray) -> tuple:
     """(z*, disagreement between the references [input units], source) of instance p."""
-    H, (g, _), h = spec.H, spec.split(p), spec.rhs(p)
+    H, g, G, h = exact_data(spec, p, G)      # the soft QP in [z; t] with output rows
+    nv = spec.nv
     sol: ExactSolution = solve_exact(H, g, G, h)
     zd, _ = daqp_solution(H, g, G, h, primal_tol=None)   # DAQP as users run it
     if zd is None:
-        return sol.z, float("nan"), "exact_qp"
-    diff = float(np.max(np.abs(zd - sol.z)))
+        return sol.z[:nv], float("nan"), "exact_qp"
+    diff = float(np.max(np.abs(zd[:nv] - sol.z[:nv])))
     if diff <= 1e-10 * max(1.0, float(np.max(np.abs(sol.z)))):
-        return sol.z, diff, "both"
+        return sol.z[:nv], diff, "both"
     # DAQP's active set, solved exactly: keep it if its KKT residual is the smaller
     scale = max(1.0, float(np.max(np.abs(h))))
     other = solution_on(H, g, G, h, G @ zd - h > -1e-9 * scale)
     if other is not None and other.residuals.worst < sol.residuals.worst:
-        return other.z, diff, "daqp"
-    return sol.z, diff, "exact_qp"
+        return other.z[:nv], diff, "daqp"
+    return sol.z[:nv], diff, "exact_qp"
 
 
 def references(record: DesignRecord, gs: np.ndarray) -> List[tuple]:
@@ -113,7 +114,7 @@ def held_out(out_dir: str, n: int = 20000, seed: int = HELD_OUT_SEED,
     return {"controller": record.name, "method": cert.method.name, "seed": seed,
             "instances": n, "region": draws.region.to_dict(),
             "active_share": float(np.mean([np.max(spec.G() @ z - spec.rhs(p)) > -1e-9
-                                           for z, p in zip(zr, draws.g)])),
+                                           for z, p in zip(zr, draws.g)])),   # soft too
             "reference_disagreement_max": float(np.nanmax(disagree)) if np.any(
                 np.isfinite(disagree)) else None,
             "rows": [asdict(r) | {"ok": r.ok} for r in rows],
@@ -125,7 +126,7 @@ def _row(prec: str, tol: float, zs, st, zr, spec: QpSolverSpec, ps, nu) -> HeldO
     bad, flagged = du0 > tol, st != 0
     viol = float(np.max(violations(spec, zs, ps)))
     hmax = float(np.max(np.abs(spec.h()))) + (float(np.max(np.abs(ps[:, spec.nv:])))
-                                               if spec.has_rate else 0.0)
+                                               if spec.n_shift else 0.0)
     correct = ~bad
     fa = int(np.sum(flagged & correct))
     return HeldOutRow(precision=prec, instances=len(zs), tol=tol, beyond_tol=int(bad.sum()),

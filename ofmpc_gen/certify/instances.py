@@ -2,9 +2,10 @@
 samples of its linear term g (physical states plus constructed constraint-active and
 degenerate cases), with their exact solutions.
 
-An instance is one row p = [g; u_prev] of :attr:`QpSolverSpec.n_param` entries: g alone
-when the QP has no rate rows, else also the previous input that centres them
-(:func:`exact_of`, :func:`violations` read both parts)."""
+An instance is one row p = [g; u_prev; f] of :attr:`QpSolverSpec.n_param` entries: g,
+with rate rows the previous input that centres them, with output rows the free responses
+that move their bounds (:func:`exact_of`, :func:`violations` read every part).  The
+output rows are soft: the exact reference is the soft QP's (:func:`exact_data`)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -14,7 +15,7 @@ import numpy as np
 from scipy.optimize import linprog
 
 from ..workers import parallel_map
-from ..design.exact_qp import ExactSolution, solve_exact
+from ..design.exact_qp import ExactSolution, soften, solve_soft
 from ..codegen.qp import QpSolverSpec, spec_from_record
 from ..design.limits import shrink_move
 
@@ -37,10 +38,18 @@ class QpProblem:
     spec: QpSolverSpec
     F: np.ndarray
     x_box: np.ndarray
+    free: Optional[np.ndarray] = None   # (n_out, nx + nu): f = free [x; ut] (output rows)
 
     def g(self, dx: np.ndarray, ut: np.ndarray) -> np.ndarray:
         """g = F'(x - xt) - H ut_stack for one state error and one input target."""
         return self.F.T @ dx - self.spec.H @ np.tile(ut, self.spec.M)
+
+    def f(self, x: np.ndarray, ut: np.ndarray) -> np.ndarray:
+        """The output rows' free responses of state ``x`` (no disturbance) and input target
+        ``ut``; empty without output rows."""
+        if self.free is None:
+            return np.zeros(0)
+        return self.free @ np.concatenate([x, ut])
 
 
 def _default_box(nx: int, npos: Optional[int] = None) -> np.ndarray:
@@ -56,7 +65,12 @@ def problem_from_design(design, *, name: Optional[str] = None, x_box=None) -> Qp
     F = np.asarray(design.qp.F, float)
     ny = int(np.asarray(design.model.C).shape[0])
     box = _default_box(F.shape[0], ny) if x_box is None else np.asarray(x_box, float)
-    return QpProblem(spec=spec, F=F, x_box=box)
+    free = None
+    if spec.has_outputs:
+        Fy = design.qp.free_response_map(ny)
+        nx, nd, nu = F.shape[0], design.aug.nd, spec.nu
+        free = np.hstack([Fy[:, :nx], Fy[:, nx + nd:nx + nd + nu]])
+    return QpProblem(spec=spec, F=F, x_box=box, free=free)
 
 
 def reference_problem(plant: str = "amb_cone", *, M: Optional[int] = None,
@@ -127,11 +141,13 @@ def sample_instances(problem: QpProblem, n: int, seed: int = 0) -> np.ndarray:
     """
     spec = problem.spec
     rng = np.random.default_rng(seed)
-    G, H = spec.G(), spec.H
+    hard = spec.soft() == 0.0
+    G, H = spec.G()[hard], spec.H
     nv, nc = spec.nv, G.shape[0]
     out = np.empty((n, nv))
     kinds = rng.choice(5, size=n, p=[0.5, 0.15, 0.15, 0.1, 0.1])
     ups = sample_u_prev(spec, np.random.default_rng(seed + 1), n)
+    fs = _sample_free(problem, np.random.default_rng(seed + 2), n)
     lp_jobs = []  # (row, kind, c, lam candidates, zero mask, noise): random draws first
     for i, kind in enumerate(kinds):
         if kind == 0:
@@ -140,6 +156,8 @@ def sample_instances(problem: QpProblem, n: int, seed: int = 0) -> np.ndarray:
             ut = _reach_direction(spec, rng, rng.uniform(0.0, 1.05)) if rng.random() < 0.8 \
                 else np.zeros(spec.nu)
             out[i] = problem.g(dx, ut)
+            if spec.has_outputs:
+                fs[i] = problem.f(dx, ut)
             continue
         if kind == 1 and not spec.has_rate:
             zb = np.concatenate([_reach_direction(spec, rng, 1.0) for _ in range(spec.M)])
@@ -151,7 +169,7 @@ def sample_instances(problem: QpProblem, n: int, seed: int = 0) -> np.ndarray:
         lp_jobs.append((i, kind, rng.standard_normal(nv), rng.exponential(1.0, nc),
                         rng.random(nc) < 0.4,
                         10.0 ** rng.uniform(-9, -5) * rng.standard_normal(nv)))
-    hs = [spec.h(ups[job[0]]) for job in lp_jobs]
+    hs = [spec.h(np.concatenate([ups[job[0]], fs[job[0]]]))[hard] for job in lp_jobs]
     vertices = parallel_map(_vertex, [(job[2], h) for job, h in zip(lp_jobs, hs)], G)
     for (i, kind, _, lam_all, zero, noise), zb, h in zip(lp_jobs, vertices, hs):
         act = np.abs(G @ zb - h) <= 1e-9
@@ -160,7 +178,19 @@ def sample_instances(problem: QpProblem, n: int, seed: int = 0) -> np.ndarray:
             lam[zero] = 0.0
         gi = -H @ zb - G.T @ lam
         out[i] = gi * (1.0 + noise) if kind == 4 else gi
-    return np.hstack([out, ups])
+    return np.hstack([out, ups, fs])
+
+
+def _sample_free(problem: QpProblem, rng, n: int) -> np.ndarray:
+    """Free responses of the output rows for ``n`` instances: those of states drawn in the
+    state box (25 % in a box three times larger); (n, 0) without output rows."""
+    if problem.free is None:
+        return np.zeros((n, 0))
+    out = np.empty((n, problem.free.shape[0]))
+    for i in range(n):
+        box = problem.x_box * (3.0 if rng.random() < 0.25 else 1.0)
+        out[i] = problem.f(rng.uniform(-1.0, 1.0, box.size) * box, np.zeros(problem.spec.nu))
+    return out
 
 
 def _vertex(job, G: np.ndarray) -> np.ndarray:
@@ -180,18 +210,31 @@ def active_fraction(problem: QpProblem, refs: List[ExactSolution],
     return float(np.mean([np.any(G @ r.z - h > -1e-9) for r, h in zip(refs, hs)]))
 
 
+def exact_data(spec: QpSolverSpec, p: np.ndarray, G: Optional[np.ndarray] = None):
+    """(H, g, G, h) of the QP whose exact solution is instance ``p``'s: the QP itself, or
+    with output rows the soft QP as a hard one in [z; t] (:func:`~ofmpc_gen.design.exact_qp.soften`:
+    its first nv entries are z)."""
+    g, _ = spec.split(p)
+    G = spec.G() if G is None else G
+    if not spec.has_outputs:
+        return spec.H, g, G, spec.rhs(p)
+    return soften(spec.H, g, G, spec.rhs(p), spec.soft())
+
+
 def exact_of(spec: QpSolverSpec, p: np.ndarray, G: Optional[np.ndarray] = None
              ) -> ExactSolution:
-    """The exact solution of instance ``p`` (g, and u_prev with rate rows)."""
+    """The exact solution of instance ``p`` (the soft QP's with output rows)."""
     g, _ = spec.split(p)
-    return solve_exact(spec.H, g, spec.G() if G is None else G, spec.rhs(p))
+    return solve_soft(spec.H, g, spec.G() if G is None else G, spec.rhs(p), spec.soft())
 
 
 def violations(spec: QpSolverSpec, zs: np.ndarray, ps: np.ndarray) -> np.ndarray:
-    """max(G z - h(p), 0) of every row of ``zs`` for the instances ``ps`` [input units]."""
+    """max(G z - h(p), 0) over the hard rows (the soft output rows may give way) of every
+    row of ``zs`` for the instances ``ps`` [input units]."""
     zs, ps = np.atleast_2d(zs), np.atleast_2d(ps)
-    h = spec.h()[None, :] + (ps[:, spec.nv:] @ spec.E_shift().T if spec.has_rate else 0.0)
-    return np.maximum(0.0, np.max(zs @ spec.G().T - h, axis=1))
+    h = spec.h()[None, :] + (ps[:, spec.nv:] @ spec.E_shift().T if spec.n_shift else 0.0)
+    hard = spec.soft() == 0.0
+    return np.maximum(0.0, np.max((zs @ spec.G().T - h)[:, hard], axis=1))
 
 
 def exact_solutions(problem: QpProblem, gs: np.ndarray) -> List[ExactSolution]:

@@ -30,7 +30,7 @@ from ..design.exact_qp import active_set
 from ..design.record import DesignRecord
 from ..design.region import Region, default_region, parameter_map
 from ..workers import parallel_map
-from .instances import valid_u_prev
+from .instances import exact_data, valid_u_prev
 
 #: Shares of the draws: uniform, vertices, faces, critical-region boundaries.
 MIX = (0.5, 0.15, 0.15, 0.2)
@@ -64,8 +64,8 @@ def feasible_theta(spec: QpSolverSpec, theta: np.ndarray, region: Region) -> np.
 
 
 def _active(theta: np.ndarray, P, spec: QpSolverSpec, G) -> np.ndarray:
-    p = P @ theta
-    return active_set(spec.H, p[:spec.nv], G, spec.rhs(p))
+    """The exact active set of theta's instance (the soft QP's with output rows)."""
+    return active_set(*exact_data(spec, P @ theta, G))
 
 
 def _boundary(pair, P, spec: QpSolverSpec) -> np.ndarray:

@@ -18,6 +18,7 @@ from .abi import STEP_FLAGS
 from .fallback import fallback_code
 from .literals import CArray, c_array, c_literal
 from .qp import PRECISIONS
+from .qp.das.model import check_spec
 from .qp.spec import spec_from_record
 from .sparse import nonzeros, product_body
 from .targets import has_target_qp, target_kernels, target_prefix
@@ -34,12 +35,9 @@ def check_generatable(design: DesignRecord) -> None:
                                    "and u_max")
     if o.target == "constrained":
         design.target_qp          # refuses an integrator or missing limits
-    for key in ("y_min", "y_max"):
-        if getattr(o, key) is not None:
-            raise DesignError(key, "output constraints are not generated in C (their QP bounds "
-                                   "move with the state estimate, and a hard output row can "
-                                   "make the QP infeasible): design and simulate with them "
-                                   f"in Python, or drop {key} to generate")
+    spec = spec_from_record(design)      # refuses a one-sided output band
+    if spec.has_outputs:
+        check_spec(spec)                 # the output rows' working-set slots (y_horizon)
     if not design.closed_loop_radius < 1.0:
         raise DesignError("check_stability", f"the unconstrained loop is not stable (spectral "
                                              f"radius {design.closed_loop_radius:.6g}): such a "
@@ -132,6 +130,10 @@ def kernels(design: DesignRecord, pid: bool = False) -> dict:
         fns.append(fn)
         mats += extra
         mats += [qp.F.T, Hu]
+        if qp.y_rows != (0, 0):
+            fn, extra = _free_response_kernel(design)
+            fns.append(fn)
+            mats += extra
     fns.append(update)
     return {"kernels": "\n".join(fns), "macs": nonzeros(*mats)}
 
@@ -155,6 +157,23 @@ def _gradient_kernel(design: DesignRecord, Hu: np.ndarray):
     return _function("g = F'(x - xt) - H [I; ...; I] ut (design.json F, H)",
                      "gradient(const real_t *dx, const real_t *ut, real_t *g)",
                      product_body("g", base)), []
+
+
+def _free_response_kernel(design: DesignRecord):
+    """(C function, its matrices) of the output rows' free responses yfree = Fx xq + Fd dhat
+    + Fu ut: the constrained predictions y_k with every move at the operating point (the
+    part of the prediction z does not move; design.json E of the output rows)."""
+    F = design.qp.free_response_map(design.model.ny)
+    nx, nu = design.model.nx, design.model.nu
+    Fx, Fd, Fu, Fp = F[:, :nx], F[:, nx:-2 * nu], F[:, -2 * nu:-nu], F[:, -nu:]
+    if np.any(Fp):
+        raise DesignError("qp", "the output rows' free response depends on u_prev")
+    terms = [(Fx, "xq"), (Fd, "dh"), (Fu, "ut")]
+    unused = [f"    (void){v};   /* no term in {v} here */" for Fm, v in terms if not np.any(Fm)]
+    return _function("yfree = Fx xq + Fd dhat + Fu ut: the constrained outputs' free response "
+                     "(deviations; design.json E of the output rows)",
+                     "free_response(const real_t *xq, const real_t *dh, const real_t *ut, "
+                     "real_t *yf)", unused + product_body("yf", terms)), [Fx, Fd, Fu]
 
 
 def rotation_lines(first: int, ns: int) -> List[str]:
@@ -239,7 +258,7 @@ def controller_context(design: DesignRecord, design_json: str, pid: bool = False
     return {
         "name": design.name, "NAME": design.name.upper(), "plant": design.info.name,
         "step_flags": STEP_FLAGS,
-        "digest": digest, "Ts": c_literal(design.Ts), "N": design.N,
+        "digest": digest, "Ts": c_literal(design.Ts), "N": design.N, "y_horizon": design.options.y_horizon or design.N,
         "estimator": design.est.form, "current_form": 1 if design.est.form == "current" else 0,
         "nx": m.nx, "nu": m.nu, "ny": m.ny, "nd": design.aug.nd,
         "nr": design.targets.Hsel.shape[0],
@@ -253,6 +272,8 @@ def controller_context(design: DesignRecord, design_json: str, pid: bool = False
         "reduced": 1 if design.options.observer == "reduced" or pid else 0,
         "pid": 1 if pid else 0, "delta_u": 0 if pid or design.qp.Gp is None else 1,
         "rate": 1 if design.options.du_max is not None and not pid else 0,
+        "nout": 0 if pid else spec_from_record(design).n_out,
+        "qp_args": "" if pid else _qp_args(design),
         "tg": "targets_and_pd" if pid else "targets_and_gradient",
         **kernels(design, pid), **speed_context(design),
         "fallback": fallback_code(spec_from_record(design), design.name.upper(),
@@ -269,6 +290,13 @@ def controller_context(design: DesignRecord, design_json: str, pid: bool = False
                     "get_estimate", "get_targets",
                     *(["set_speed"] if design.sync is not None else [])],
     }
+
+
+def _qp_args(design: DesignRecord) -> str:
+    """The run-time bound arguments of the QP call: the last command (rate rows) and the
+    free responses of the output rows, both kept in the workspace."""
+    spec = spec_from_record(design)
+    return ("ws->u_prev, " if spec.has_rate else "") + ("ws->yfree, " if spec.has_outputs else "")
 
 
 def _gradient_call(design: DesignRecord) -> str:

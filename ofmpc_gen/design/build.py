@@ -203,7 +203,8 @@ def build_design(plant: "str | PlantSpec", overrides: Optional[Mapping[str, Any]
     y0 = operating_output(pm)
     qp = condense(model, Q, R, P, o.N, o.M, limits, _minus("y_min", o.y_min, y0),
                   _minus("y_max", o.y_max, y0), o.du_max, Bd=aug.Bd[:, :aug.nd_const],
-                  Cd=aug.Cd[:, :aug.nd_const], delta_u=delta_u)
+                  Cd=aug.Cd[:, :aug.nd_const], delta_u=delta_u, y_horizon=o.y_horizon,
+                  y_soft=o.y_soft)
     sync = None
     if rot is not None:
         sync, sel = _synchronous(model, sel, qp, aug, rot, float(pm.w0[pm.spin_input]))

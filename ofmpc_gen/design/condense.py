@@ -51,6 +51,7 @@ class CondensedQP:
     nu: int
     Gp: Optional[np.ndarray] = None   # (nv, nu): g's term in u_prev - u_t (delta-u form)
     y_rows: Tuple[int, int] = (0, 0)   # rows [start, stop) of G: the output rows (y_min/y_max)
+    soft: Optional[np.ndarray] = None  # (nc,) softness delta_r of every row (0: hard)
 
     @property
     def nv(self) -> int:
@@ -72,6 +73,30 @@ class CondensedQP:
         if u_prev is None:
             raise ValueError("the delta-u form's gradient needs the previous input")
         return g + self.Gp @ (np.asarray(u_prev, float) - ut)
+
+    @property
+    def soft_rows(self) -> np.ndarray:
+        """(nc,) softness of every row: delta_r > 0 on the output rows (the soft QP's
+        penalty is |s_r|^2 / (2 delta_r) on their violation s_r, :func:`~.exact_qp.soften`), 0 on the
+        hard input and rate rows."""
+        return np.zeros(self.nc) if self.soft is None else self.soft
+
+    def plus_rows(self, ny: int) -> np.ndarray:
+        """Indices of the y_max rows among the output rows (per step the ny y_max rows, then
+        the ny y_min rows); empty without output rows."""
+        a, b = self.y_rows
+        if (a, b) == (0, 0):
+            return np.zeros(0, int)
+        return np.concatenate([np.arange(r, r + ny) for r in range(a, b, 2 * ny)])
+
+    def free_response_map(self, ny: int) -> np.ndarray:
+        """(n_out, ntheta) F: the free responses f = F theta of the output rows (the
+        constrained predictions with every move at the operating point, theta = [xhat;
+        dhat; u_t; u_prev]); the y_max rows' E is -F.  (0, ntheta) without output rows."""
+        E = np.asarray(self.E, float)
+        if self.y_rows == (0, 0):
+            return np.zeros((0, E.shape[1]))
+        return -E[self.plus_rows(ny)]
 
     def rhs(self, theta: np.ndarray) -> np.ndarray:
         """Right-hand side h + E theta for theta = [xhat; dhat; u_t; u_prev] (h when the bounds
@@ -96,13 +121,20 @@ def prediction_matrices(A: np.ndarray, B: np.ndarray, N: int, M: int, hold_last:
 
 
 def _state_rows(model: DiscreteModel, Su, powers, N, M, y_min, y_max, Bd, Cd, hold_last):
-    """Output constraints y_min <= C x_k + Cd dhat <= y_max, k = 1..N, as rows in z with E."""
+    """Output constraints y_min <= C x_k + Cd dhat <= y_max, k = 1..N (N here the constraint
+    horizon), as rows in z with E: per step the y_max rows of every output, then the y_min
+    rows.  An output step no move reaches (C x_k independent of z) gets no rows: its
+    violation is the same for every z."""
     nx, nu = model.nx, model.nu
     ny = model.ny
     C = model.C
     G_rows, h_rows, E_rows = [], [], []
+    reach = [np.abs(C @ Su[(k - 1) * nx:k * nx]).max(initial=0.0) for k in range(1, N + 1)]
+    tiny = 1e-12 * max(reach, default=0.0)
     for k in range(1, N + 1):
         Ck = C @ Su[(k - 1) * nx:k * nx]
+        if reach[k - 1] <= tiny:
+            continue
         Ax = C @ powers[k]
         Ad = C @ sum(powers[i] for i in range(k)) @ Bd + Cd
         frozen = () if hold_last else range(M, k)     # inputs frozen at ut after move M-1
@@ -149,13 +181,16 @@ def _input_rows(limits: InputLimits, nu: int, M: int, ntheta: int):
 
 def condense(model: DiscreteModel, Q, R, P, N: int, M: int,
              limits: Optional[InputLimits] = None, y_min=None, y_max=None,
-             du_max=None, *, Bd=None, Cd=None, delta_u: bool = False) -> CondensedQP:
+             du_max=None, *, Bd=None, Cd=None, delta_u: bool = False,
+             y_horizon: Optional[int] = None, y_soft: float = 0.05) -> CondensedQP:
     """The condensed QP of ``model`` with weights Q, R, P, horizon N, M moves (inputs frozen at
     u_t after move M-1), the input rows of ``limits`` and optional output (deviation
     coordinates) and rate rows; ``delta_u``: the cost of the delta-u form (module docstring:
     R on the moves, inputs after move M-1 held).  ``Bd``, ``Cd``: the disturbance model the
-    output rows predict with (default the plant's Bd, Cd = 0).  Raises DesignError when H
-    is not positive definite or the prediction overflows."""
+    output rows predict with (default the plant's Bd, Cd = 0).  The output rows cover the
+    predictions k = 1..``y_horizon`` (default N) and are soft with relative softness
+    ``y_soft`` (:func:`soft_deltas`).  Raises DesignError when H is not positive definite
+    or the prediction overflows."""
     nx, nu, nd = model.nx, model.nu, model.nd
     Bd = model.Bd if Bd is None else np.asarray(Bd, float)
     Cd = np.zeros((model.ny, Bd.shape[1])) if Cd is None else np.asarray(Cd, float)
@@ -184,7 +219,8 @@ def condense(model: DiscreteModel, Q, R, P, N: int, M: int,
     y0 = sum(r.shape[0] for r in G_rows)
     if y_min is not None or y_max is not None:
         for acc, part in zip((G_rows, h_rows, E_rows),
-                             _state_rows(model, Su, powers, N, M, y_min, y_max, Bd, Cd,
+                             _state_rows(model, Su, powers, N if y_horizon is None
+                                         else min(int(y_horizon), N), M, y_min, y_max, Bd, Cd,
                                          delta_u)):
             acc += part
     y_rows = (y0, sum(r.shape[0] for r in G_rows))
@@ -196,8 +232,32 @@ def condense(model: DiscreteModel, Q, R, P, N: int, M: int,
     E = np.vstack(E_rows) if E_rows else np.zeros((0, ntheta))
     if not np.any(E):
         E = np.zeros((G.shape[0], 0)) if G.shape[0] else np.zeros((0, 0))
-    return CondensedQP(H=H, F=F, G=G, h=h, E=E, N=N, M=M, nu=nu, Gp=Gp,
-                       y_rows=y_rows if y_rows[1] > y_rows[0] else (0, 0))
+    y_rows = y_rows if y_rows[1] > y_rows[0] else (0, 0)
+    soft = None
+    if y_rows != (0, 0):
+        soft = np.zeros(G.shape[0])
+        soft[y_rows[0]:y_rows[1]] = soft_deltas(H, G[y_rows[0]:y_rows[1]], y_soft, model.ny)
+    return CondensedQP(H=H, F=F, G=G, h=h, E=E, N=N, M=M, nu=nu, Gp=Gp, y_rows=y_rows,
+                       soft=soft)
+
+
+def soft_deltas(H: np.ndarray, rows: np.ndarray, y_soft: float, ny: int) -> np.ndarray:
+    """The softness delta of every output row (``rows``: per step ny y_max rows, then ny
+    y_min rows): y_soft times the largest a_r' H^-1 a_r among the rows of the same output.
+
+    A soft row a'z <= b costs |s|^2 / (2 delta) on its violation s = max(a'z - b, 0).  In
+    the dual this adds delta to the row's diagonal of A H^-1 A', so on the output's best
+    reached step a row that is the only one active gives way by y_soft / (1 + y_soft) of
+    the violation the unconstrained minimiser would have (y_soft: the relative give, free of
+    units), and one penalty per output holds for all its steps: a step the moves barely
+    reach (the first, on a plant of relative degree two) is not made stiffer than the
+    others, which would let it push z by its free response alone."""
+    d = np.einsum("ij,ji->i", rows, np.linalg.solve(H, rows.T))
+    out = np.empty(rows.shape[0])
+    for i in range(ny):
+        idx = np.nonzero(np.arange(rows.shape[0]) % ny == i)[0]
+        out[idx] = float(y_soft) * d[idx].max()
+    return out
 
 
 def _check_growth(model: DiscreteModel, N: int, last_power: np.ndarray) -> None:

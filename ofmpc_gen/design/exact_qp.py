@@ -196,7 +196,10 @@ def _equality_qp(H, g, GA, hA):
         z = z0 + Zn @ w
     else:
         z = z0
-    lam, rnorm = nnls(GA.T, -(H @ z + g))
+    try:
+        lam, rnorm = nnls(GA.T, -(H @ z + g))
+    except RuntimeError:        # NNLS did not converge: this candidate set is not accepted
+        return z, np.zeros(na), float("inf")
     return z, lam, float(rnorm)
 
 
@@ -322,3 +325,33 @@ def solve_exact(H, g, G, h) -> ExactSolution:
     return ExactSolution(z=zc, lam=lam, active=lc > slack, polished=False,
                          residuals=kkt_residuals(H, g, G, h, zc, lam, m),
                          clarabel_status=status)
+
+
+def soften(H, g, G, h, soft):
+    """The soft QP as a hard one in [z; t]: one slack per row with ``soft[r]`` > 0, the row's
+    violation s_r = sqrt(soft_r) t_r, a_r'z - sqrt(soft_r) t_r <= h_r, cost |t_r|^2 / 2 =
+    |s_r|^2 / (2 soft_r) (t_r free: the cost makes s_r = max(a_r'z - h_r, 0); a unit
+    Hessian block keeps the augmented QP as well scaled as H).  Returns (H, g, G, h) of
+    the augmented QP; always feasible in its soft rows, and its first nv entries are the
+    soft QP's minimiser."""
+    soft = np.asarray(soft, float).reshape(-1)
+    rows = np.nonzero(soft > 0.0)[0]
+    nv, ns = H.shape[0], rows.size
+    Ha = np.zeros((nv + ns, nv + ns))
+    Ha[:nv, :nv] = H
+    Ha[nv:, nv:] = np.eye(ns)
+    Ga = np.hstack([np.asarray(G, float), np.zeros((G.shape[0], ns))])
+    Ga[rows, nv + np.arange(ns)] = -np.sqrt(soft[rows])
+    return Ha, np.concatenate([np.asarray(g, float).reshape(-1), np.zeros(ns)]), Ga, h
+
+
+def solve_soft(H, g, G, h, soft=None) -> ExactSolution:
+    """:func:`solve_exact` of the QP whose rows with ``soft[r]`` > 0 are soft (:func:`soften`;
+    None or all zero: the hard QP).  The result's z has the nv entries of the original
+    variables; lam holds the multipliers of G's rows (a soft row's is its violation over soft_r)."""
+    if soft is None or not np.any(np.asarray(soft) > 0.0):
+        return solve_exact(H, g, G, h)
+    nv = np.asarray(H).shape[0]
+    sol = solve_exact(*soften(np.asarray(H, float), g, np.asarray(G, float), h, soft))
+    return ExactSolution(z=sol.z[:nv], lam=sol.lam, active=sol.active, polished=sol.polished,
+                         residuals=sol.residuals, clarabel_status=sol.clarabel_status)

@@ -95,12 +95,23 @@ class DesignOptions:
                                     "steady-state targets may use, in (0, 1]; the rest is "
                                     "left for regulation (an unstable plant needs some)",
                                group="constraints")
-    y_min: Optional[PerChannel] = _opt(None, "lower output (air-gap) constraint on the "
-                                             "predictions, adds QP rows", "m",
+    y_min: Optional[PerChannel] = _opt(None, "lower output (air-gap) limit on the "
+                                             "predictions: soft QP rows (y_soft, y_horizon); "
+                                             "the generated C needs y_max too", "m",
                                        group="constraints")
-    y_max: Optional[PerChannel] = _opt(None, "upper output (air-gap) constraint on the "
-                                             "predictions, adds QP rows", "m",
+    y_max: Optional[PerChannel] = _opt(None, "upper output (air-gap) limit on the "
+                                             "predictions: soft QP rows (y_soft, y_horizon); "
+                                             "the generated C needs y_min too", "m",
                                        group="constraints")
+    y_horizon: Optional[int] = _opt(None, "output rows on the predictions k = 1..y_horizon "
+                                          "(default N): fewer rows, a smaller generated "
+                                          "solver", group="constraints")
+    y_soft: float = _opt(0.05, "give of the output rows, relative: on an output's best "
+                               "reached step a lone active row yields y_soft / (1 + y_soft) "
+                               "of the violation the unconstrained move would have (soft "
+                               "rows keep the QP feasible from every state); in (0, 1], "
+                               "smaller is stiffer and harder to certify in float",
+                         group="constraints")
     du_max: Optional[PerChannel] = _opt(None, "input-rate limit |u_k - u_{k-1}| (eq. 2.23), "
                                               "adds QP rows", "input units",
                                         group="constraints")
@@ -158,6 +169,11 @@ class DesignOptions:
             raise DesignError("M", f"must satisfy 1 <= M <= N = {self.N}, got {M}")
         object.__setattr__(self, "M", M)
         object.__setattr__(self, "rho", finite_scalar("rho", self.rho, lower=0.0))
+        if self.y_horizon is not None:
+            object.__setattr__(self, "y_horizon", int_in("y_horizon", self.y_horizon, 1,
+                                                         self.N))
+        object.__setattr__(self, "y_soft", finite_scalar("y_soft", self.y_soft, lower=0.0,
+                                                         lower_open=True, upper=1.0))
         _check_alpha(self.alpha)
         object.__setattr__(self, "target_share", finite_scalar(
             "target_share", self.target_share, lower=0.0, lower_open=True, upper=1.0))

@@ -220,6 +220,7 @@ def record_to_dict(d: DesignRecord) -> dict:
         out["Gp"] = _mat(d.qp.Gp)
     if d.qp.y_rows != (0, 0):
         out["y_rows"] = list(d.qp.y_rows)
+        out["soft"] = _mat(d.qp.soft)
     if d.coil is not None:
         out.update({"Ku": _mat(d.coil.Ku), "i0": _mat(d.coil.i0), "i_max": d.coil.i_max,
                     "i_min": d.coil.i_min})
@@ -271,8 +272,10 @@ def _qp_from(data: dict, nx: int, nu: int) -> CondensedQP:
     E = _arr(data, "E") if "E" in data else np.zeros((G.shape[0], 0) if G.shape[0] else (0, 0))
     Gp = _arr(data, "Gp", (nu * M, nu)) if "Gp" in data else None
     y_rows = tuple(int(v) for v in data["y_rows"]) if "y_rows" in data else (0, 0)
+    soft = _arr(data, "soft") if "soft" in data else None
     return CondensedQP(H=_arr(data, "H"), F=_arr(data, "F", (nx, nu * M)), G=G,
-                       h=_arr(data, "h"), E=E, N=N, M=M, nu=nu, Gp=Gp, y_rows=y_rows)
+                       h=_arr(data, "h"), E=E, N=N, M=M, nu=nu, Gp=Gp, y_rows=y_rows,
+                       soft=soft)
 
 
 def _info_from(data: dict) -> PlantInfo:

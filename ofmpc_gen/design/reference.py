@@ -23,7 +23,7 @@ from typing import Optional
 import numpy as np
 
 from .record import DesignRecord
-from .exact_qp import solve_exact
+from .exact_qp import solve_soft
 from .targets import constrained_target
 
 
@@ -38,17 +38,20 @@ class QPSolution:
 
 class ExactQP:
     """min 1/2 z'Hz + g'z s.t. G z <= h: Clarabel followed by the active-set polish of
-    :func:`ofmpc_gen.design.exact_qp.solve_exact` (exact to rounding when the polish is accepted)."""
+    :func:`ofmpc_gen.design.exact_qp.solve_exact` (exact to rounding when the polish is accepted);
+    rows with ``soft[r]`` > 0 soft (:func:`ofmpc_gen.design.exact_qp.soften`: the output
+    rows)."""
 
-    def __init__(self, H: np.ndarray, G: np.ndarray):
+    def __init__(self, H: np.ndarray, G: np.ndarray, soft: Optional[np.ndarray] = None):
         self.H = np.asarray(H, float)
         self.G = np.asarray(G, float)
+        self.soft = None if soft is None else np.asarray(soft, float)
 
     def solve(self, g: np.ndarray, h: np.ndarray) -> QPSolution:
         """Solve for the linear term g and right-hand side h; returns a :class:`QPSolution`."""
         if self.G.shape[0] == 0:
             return QPSolution(z=-np.linalg.solve(self.H, g), status="Solved", polished=True)
-        sol = solve_exact(self.H, g, self.G, h)
+        sol = solve_soft(self.H, g, self.G, h, self.soft)
         return QPSolution(z=sol.z, status=sol.clarabel_status, polished=sol.polished)
 
 
@@ -71,7 +74,7 @@ class ReferenceController:
         """``offset_free=False`` gives the seed's plain MPC (targets at the origin, Fig. 3.5 b)."""
         self.d = design
         self.offset_free = offset_free
-        self.qp_solver = qp_solver or ExactQP(design.qp.H, design.qp.G)
+        self.qp_solver = qp_solver or ExactQP(design.qp.H, design.qp.G, design.qp.soft)
         self.reset()
 
     def reset(self, xhat0: Optional[np.ndarray] = None):
@@ -179,29 +182,4 @@ class ReferenceController:
         theta = np.concatenate([xq, dq, ut, self.u_prev])
         h = d.qp.rhs(theta)
         sol = self.qp_solver.solve(g, h)
-        if sol.status != "Solved" and d.qp.y_rows != (0, 0):
-            sol = self._relaxed(g, h)
         return sol.z[:d.model.nu].copy(), sol.status, sol.z
-
-    def _relaxed(self, g: np.ndarray, h: np.ndarray) -> QPSolution:
-        """The QP when its output rows (y_min / y_max) cannot all be met: every output row
-        relaxed by the least uniform violation eps the input (and rate) rows allow, then
-        solved (status 'OutputRowsRelaxed'); the hard rows' answer wherever one exists."""
-        from scipy.optimize import linprog
-        qp = self.d.qp
-        a, b = qp.y_rows
-        nv = qp.nv
-        G = np.hstack([qp.G, np.zeros((qp.nc, 1))])
-        G[a:b, nv] = -1.0                       # y rows: G_y z - eps <= h_y
-        c = np.zeros(nv + 1)
-        c[nv] = 1.0
-        lp = linprog(c, A_ub=G, b_ub=h, bounds=[(None, None)] * nv + [(0.0, None)],
-                     method="highs")
-        if lp.status != 0:                      # the input rows alone: cannot happen
-            return QPSolution(z=np.zeros(nv), status="Infeasible", polished=False)
-        eps = float(lp.x[nv])
-        h2 = h.copy()
-        h2[a:b] += eps + 1e-9 * max(1.0, eps, float(np.max(np.abs(h[a:b]))))
-        sol = self.qp_solver.solve(g, h2)
-        return QPSolution(z=sol.z, status="OutputRowsRelaxed" if sol.status == "Solved"
-                          else sol.status, polished=sol.polished)

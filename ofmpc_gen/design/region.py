@@ -134,13 +134,26 @@ def input_box(d: DesignRecord) -> np.ndarray:
 
 
 def parameter_map(d: DesignRecord) -> np.ndarray:
-    """P with instance p = P theta: Gt (:func:`gradient_map`), and with a rate limit
-    [[Gt, 0]; [0, I]] over theta = [xhat; dhat; r; u_prev], p = [g; u_prev]."""
-    Gt = gradient_map(d)[0]
-    if d.options.du_max is None:
-        return Gt
+    """P with instance p = P theta = [g; u_prev; f] over theta = [xhat; dhat; r (; u_prev)]:
+    Gt (:func:`gradient_map`), with a rate limit the rows [0, I] (u_prev), with output rows
+    the free responses f = Fx xhat + Fd dhat + Fu ut (:func:`free_response_rows`)."""
+    Gt, Ut = gradient_map(d)
+    rows = [Gt]
     nu = d.model.nu
-    return np.vstack([Gt, np.hstack([np.zeros((nu, Gt.shape[1] - nu)), np.eye(nu)])])
+    if d.options.du_max is not None:
+        rows.append(np.hstack([np.zeros((nu, Gt.shape[1] - nu)), np.eye(nu)]))
+    if d.qp.y_rows != (0, 0):
+        rows.append(free_response_rows(d, Ut))
+    return np.vstack(rows)
+
+
+def free_response_rows(d: DesignRecord, Ut: np.ndarray) -> np.ndarray:
+    """The output rows' free responses f as a map of the region's theta (ut = Ut theta)."""
+    F = d.qp.free_response_map(d.model.ny)
+    nx, nu, nd = d.model.nx, d.model.nu, d.aug.nd
+    out = np.zeros((F.shape[0], Ut.shape[1]))
+    out[:, :nx + nd] = F[:, :nx + nd]
+    return out + F[:, nx + nd:nx + nd + nu] @ Ut
 
 
 def gradient_map(d: DesignRecord) -> Tuple[np.ndarray, np.ndarray]:
@@ -169,4 +182,4 @@ def gradient_map(d: DesignRecord) -> Tuple[np.ndarray, np.ndarray]:
 
 
 __all__ = ["Region", "default_region", "disturbance_reach", "gradient_map", "input_box",
-           "parameter_map", "run_scale"]
+           "free_response_rows", "parameter_map", "run_scale"]

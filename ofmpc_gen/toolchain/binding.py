@@ -28,14 +28,15 @@ from .compile import compile_library, load_library
 
 PRECISIONS = {"double": (ctypes.c_double, np.float64), "float": (ctypes.c_float, np.float32)}
 
-#: A loop over many instances p = [g; u_prev] (g alone without rate rows) in C, compiled
+#: A loop over many instances p = [g; u_prev; yfree] (u_prev with rate rows, yfree with
+#: output rows) in C, compiled
 #: beside the solver by :func:`build_solver` (not part of a generated folder):
 #: certification runs each count on 10,000 instances, and one ctypes call per instance
 #: cost about a quarter of the time.
 BATCH = """/* many solves in one call (certification builds; not part of the controller) */
 #include "@name@_qp.h"
 
-#define NPAR (@NAME@_QP_NV + @NSHIFT@)   /* entries of an instance [g; u_prev] */
+#define NPAR (@NAME@_QP_NV + @NSHIFT@)   /* entries of an instance [g; u_prev; yfree] */
 
 int @name@_qp_batch(int n, const @name@_real *p, @name@_real *z, int *status, int *polished);
 
@@ -182,7 +183,8 @@ class CompiledQp:
         entry = self.method.entry(spec.name)[len(spec.name) + 1:]
         self._solve = getattr(self.lib, symbol(spec.name, entry, precision))
         ptr = np.ctypeslib.ndpointer(dtype=self.dtype, flags="C_CONTIGUOUS")
-        self._solve.argtypes = [ctypes.c_void_p, ptr] + [ptr] * (spec.has_rate + 1) \
+        self._solve.argtypes = [ctypes.c_void_p, ptr] \
+            + [ptr] * (int(spec.has_rate) + int(spec.has_outputs) + 1) \
             + [ctypes.POINTER(self.Info)]
         self._solve.restype = ctypes.c_int
         self._batch = getattr(self.lib, f"{spec.name}_qp_batch", None)
@@ -206,13 +208,16 @@ class CompiledQp:
         self.set_counts({"iterations": iterations, "polish_steps": polish_steps})
 
     def solve(self, g) -> Tuple[np.ndarray, int, Dict[str, float]]:
-        """Run the solver on one instance (g, or [g; u_prev] with rate rows: see
-        :attr:`~ofmpc_gen.codegen.qp.QpSolverSpec.n_param`); returns (z as float64, status,
-        info dict)."""
-        g, u_prev = self.spec.split(g)
+        """Run the solver on one instance ([g; u_prev; yfree], u_prev with rate rows, yfree
+        with output rows: see :attr:`~ofmpc_gen.codegen.qp.QpSolverSpec.n_param`); returns
+        (z as float64, status, info dict)."""
+        g, s = self.spec.split(g)
         args = [np.ascontiguousarray(g, dtype=self.dtype)]
+        nup = self.spec.n_uprev
         if self.spec.has_rate:
-            args.append(np.ascontiguousarray(u_prev, dtype=self.dtype))
+            args.append(np.ascontiguousarray(s[:nup], dtype=self.dtype))
+        if self.spec.has_outputs:
+            args.append(np.ascontiguousarray(s[nup:], dtype=self.dtype))
         z = np.zeros(self.spec.nv, dtype=self.dtype)
         info = self.Info()
         st = self._solve(ctypes.cast(self.work, ctypes.c_void_p), *args, z, ctypes.byref(info))
@@ -253,7 +258,7 @@ def build_solver(spec: QpSolverSpec, out_dir: str, precision: str = "double", *,
     files[f"{spec.name}_qp_batch.c"] = BATCH.replace("@name@", spec.name).replace(
         "@NAME@", spec.name.upper()).replace("@entry@", method.entry(spec.name)).replace(
         "@NSHIFT@", str(spec.n_shift)).replace(
-        "@uprev@", f"pi + {spec.name.upper()}_QP_NV, " if spec.has_rate else "")
+        "@uprev@", _batch_shift_args(spec))
     paths = write_tree(src_dir, files)
     up = spec.name.upper()
     defs = [precision_macro(up, precision)]
@@ -267,6 +272,15 @@ def build_solver(spec: QpSolverSpec, out_dir: str, precision: str = "double", *,
     res = compile_library([p for p in paths if p.endswith(".c")], os.path.join(out_dir, tag),
                           f"{spec.name}_qp_" + hashlib.sha1(tag.encode()).hexdigest()[:10], cc=cc, defines=defs)
     return CompiledQp(res.shared_lib, spec, precision, method)
+
+
+def _batch_shift_args(spec: QpSolverSpec) -> str:
+    """The batch loop's u_prev and yfree arguments (pointers into the instance)."""
+    nv = f"{spec.name.upper()}_QP_NV"
+    out = f"pi + {nv}, " if spec.has_rate else ""
+    if spec.has_outputs:
+        out += f"pi + {nv} + {spec.n_uprev}, "
+    return out
 
 
 __all__ = ["BATCH", "CController", "CompiledQp", "build_solver", "info_struct"]

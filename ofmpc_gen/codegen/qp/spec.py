@@ -11,8 +11,16 @@ With a rate limit ``du_max`` (eq. 2.23) the rows |u_k - u_{k-1}| <= du_max follo
 move (``+D_k`` then ``-D_k``), with u_{-1} = u_prev, the previous period's input: their
 right-hand side moves with it, h(s) = h + E_s s with s = u_prev.  An *instance* of the QP is
 then p = [g; u_prev] (:attr:`QpSolverSpec.n_param` entries; g alone without rate rows), and
-holding u_prev, z = [u_prev; ...; u_prev], is always feasible.  :class:`QpSolverSpec`
-validates this data once; every QP method reads it.
+holding u_prev, z = [u_prev; ...; u_prev], is always feasible.
+
+With output limits (``y_min`` / ``y_max``) the input rows are followed by the output rows,
+per constrained prediction step k the rows ``+Gy_k`` (y_max) then ``-Gy_k`` (y_min), whose
+right-hand side is the band less the prediction's free response f (the part of y_k that z
+does not move: it depends on the state estimate, the disturbance and the targets):
+``Gy z <= y_up - f``, ``-Gy z <= f - y_lo``.  They are *soft*: a violation s costs
+|s|^2 / (2 delta) (:func:`ofmpc_gen.design.exact_qp.soften`), so the QP stays feasible
+from every state.  The instance is then p = [g; u_prev; f] (u_prev with rate rows only).
+:class:`QpSolverSpec` validates this data once; every QP method reads it.
 """
 from __future__ import annotations
 
@@ -46,6 +54,15 @@ class QpSolverSpec:
     du_max : (nu,) array or None
         Rate limit per input, |u_k - u_{k-1}| <= du_max [input units per period], all
         positive; None: no rate rows.
+    Gy : (n_out, nv) array or None
+        Output rows, the moves' effect on the constrained predictions (step by step, the
+        outputs of a step together) [output units / input units]; None: no output rows.
+    y_up, y_lo : (n_out,) arrays
+        The output band, y_lo < y_up, as deviations from the operating point [output units].
+    y_soft : (n_out,) array
+        Softness delta > 0 of each output row pair.
+    y_step : int
+        Outputs per constrained step (the rows of one step in Gy).
     """
 
     name: str
@@ -55,6 +72,11 @@ class QpSolverSpec:
     b_lo: Optional[np.ndarray]
     M: int
     du_max: Optional[np.ndarray] = None
+    Gy: Optional[np.ndarray] = None
+    y_up: Optional[np.ndarray] = None
+    y_lo: Optional[np.ndarray] = None
+    y_soft: Optional[np.ndarray] = None
+    y_step: int = 1
 
     def __post_init__(self):
         if not (isinstance(self.name, str) and self.name.isidentifier() and self.name.isascii()):
@@ -86,6 +108,23 @@ class QpSolverSpec:
             if not np.all(du > 0):
                 raise DesignError("du_max", f"must be positive on every input, got {du.tolist()}")
             object.__setattr__(self, "du_max", du.copy())
+        if self.Gy is not None:
+            self._check_outputs()
+
+    def _check_outputs(self) -> None:
+        """Validate the output rows (Gy, y_up, y_lo, y_soft, y_step)."""
+        Gy = matrix("Gy", self.Gy, (None, self.nv))
+        n = Gy.shape[0]
+        up, lo, soft = (matrix(k, getattr(self, k), (n,)) for k in ("y_up", "y_lo", "y_soft"))
+        if not np.all(lo < up):
+            raise DesignError("y_min", "must be below y_max on every output")
+        if not np.all(soft > 0):
+            raise DesignError("y_soft", "must be positive")
+        if not (self.y_step >= 1 and n % self.y_step == 0):
+            raise DesignError("y_horizon", f"{n} output rows are not whole steps of "
+                                           f"{self.y_step} outputs")
+        for k, v in (("Gy", Gy), ("y_up", up), ("y_lo", lo), ("y_soft", soft)):
+            object.__setattr__(self, k, v.copy())
 
     @property
     def nu(self) -> int:
@@ -118,32 +157,79 @@ class QpSolverSpec:
         return self.du_max is not None
 
     @property
+    def n_out(self) -> int:
+        """Output row pairs (0 without y_min / y_max)."""
+        return 0 if self.Gy is None else self.Gy.shape[0]
+
+    @property
+    def has_outputs(self) -> bool:
+        """Whether the QP has (soft) output rows."""
+        return self.Gy is not None
+
+    @property
+    def n_input_rows(self) -> int:
+        """Input rows, rows_per_move * M (first in G)."""
+        return self.rows_per_move * self.M
+
+    @property
     def n_rate(self) -> int:
         """Rate rows, 2 nu M (0 without du_max)."""
         return 2 * self.nu * self.M if self.has_rate else 0
 
     @property
     def nc(self) -> int:
-        """Constraint rows, rows_per_move * M input rows, then the rate rows."""
-        return self.rows_per_move * self.M + self.n_rate
+        """Constraint rows: the input rows, the output rows (2 n_out), the rate rows."""
+        return self.n_input_rows + 2 * self.n_out + self.n_rate
 
     @property
-    def n_shift(self) -> int:
-        """Run-time entries of the right-hand side: nu (u_prev) with rate rows, else 0."""
+    def n_uprev(self) -> int:
+        """Entries of u_prev in an instance: nu with rate rows, else 0."""
         return self.nu if self.has_rate else 0
 
     @property
+    def n_shift(self) -> int:
+        """Run-time entries of the right-hand side: u_prev (nu, with rate rows) and the
+        free responses f (n_out, with output rows)."""
+        return self.n_uprev + self.n_out
+
+    @property
     def n_param(self) -> int:
-        """Entries of an instance p = [g; u_prev] (nv without rate rows)."""
+        """Entries of an instance p = [g; u_prev; f] (each part only where it exists)."""
         return self.nv + self.n_shift
 
     def split(self, p) -> tuple:
-        """(g, u_prev) of instance ``p`` (u_prev empty without rate rows)."""
+        """(g, s) of instance ``p``, s = [u_prev; f] the run-time part of the bounds (empty
+        with constant bounds)."""
         p = np.asarray(p, float).reshape(-1)
         if p.size != self.n_param:
             raise DesignError("instance", f"has {p.size} entries; this QP's have {self.n_param} "
-                                          "([g; u_prev] with rate rows, g otherwise)")
+                                          "([g; u_prev; f]: u_prev with rate rows, f with "
+                                          "output rows)")
         return p[:self.nv], p[self.nv:]
+
+    def soft(self) -> np.ndarray:
+        """(nc,) softness of every row: y_soft on both rows of an output pair, 0 (hard)
+        elsewhere."""
+        out = np.zeros(self.nc)
+        if self.has_outputs:
+            r0 = self.n_input_rows
+            out[r0:r0 + 2 * self.n_out] = self._out_layout(self.y_soft, self.y_soft)
+        return out
+
+    def _out_layout(self, plus: np.ndarray, minus: np.ndarray) -> np.ndarray:
+        """Per-pair values laid out as G's output rows: step by step, the + rows of the
+        step's outputs then their - rows."""
+        q = self.y_step
+        return np.concatenate([np.concatenate([plus[i:i + q], minus[i:i + q]])
+                               for i in range(0, self.n_out, q)])
+
+    def output_rows(self) -> np.ndarray:
+        """(2 n_out, nv) output rows as laid out in G; (0, nv) without y_min / y_max."""
+        if not self.has_outputs:
+            return np.zeros((0, self.nv))
+        q = self.y_step
+        return np.vstack([np.vstack([self.Gy[i:i + q], -self.Gy[i:i + q]])
+                          for i in range(0, self.n_out, q)])
 
     def G_move(self) -> np.ndarray:
         """Rows of one move: [Ku; -Ku] (or Ku)."""
@@ -163,30 +249,41 @@ class QpSolverSpec:
         return np.vstack(out) if out else np.zeros((0, nu * M))
 
     def G(self) -> np.ndarray:
-        """Dense G = [kron(I_M, [Ku; -Ku]); rate rows]."""
-        return np.vstack([np.kron(np.eye(self.M), self.G_move()), self.rate_rows()])
+        """Dense G = [kron(I_M, [Ku; -Ku]); output rows; rate rows]."""
+        return np.vstack([np.kron(np.eye(self.M), self.G_move()), self.output_rows(),
+                          self.rate_rows()])
 
     def E_shift(self) -> np.ndarray:
-        """(nc, n_shift): h(s) = h() + E_shift s, s = u_prev (+I, -I on move 0's rate rows)."""
+        """(nc, n_shift): h(s) = h() + E_shift s, s = [u_prev; f] (+I, -I on move 0's rate
+        rows for u_prev; -1 on an output pair's + row and +1 on its - row for f)."""
         E = np.zeros((self.nc, self.n_shift))
+        if self.has_outputs:
+            r0, q, n = self.n_input_rows, self.y_step, self.n_out
+            for i in range(n):
+                step, o = divmod(i, q)
+                E[r0 + 2 * q * step + o, self.n_uprev + i] = -1.0
+                E[r0 + 2 * q * step + q + o, self.n_uprev + i] = 1.0
         if self.has_rate:
-            r0 = self.rows_per_move * self.M
-            E[r0:r0 + self.nu] = np.eye(self.nu)
-            E[r0 + self.nu:r0 + 2 * self.nu] = -np.eye(self.nu)
+            r0 = self.n_input_rows + 2 * self.n_out
+            E[r0:r0 + self.nu, :self.nu] = np.eye(self.nu)
+            E[r0 + self.nu:r0 + 2 * self.nu, :self.nu] = -np.eye(self.nu)
         return E
 
-    def h(self, u_prev=None) -> np.ndarray:
-        """Dense h, [b_up; b_lo] per move, then du_max per rate row, plus E_shift u_prev
-        when given [input units]."""
+    def h(self, s=None) -> np.ndarray:
+        """Dense h: [b_up; b_lo] per move, the output band (y_up, -y_lo), du_max per rate
+        row; plus E_shift s when the run-time part s = [u_prev; f] is given."""
         hm = np.concatenate([self.b_up, self.b_lo]) if self.has_lower else self.b_up
-        out = np.concatenate([np.tile(hm, self.M), np.tile(self.du_max, 2 * self.M)
-                              if self.has_rate else np.zeros(0)])
-        if u_prev is not None and self.has_rate:
-            out = out + self.E_shift() @ np.asarray(u_prev, float).reshape(-1)
+        out = np.concatenate([np.tile(hm, self.M),
+                              self._out_layout(self.y_up, -self.y_lo) if self.has_outputs
+                              else np.zeros(0),
+                              np.tile(self.du_max, 2 * self.M) if self.has_rate
+                              else np.zeros(0)])
+        if s is not None and self.n_shift:
+            out = out + self.E_shift() @ np.asarray(s, float).reshape(-1)
         return out
 
     def rhs(self, p) -> np.ndarray:
-        """h of instance ``p`` = [g; u_prev]."""
+        """h of instance ``p`` = [g; u_prev; f]."""
         return self.h(self.split(p)[1])
 
     def hold(self, u_prev) -> np.ndarray:
@@ -200,34 +297,58 @@ def spec_from_record(record, *, name: Optional[str] = None) -> QpSolverSpec:
     Raises
     ------
     DesignError
-        When the design's QP is not the per-move input rows the solvers implement
-        (state-dependent bounds, or no input limits at all).
+        When the design's QP is not the per-move input rows (with rate and output rows) the
+        solvers implement, or has no input limits at all.
     """
     lim = record.limits
     if lim is None:
         raise DesignError("u_max", "the generated QP solver needs input limits: a coil map, "
                                    "or u_min and u_max")
     du = record.options.du_max
-    spec = QpSolverSpec(name=name or record.name, H=np.asarray(record.qp.H, float),
+    qp = record.qp
+    G, h = np.asarray(qp.G, float), np.asarray(qp.h, float).reshape(-1)
+    spec = QpSolverSpec(name=name or record.name, H=np.asarray(qp.H, float),
                         Ku=np.asarray(lim.A, float), b_up=lim.up, b_lo=lim.lo,
                         M=int(record.M),
                         du_max=None if du is None else np.broadcast_to(
-                            np.asarray(du, float), (lim.A.shape[1],)))
-    E = np.asarray(record.qp.E)
+                            np.asarray(du, float), (lim.A.shape[1],)),
+                        **_output_part(record, G, h))
+    E = np.asarray(qp.E)
     if E.size and np.any(E != 0.0):
-        # theta = [xhat; dhat; u_t; u_prev]: only u_prev may move the bounds
-        if E.shape != (spec.nc, E.shape[1]) or np.any(E[:, :E.shape[1] - spec.n_shift]) \
-                or not np.array_equal(E[:, E.shape[1] - spec.n_shift:], spec.E_shift()):
+        # theta = [xhat; dhat; u_t; u_prev]: outside the output rows only u_prev may move
+        # the bounds
+        a, b = qp.y_rows
+        rest = np.delete(E, np.arange(a, b), axis=0)
+        Es = np.delete(spec.E_shift()[:, :spec.n_uprev], np.arange(a, b), axis=0)
+        nth = E.shape[1]
+        if np.any(rest[:, :nth - spec.n_uprev]) \
+                or not np.array_equal(rest[:, nth - spec.n_uprev:], Es):
             raise DesignError("qp", "the generated solver's bounds may move with the last "
-                                    "input only (du_max); this design's depend on the state "
-                                    "estimate (y_min / y_max)")
-    G, h = np.asarray(record.qp.G, float), np.asarray(record.qp.h, float).reshape(-1)
+                                    "input (du_max) and the free response (y_min / y_max) "
+                                    "only")
     if G.shape != (spec.nc, spec.nv) or not np.array_equal(G, spec.G()) \
             or not np.array_equal(h, spec.h()):
         raise DesignError("qp", "the design's G, h are not the per-move input rows "
-                                "kron(I_M, [Ku; -Ku]), [b_up; b_lo] (and rate rows) the "
-                                "generated solver implements")
+                                "kron(I_M, [Ku; -Ku]), [b_up; b_lo] (and output and rate "
+                                "rows) the generated solver implements")
     return spec
+
+
+def _output_part(record, G: np.ndarray, h: np.ndarray) -> dict:
+    """The spec's output fields (Gy, y_up, y_lo, y_soft, y_step) of the record's output
+    rows; DesignError when only one side of the band is given."""
+    if record.qp.y_rows == (0, 0):
+        return {}
+    o = record.options
+    if o.y_min is None or o.y_max is None:
+        raise DesignError("y_min" if o.y_min is None else "y_max",
+                          "the generated controller's output rows are two-sided: give both "
+                          "y_min and y_max (a far bound for the side that does not matter)")
+    q = record.model.ny
+    plus = record.qp.plus_rows(q)
+    soft = np.asarray(record.qp.soft_rows, float)
+    return {"Gy": G[plus], "y_up": h[plus], "y_lo": -h[plus + q], "y_soft": soft[plus],
+            "y_step": q}
 
 
 __all__ = ["QpSolverSpec", "spec_from_record"]

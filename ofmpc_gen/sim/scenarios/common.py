@@ -20,8 +20,8 @@ class FastExactQP(ExactQP):
     (:class:`ofmpc_gen.controller.ExactQP`).  Same answers, much faster near the centre.
     """
 
-    def __init__(self, H, G):
-        super().__init__(H, G)
+    def __init__(self, H, G, soft=None):
+        super().__init__(H, G, soft)
         self._Hinv = np.linalg.inv(self.H)
         self.fast = 0
         self.slow = 0
@@ -39,7 +39,7 @@ class FastExactQP(ExactQP):
 
 def reference(design, offset_free: bool = True) -> ReferenceController:
     """The Python reference controller with the fast exact QP."""
-    return ReferenceController(design, qp_solver=FastExactQP(design.qp.H, design.qp.G),
+    return ReferenceController(design, qp_solver=FastExactQP(design.qp.H, design.qp.G, design.qp.soft),
                                offset_free=offset_free)
 
 

@@ -28,7 +28,7 @@ class FullStateMPC:
     """Seed 4.6.1: the QP fed with the true state, targets at zero (no estimator)."""
 
     def __init__(self, d):
-        self.d, self.qp = d, FastExactQP(d.qp.H, d.qp.G)
+        self.d, self.qp = d, FastExactQP(d.qp.H, d.qp.G, d.qp.soft)
 
     def step(self, y, r=None):
         """One period with the measured full state (no estimator, targets at zero)."""

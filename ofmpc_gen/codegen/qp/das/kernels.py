@@ -83,23 +83,29 @@ def k_hz(model: DasModel) -> str:
 
 
 def k_bounds(model: DasModel) -> str:
-    """Rate-limited QPs: the bounds of this call, ``bu = UP + o``, ``bl = LO + o``,
-    ``bm = MID + o`` with ``o = scale u_prev_i`` on the rows of move 0 (``s`` = u_prev, already
-    inside the input rows) and ``o = 0`` elsewhere.  A shifted bound is moved inward by
-    2 EPSR (|UP| + |o|), more than the rounding of its sum, so that a z meeting it in the
-    build's precision meets the exact bound."""
-    nu = model.spec.nu
-    body = ["real_t o, e;", "int c;", "for (c = 0; c <= NROW; ++c) {",
+    """Rows whose bounds move: the bounds of this call, ``bu = UP + o``, ``bl = LO + o``,
+    ``bm = MID + o``, with ``s`` = [u_prev; f]: ``o = scale u_prev_i`` on the rate rows of
+    move 0 (u_prev already inside the input rows), ``o = -scale f_i`` on the output rows,
+    ``o = 0`` elsewhere.  A shifted hard bound is moved inward by 2 EPSR (|UP| + |o|), more
+    than the rounding of its sum, so that a z meeting it in the build's precision meets the
+    exact bound (the soft output rows need no such margin)."""
+    nup = model.spec.n_uprev
+    body = ["real_t o, e;" if nup else "real_t o;", "int c;", "for (c = 0; c <= NROW; ++c) {",
             "    bu[c] = UP[c];", "    bl[c] = LO[c];", "    bm[c] = MID[c];", "}"]
     for r in range(model.m):
         i = int(model.shift[r])
-        if i >= nu:
+        if i >= model.n_shift:
             continue
-        sc = float(model.scale[r])
-        body += [f"o = {'s[%d]' % i if sc == 1.0 else 'LIT(%s) * s[%d]' % (c_literal(sc), i)};",
-                 f"e = LIT(2) * EPSR * (UP[{r}] + DAS_ABS(o));",
-                 f"bu[{r}] = (UP[{r}] + o) - e;", f"bl[{r}] = (LO[{r}] + o) + e;",
-                 f"bm[{r}] = MID[{r}] + o;"]
+        sc = float(model.scale[r]) * (1.0 if i < nup else -1.0)
+        term = ("s[%d]" % i if sc == 1.0 else "-s[%d]" % i if sc == -1.0
+                else "LIT(%s) * s[%d]" % (c_literal(sc), i))
+        body.append(f"o = {term};")
+        if i < nup:
+            body += [f"e = LIT(2) * EPSR * (UP[{r}] + DAS_ABS(o));",
+                     f"bu[{r}] = (UP[{r}] + o) - e;", f"bl[{r}] = (LO[{r}] + o) + e;"]
+        else:
+            body += [f"bu[{r}] = UP[{r}] + o;", f"bl[{r}] = LO[{r}] + o;"]
+        body.append(f"bm[{r}] = MID[{r}] + o;")
     return _fn("static void k_bounds(const real_t *restrict s, real_t *restrict bu, "
                "real_t *restrict bl, real_t *restrict bm)", body)
 
@@ -108,7 +114,6 @@ def k_primal(model: DasModel, precision: str) -> str:
     """``z = zu - H^-1 A' lc`` and the most violated row (see the C comment); with rate
     rows the mids of move 0's rate rows come from ``bm`` (this call's bounds)."""
     mid = model.prec[precision].mid
-    nu = model.spec.nu
     body = [f"const real_t w{k} = {expression(t, lambda r: f'lc[{r}]')};"
             for k, t in enumerate(model.atl_terms())]
     body += [f"const real_t z{i} = {expression(t, lambda k: f'w{k}', f'zu[{i}]')};"
@@ -121,7 +126,7 @@ def k_primal(model: DasModel, precision: str) -> str:
         body.append(f"y = {expression(t, lambda k: f'z{k}')};")
         if r < model.m2:
             md = float(mid[r])
-            body.append(f"d = y - bm[{r}];" if int(model.shift[r]) < nu else
+            body.append(f"d = y - bm[{r}];" if int(model.shift[r]) < model.n_shift else
                         f"d = y - LIT({c_literal(md)});" if md != 0.0 else "d = y;")
             body.append(f"kc = das_fkey(DAS_ABS(d) - thr[{r}]);")
         else:

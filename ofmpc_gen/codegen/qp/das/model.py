@@ -7,8 +7,12 @@ of ``Ku`` pairs with a later row that is its exact negation (amb_1dof: ``Ku = [1
 one two-sided row per move), and a row without a partner is one-sided (``lo = -BIG``).
 Rate rows (``du_max``) are two-sided, ``-du <= u_k - u_{k-1} <= du``, and follow the
 input rows; those of move 0 are centred on u_prev at run time (their *shift*: the bounds
-of row r are up_r + scale_r u_prev_i, likewise lo and mid).  Two-sided rows come first
-(input rows move by move, then the rate rows), then the one-sided ones.  Rows of unequal
+of row r are up_r + scale_r u_prev_i, likewise lo and mid).  Output rows (``y_min`` /
+``y_max``) are two-sided too, ``y_lo - f <= Gy_r z <= y_up - f``, shifted by their free
+response f (bounds up_r - scale_r f_r), and soft: their softness delta, scaled with the
+row, is added to S's diagonal (the dual of the soft QP; no other change to the
+iterations).  Two-sided rows come first (input rows move by move, then the rate rows,
+then the output rows), then the one-sided ones.  Rows of unequal
 norm are scaled to unit norm.  Everything the C and the Python reference (:mod:`ofmpc_gen.certify.das_reference`)
 use is here, in double precision, with the float build's values rounded to float32 here
 too, so that both read the same numbers.
@@ -115,7 +119,8 @@ class Precision:
     lo: np.ndarray     # (m,) lower bounds (float: rounded up); -BIG for one-sided rows
     mid: np.ndarray    # (m,) (up + lo) / 2 of two-sided rows, -HUGE for one-sided rows
     thr: np.ndarray    # (m,) (up - lo) / 2 of two-sided rows, up for one-sided rows
-    S: np.ndarray      # (m, m) A H^-1 A'
+    S: np.ndarray      # (m, m) A H^-1 A' + diag(soft)
+    soft: np.ndarray   # (m,) softness of every row (0: hard)
     Sd: np.ndarray     # (m,) diag(S)
     aval: np.ndarray   # (m, nnz) nonzeros of A's rows
     tolp0: float
@@ -156,8 +161,11 @@ class DasModel:
     prec : dict
         :class:`Precision` of "double" and "float".
     shift : (m,) int array
-        Rate rows of move 0: the input whose u_prev moves the row's bounds; nu for every
-        other row (constant bounds).
+        The entry of the run-time vector s = [u_prev; f] that moves the row's bounds
+        (u_prev_i: rate rows of move 0, added; f_i: output rows, subtracted), n_shift for
+        rows with constant bounds.
+    soft : (m,) array
+        Softness of every row as scaled (0: hard), added to S's diagonal.
     """
 
     spec: QpSolverSpec
@@ -173,12 +181,23 @@ class DasModel:
     m_h: float
     prec: Dict[str, Precision]
     shift: np.ndarray
+    soft: np.ndarray
     wide_refine: bool = False   # float build: the refinement's residual in double-float
 
     @property
     def n_shift(self) -> int:
-        """Run-time bound entries (u_prev): the spec's n_shift."""
+        """Run-time bound entries (u_prev and f): the spec's n_shift."""
         return self.spec.n_shift
+
+    @property
+    def shifted(self) -> np.ndarray:
+        """(m,) bool: the rows whose bounds move at run time."""
+        return self.shift < self.n_shift
+
+    @property
+    def n_soft(self) -> int:
+        """Soft rows (the output rows)."""
+        return int(np.count_nonzero(self.soft))
 
     def hw_pair(self) -> Tuple[np.ndarray, np.ndarray]:
         """H as float pairs hi + lo (row-major; each part a float32 value, as float64): the
@@ -188,9 +207,15 @@ class DasModel:
         return hi, (H - hi).astype(np.float32).astype(float)
 
     @property
+    def nsl(self) -> int:
+        """Working-set slots: nv, plus one per output row pair (a soft row's slack is a
+        variable of the soft QP, so its working set can hold nv + n_out rows)."""
+        return self.nv + self.spec.n_out
+
+    @property
     def npk(self) -> int:
-        """Entries of the packed (nv + 1) x (nv + 1) lower triangle (slot nv: a dummy)."""
-        return (self.nv + 1) * (self.nv + 2) // 2
+        """Entries of the packed (nsl + 1) x (nsl + 1) lower triangle (slot nsl: a dummy)."""
+        return (self.nsl + 1) * (self.nsl + 2) // 2
 
     def hiw_terms(self) -> List[List[Tuple[float, int]]]:
         """Row i of z = zu - H^-1 w: [(-Hi[i, k], k)] over the nonzeros."""
@@ -219,6 +244,14 @@ def check_spec(spec: QpSolverSpec) -> None:
     if spec.nv > NV_MAX:
         raise DesignError("M", f"the dual active-set solver is generated for at most {NV_MAX} "
                                f"variables (fully unrolled kernels); this QP has {spec.nv}")
+    if spec.nv + spec.n_out > NV_MAX:
+        steps = max(0, (NV_MAX - spec.nv) // max(1, spec.y_step))
+        raise DesignError("y_horizon", f"the dual active-set solver is generated for at most "
+                                       f"{NV_MAX} working-set slots (fully unrolled kernels); "
+                                       f"{spec.nv} variables and {spec.n_out} output row pairs "
+                                       f"need {spec.nv + spec.n_out}: constrain fewer "
+                                       f"predictions, y_horizon <= {steps}"
+                                       + ("" if steps else ", or fewer moves M"))
 
 
 def move_rows(spec: QpSolverSpec) -> Tuple[np.ndarray, np.ndarray, np.ndarray, int]:
@@ -283,20 +316,28 @@ def _rate_tightening(spec: QpSolverSpec, rate: np.ndarray) -> np.ndarray:
 
 
 def _all_rows(spec: QpSolverSpec):
-    """(A, up, lo, m2, rate, shift, scale): every row (input rows two-sided first, move by
-    move, then the rate rows, then the one-sided input rows), scaled to unit norm when the
-    norms differ; ``rate`` marks the rate rows, ``shift`` as :attr:`DasModel.shift`."""
+    """(A, up, lo, m2, rate, shift, scale, soft): every row (input rows two-sided first,
+    move by move, then the rate rows, the output rows, the one-sided input rows), scaled to
+    unit norm when the norms differ; ``rate`` marks the rate rows, ``shift`` and ``soft``
+    as :attr:`DasModel.shift`, :attr:`DasModel.soft`."""
     rows, rup, rlo, n2 = move_rows(spec)
     eye = np.eye(spec.M)
     D, du, dshift = _rate_part(spec)
-    A = np.vstack([np.kron(eye, rows[:n2]), D, np.kron(eye, rows[n2:])])
-    up = np.concatenate([np.tile(rup[:n2], spec.M), du, np.tile(rup[n2:], spec.M)])
-    lo = np.concatenate([np.tile(rlo[:n2], spec.M), -du, np.tile(rlo[n2:], spec.M)])
+    Gy = spec.Gy if spec.has_outputs else np.zeros((0, spec.nv))
+    yu = spec.y_up if spec.has_outputs else np.zeros(0)
+    yl = spec.y_lo if spec.has_outputs else np.zeros(0)
+    A = np.vstack([np.kron(eye, rows[:n2]), D, Gy, np.kron(eye, rows[n2:])])
+    up = np.concatenate([np.tile(rup[:n2], spec.M), du, yu, np.tile(rup[n2:], spec.M)])
+    lo = np.concatenate([np.tile(rlo[:n2], spec.M), -du, yl, np.tile(rlo[n2:], spec.M)])
     m = A.shape[0]
-    m2 = n2 * spec.M + D.shape[0]
-    rate = (np.arange(m) >= n2 * spec.M) & (np.arange(m) < m2)
-    shift = np.full(m, spec.nu)
-    shift[rate] = dshift
+    r_rate, r_out = n2 * spec.M, n2 * spec.M + D.shape[0]
+    m2 = r_out + spec.n_out
+    rate = (np.arange(m) >= r_rate) & (np.arange(m) < r_out)
+    shift = np.full(m, spec.n_shift)
+    shift[rate] = np.where(dshift < spec.nu, dshift, spec.n_shift)
+    shift[r_out:m2] = spec.n_uprev + np.arange(spec.n_out)
+    soft = np.zeros(m)
+    soft[r_out:m2] = spec.y_soft if spec.has_outputs else 0.0
     nrm = np.linalg.norm(A, axis=1)
     scale = np.ones(m)
     if np.ptp(nrm) > 1e-12 * nrm.max():
@@ -304,7 +345,7 @@ def _all_rows(spec: QpSolverSpec):
         A = A * scale[:, None]
         up = up * scale
         lo = np.where(lo <= -BIG, -BIG, lo * scale)
-    return A, up, lo, m2, rate, shift, scale
+    return A, up, lo, m2, rate, shift, scale, soft * scale * scale
 
 
 def _nonzeros(A: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
@@ -323,21 +364,23 @@ def _nonzeros(A: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
 def build_model(spec: QpSolverSpec) -> DasModel:
     """The :class:`DasModel` of ``spec`` (pairing, scaling, H^-1, S, bounds, tolerances)."""
     check_spec(spec)
-    A, up, lo, m2, rate, shift, scale = _all_rows(spec)
+    A, up, lo, m2, rate, shift, scale, soft = _all_rows(spec)
     m, nv = A.shape
     Hi = np.linalg.inv(spec.H)
     Hi = 0.5 * (Hi + Hi.T)
     Hi[np.abs(Hi) < 1e-14 * np.abs(Hi).max()] = 0.0
     S = A @ Hi @ A.T
-    S = 0.5 * (S + S.T)
+    S = 0.5 * (S + S.T) + np.diag(soft)
     acol, aval = _nonzeros(A)
     nnz = acol.shape[1]
-    if not (np.all(up > 0) and np.all(lo < 0)):
+    hard = soft == 0.0
+    if not (np.all(up[hard] > 0) and np.all(lo[hard] < 0)):
         raise DesignError("i0", "the dual active-set solver needs u = 0 strictly inside the "
                                 "limits (its final shrink)")
     tighten = _rate_tightening(spec, rate)
-    bs = float(max(np.abs(up).max(), np.abs(lo[:m2]).max() if m2 else 0.0))
-    bs += _shift_range(spec) * float(scale.max()) if spec.has_rate else 0.0
+    # the bound scale of the hard rows (a soft row's rounding only moves its soft give)
+    bs = float(max(np.abs(up[hard]).max(), np.abs(lo[:m2][hard[:m2]]).max(initial=0.0)))
+    bs += _shift_range(spec) * float(scale[hard].max()) if spec.has_rate else 0.0
     as1 = float(np.abs(A).sum(1).max())
     sdmin = float(S.diagonal().min())
     hia = float(np.abs(Hi @ A.T).max())            # |dz| per unit multiplier, worst row
@@ -352,6 +395,7 @@ def build_model(spec: QpSolverSpec) -> DasModel:
         thr = np.concatenate([rd(0.5 * (upp[:m2] - lop[:m2])), upp[m2:]])
         prec[p] = Precision(
             name=p, up=upp, lo=lop, mid=rd(mid), thr=rd(thr), S=rd(S), Sd=rd(S.diagonal()),
+            soft=rd(soft),
             aval=rd(aval), tolp0=float(rd(t["kp"] * e * bs)), tolp1=float(rd(t["kp"] * e * as1)),
             told0=float(rd(t["kd"] * e * bs / sdmin)), told1=float(rd(t["kd"] * e * as1 / sdmin)),
             tols=float(rd(t["ks"])), tolv=float(rd(t["kv"] * e)), eps=float(rd(e)),
@@ -361,8 +405,8 @@ def build_model(spec: QpSolverSpec) -> DasModel:
     wide = (float(np.linalg.cond(spec.H)) * TOL["float"]["eps"] * bmax
             > WIDE_REFINE_SHARE * TOL["float"]["acc"])
     return DasModel(spec=spec, A=A, scale=scale, m=m, m2=m2, nv=nv, nnz=nnz, Hi=Hi, acol=acol,
-                    phases=phase_schedule(nv), m_h=float(np.linalg.eigvalsh(spec.H)[0]),
-                    prec=prec, shift=shift, wide_refine=bool(wide))
+                    phases=phase_schedule(nv + spec.n_out), m_h=float(np.linalg.eigvalsh(spec.H)[0]),
+                    prec=prec, shift=shift, soft=soft, wide_refine=bool(wide))
 
 
 __all__ = ["ACC_SHARE", "BIG", "WIDE_REFINE_SHARE", "DasModel", "HUGE", "MAX_PHASES", "NV_MAX", "PHASE_COST", "Precision",

@@ -32,8 +32,12 @@ class IpmMethod(QpMethod):
     counts = ("iterations", "polish_steps")
 
     def check(self, spec: QpSolverSpec) -> None:
-        """Raise DesignError for rate rows (its block kernels take the per-move input rows
-        with constant bounds only)."""
+        """Raise DesignError for rate or output rows (its block kernels take the per-move
+        input rows with constant bounds only)."""
+        if spec.has_outputs:
+            raise DesignError("y_max", "the interior point is generated for constant input "
+                                       "rows only; a QP with output rows is solved by the "
+                                       "dual active set (qp_method das)")
         if spec.has_rate:
             raise DesignError("du_max", "the interior point is generated for constant input "
                                         "rows only; a rate-limited QP is solved by the dual "
