@@ -42,8 +42,11 @@ def test_a_lone_active_soft_row_gives_way_by_the_stated_share():
     b = float(a @ zu) - 0.5                    # the unconstrained point violates by 0.5
     for y_soft in (0.01, 0.05, 0.5):
         delta = y_soft * float(a @ np.linalg.solve(H, a))
-        z = solve_soft(H, g, a[None, :], np.array([b]), np.array([delta])).z
+        sol = solve_soft(H, g, a[None, :], np.array([b]), np.array([delta]))
+        z = sol.z
         assert float(a @ z) - b == pytest.approx(0.5 * y_soft / (1 + y_soft), rel=1e-9)
+        # the row's multiplier: its violation over its softness
+        assert sol.lam[0] == pytest.approx((float(a @ z) - b) / delta, rel=1e-7)
     # the augmented hard QP is what is solved: its first entries are the soft minimiser
     Ha, ga, Ga, ha = soften(H, g, a[None, :], np.array([b]), np.array([delta]))
     np.testing.assert_allclose(solve_exact(Ha, ga, Ga, ha).z[:4], z, atol=1e-12)

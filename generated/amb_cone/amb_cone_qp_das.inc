@@ -2,8 +2,12 @@
  *
  *   minimise 1/2 z'Hz + g'z  subject to  lo <= A z <= up      (H, A, lo, up constant)
  *
- * except, with rate rows (NSHIFT = NU), the bounds of move 0's rate rows, which are
- * centred on the previous input u_prev, a second argument of the solve (see das_hold).
+ * except, with rate rows (NUSHIFT = NU), the bounds of move 0's rate rows, which are
+ * centred on the previous input u_prev, and, with output rows (NYSHIFT > 0), the bounds
+ * of the output rows, which are the band less the free response yfree: arguments of the
+ * solve (see das_hold).  The output rows are soft (NSOFT > 0): their softness SOFT is in
+ * S's diagonal, a working soft row's residual is a'z - b - SOFT lams, and the final
+ * shrink and the status leave it the violation SOFT lams (the soft QP's optimum).
  *
  * Copied verbatim into every generated folder as <name>_qp_das.inc and included by the
  * generated <name>_qp.c three ways, selected by QP_DAS_PART:
@@ -15,9 +19,11 @@
  * come between parts 1 and 2, so that the kernels can use part 1's helpers):
  *   types and names   real_t, LIT(x), QP_USE_FLOAT (float build), QP_WORK, QP_INFO,
  *                     QP_SOLVE, QP_WORK_SIZE, QP_OK, QP_NOT_CONVERGED, QP_BAD_INPUT
- *   sizes             NV (variables = slots), NROW (rows, the first NROW2 two-sided), NNZ
- *                     (most nonzeros of a row), NPK (packed (NV+1)x(NV+1) triangle),
- *                     NSHIFT (NU with rate rows, else 0)
+ *   sizes             NV (variables), NSL (working-set slots: NV, plus one per output
+ *                     row pair with soft rows), NROW (rows, the first NROW2 two-sided),
+ *                     NNZ (most nonzeros of a row), NPK (packed (NSL+1)x(NSL+1) triangle),
+ *                     NSHIFT = NUSHIFT + NYSHIFT (NU with rate rows; the output rows'
+ *                     free responses), NSOFT (soft rows)
  *   schedule          ITERATIONS, NPH and PH<p>_NS / PH<p>_END (phase p runs iterations
  *                     [PH<p-1>_END, PH<p>_END) on PH<p>_NS slots; the last runs to the end)
  *   constants         S_TAB (S = A H^-1 A', NROW x (NROW+1), last column 0), S_DIAG, UP,
@@ -27,16 +33,18 @@
  *                     the working set; no ratio), M_H, QP_SQRT
  *   kernels           k_hiw (z = zu - H^-1 w), k_atl (w = A'l), k_az (y = A z), k_az_abs
  *                     (and |A||z|), k_hz (H z), k_primal (z(l) and the most violated row);
- *                     with rate rows also MID, SHIFTED (rows whose bounds move) and
- *                     k_bounds (this call's bounds from u_prev)
+ *                     with rate or output rows also MID, SHIFTED (rows whose bounds
+ *                     move) and k_bounds (this call's bounds from [u_prev; yfree]);
+ *                     with rate rows DU_MAX; with soft rows SOFT
  * (see ofmpc_gen/codegen/qp/das/). Only QP_SOLVE and QP_WORK_SIZE are exported.
  *
  * Dual active set in the spirit of DAQP, cold-started at the unconstrained minimiser
- * zu = -H^-1 g. The working set W (row, side) lives in NV slots; the inverse B of the
+ * zu = -H^-1 g. The working set W (row, side) lives in NSL slots (NV, and with soft rows
+ * one more per output pair: a soft row's slack makes room for it); the inverse B of the
  * working-set matrix S~_WW (rows signed by their side) is kept in slot storage (packed
  * symmetric), so an addition, a removal and a degenerate exchange are all one symmetric
  * rank-2 update of B and nothing is shifted; the working-set multipliers lams = B r_W follow
- * in O(NV). Every iteration executes every step with selects and 0/1 masks, with no
+ * in O(NSL). Every iteration executes every step with selects and 0/1 masks, with no
  * data-dependent branch, so its cost does not depend on the data. One iteration:
  *   1. z = zu - H^-1 A' lc (lc = sg lams by row), j = the most violated row (max of
  *      |a'z - mid| - thr, first on ties, on the IEEE bit patterns as integers);
@@ -51,8 +59,9 @@
  *      or nothing;
  *   6. B += c1 col col' + c2 nu nu', lams += tau1 col + tau2 nu, row k of B rewritten.
  * After ITERATIONS: one refinement step on the residual of the working rows, the status,
- * and a shrink z = t z (z = 0 is strictly feasible) so that lo <= A z <= up holds; with
- * rate rows z = zf + t (z - zf) toward zf, u_prev held over every move (feasible).
+ * and a shrink z = t z (z = 0 is strictly feasible) so that lo <= A z <= up holds on the
+ * hard rows; with rate rows z = zf + t (z - zf) toward zf, u_prev held over every move
+ * (feasible).
  */
 #ifndef QP_SOLVE
 #error "qp_das.c is included by a generated <name>_qp.c, which defines its names and data"
@@ -78,6 +87,15 @@
 #define ROW_LO(c) (LO[c])
 #define K_PRIMAL(st, z, best, side) k_primal((st)->lc, (st)->zu, (st)->thr, z, best, side)
 #endif
+/* soft rows: the violation row c may keep in this call (SOFT lams, set in das_finish) and
+ * 1 for a hard row, 0 for a soft one */
+#if NSOFT > 0
+#define SOFT_ALLOW(c) (st->sa[c])
+#define HARD_ROW(c) ((SOFT[c] == LIT(0)) ? LIT(1) : LIT(0))
+#else
+#define SOFT_ALLOW(c) LIT(0)
+#define HARD_ROW(c) LIT(1)
+#endif
 
 /* Optimisation barriers (no instruction): the compiler must treat the value as unknown,
  * so it cannot turn a select into a branch that skips computing it. Only needed for the
@@ -99,7 +117,7 @@
 #endif
 
 /* full unrolling of the fixed-size loops (all trip counts are compile-time constants);
- * QP_COMPACT keeps them rolled and runs one phase (NPH 1, every iteration on all NV
+ * QP_COMPACT keeps them rolled and runs one phase (NPH 1, every iteration on all NSL
  * slots, one copy of the kernels): the slots a phase leaves out are free, and free slots
  * add only signed zeros that no decision tells apart (keys clamp negatives to 0, -0 < 0
  * is false, additions need a violation above tolp > 0), so the results are the same bit
@@ -150,20 +168,20 @@ size_t QP_WORK_SIZE(void)
     return sizeof(QP_WORK);
 }
 
-/* v = B x on all NV slots (the final refinement) */
+/* v = B x on all NSL slots (the final refinement) */
 DAS_NOINLINE static void das_symv_full(const real_t *restrict B, const real_t *restrict x,
                                        real_t *restrict v)
 {
     int i, j;
     DAS_UNROLL
-    for (i = 0; i < NV; ++i) {
+    for (i = 0; i < NSL; ++i) {
         real_t acc = B[PK(i, i)] * x[i];
         DAS_UNROLL
         for (j = 0; j < i; ++j) {
             acc = B[PK(i, j)] * x[j] + acc;
         }
         DAS_UNROLL
-        for (j = i + 1; j < NV; ++j) {
+        for (j = i + 1; j < NSL; ++j) {
             acc = B[PK(j, i)] * x[j] + acc;
         }
         v[i] = acc;
@@ -239,7 +257,7 @@ DAS_NOINLINE static int RATIO(const real_t *restrict num, const real_t *restrict
     das_key khuge = das_fkey(HUGEV);
     das_key kb = khuge;
     das_key ktol = das_fkey(TOLV);
-    int s, k = NV;
+    int s, k = NSL;
     DAS_UNROLL
     for (s = 0; s < NS; ++s) {
         q[s] = num[s] / den[s];
@@ -272,7 +290,7 @@ DAS_NOINLINE static real_t VECUPD(QP_WORK *restrict st, const unsigned short *re
                                   int kk, real_t om, real_t a1, real_t a2, real_t t1, real_t t2)
 {
     real_t lmin = LIT(0);
-    int s, km = NV;
+    int s, km = NSL;
     DAS_UNROLL
     for (s = 0; s < NS; ++s) {
         real_t vs = st->v[s], cs = st->B[ix[s]], ls = st->lams[s], l0 = st->lam[s];
@@ -336,21 +354,21 @@ DAS_NOINLINE static void ITER(QP_WORK *restrict st, real_t *restrict z)
     /* REMOVE-mode without a candidate: rounding left lam < 0 on the slot whose lams is
      * below -told, so no lam / (lam - lams) qualifies. Step lam to lams (alpha = 1) and
      * remove that slot, the most negative multiplier (it would otherwise stay forever) */
-    stuck = remm & (k == NV) & (st->cid[st->kmin] != NROW);
+    stuck = remm & (k == NSL) & (st->cid[st->kmin] != NROW);
     k = stuck ? st->kmin : k;
     alpha = stuck ? LIT(1) : alpha;
     gam = S_DIAG[j] - xv;
     sing = addm & ((gam <= TOLS * S_DIAG[j]) | (st->nfree == 0));
     isadd = addm & !sing;
-    isexc = sing & (k < NV);
-    isrem = remm & (k < NV) & (st->nfree < NV);
-    st->infeas |= sing & (k == NV);
+    isexc = sing & (k < NSL);
+    isrem = remm & (k < NSL) & (st->nfree < NSL);
+    st->infeas |= sing & (k == NSL);
     ischg = isrem | isexc;
     isin = isadd | isexc;
-    kk = ischg * k + (1 - ischg) * NV;
+    kk = ischg * k + (1 - ischg) * NSL;
 
     /* (4) the leaving slot's column is read in VECUPD (slots >= NS are free) */
-    ix = IDX + kk * (NV + 1);
+    ix = IDX + kk * (NSL + 1);
     bkk = st->B[PK(kk, kk)];
     vk = st->v[kk];
     lk = st->lams[kk];
@@ -376,8 +394,8 @@ DAS_NOINLINE static void ITER(QP_WORK *restrict st, real_t *restrict z)
         lrs = fex * alpha;
     }
     top = st->fs[st->nfree - (st->nfree > 0)];
-    rs = isadd * top + isexc * kk + (1 - isadd - isexc) * NV; /* slot receiving j */
-    rz = isrem * kk + (1 - isrem) * NV;                        /* slot emptied */
+    rs = isadd * top + isexc * kk + (1 - isadd - isexc) * NSL; /* slot receiving j */
+    rz = isrem * kk + (1 - isrem) * NSL;                        /* slot emptied */
     oldc = st->cid[kk];
 
     /* (6) slot bookkeeping: j into slot rs, slot rz freed */
@@ -385,7 +403,7 @@ DAS_NOINLINE static void ITER(QP_WORK *restrict st, real_t *restrict z)
     st->thr[oldc] = THR[oldc];
     st->thr[isin ? j : NROW] = HUGEV;
     st->sg[rs] = sj;
-    st->cid[rs] = (rs < NV) ? j : NROW;
+    st->cid[rs] = (rs < NSL) ? j : NROW;
     st->sg[rz] = LIT(0);
     st->cid[rz] = NROW;
     st->fs[st->nfree] = rz;
@@ -400,7 +418,7 @@ DAS_NOINLINE static void ITER(QP_WORK *restrict st, real_t *restrict z)
     st->lams[rz] = LIT(0);
     st->dl[rs] = lrs - st->lams[rs];
     st->dl[rz] = LIT(0);
-    st->nu2[rs] = LIT(-1); /* the dummy slot NV stays finite: its cid is NROW */
+    st->nu2[rs] = LIT(-1); /* the dummy slot NSL stays finite: its cid is NROW */
     RANK2(st->B, st->col, c1, st->nu2, c2);
     qq = -c2 * (real_t)isexc;
     DAS_UNROLL
@@ -481,28 +499,31 @@ static void das_wide_refine(QP_WORK *restrict st, real_t *restrict z)
 #endif
 
 #if NSHIFT > 0
+#if NUSHIFT > 0
 /* Rate rows: u = u_prev (0 where not finite) shrunk toward 0 into the input rows (with
- * the rounding margin of the final shrink), this call's bounds (k_bounds: move 0's rate
- * rows centred on u_prev as given when the shrink is within 64 margins of 1, a saturated
- * previous input, else on the shrunk u, an input no solve returned), and the point the
+ * the rounding margin of the final shrink), the u_prev part s[0..NU-1] of this call's
+ * bounds (move 0's rate rows centred on u_prev as given when the shrink is within 64
+ * margins of 1, a saturated previous input, else on the shrunk u, an input no solve
+ * returned), and the point the
  * final shrink goes toward, zf_k = max(0, 1 - (k + 1) beta) u with beta = min(1,
  * DU_MAX / 2|u|): each move half a rate step closer to 0, so zf is strictly inside every
  * row by at least about DU_MAX / 2 (u itself may lie on a limit, where a shrink toward
  * it would cost the rounding margin over a zero gap). Returns whether u_prev was finite. */
-static int das_hold(QP_WORK *restrict st, const real_t *restrict u_prev)
+static int das_hold_uprev(QP_WORK *restrict st, const real_t *restrict u_prev,
+                          real_t *restrict s)
 {
-    real_t s[NSHIFT], uc[NSHIFT], t = LIT(1), gamr = LIT(4) * ((real_t)NNZ + LIT(2)) * EPSR;
+    real_t uc[NUSHIFT], t = LIT(1), gamr = LIT(4) * ((real_t)NNZ + LIT(2)) * EPSR;
     real_t beta = LIT(1), lk = LIT(1);
     int i, c, near, ufin = 1;
     DAS_UNROLL
-    for (i = 0; i < NSHIFT; ++i) {
+    for (i = 0; i < NUSHIFT; ++i) {
         real_t d = u_prev[i] - u_prev[i];
         ufin &= (d == LIT(0));
     }
     DAS_UNROLL
-    for (c = 0; c < NV; c += NSHIFT) {   /* u_prev on every move */
+    for (c = 0; c < NV; c += NUSHIFT) {   /* u_prev on every move */
         DAS_UNROLL
-        for (i = 0; i < NSHIFT; ++i) {
+        for (i = 0; i < NUSHIFT; ++i) {
             st->zf[c + i] = ufin ? u_prev[i] : LIT(0);
         }
     }
@@ -519,7 +540,7 @@ static int das_hold(QP_WORK *restrict st, const real_t *restrict u_prev)
     }
     near = t >= LIT(1) - LIT(64) * gamr;
     DAS_UNROLL
-    for (i = 0; i < NSHIFT; ++i) {
+    for (i = 0; i < NUSHIFT; ++i) {
         real_t a;
         uc[i] = t * st->zf[i];
         s[i] = near ? st->zf[i] : uc[i];
@@ -527,18 +548,51 @@ static int das_hold(QP_WORK *restrict st, const real_t *restrict u_prev)
         beta = (a * beta > DU_MAX[i]) ? DU_MAX[i] / a : beta;
     }
     DAS_UNROLL
-    for (c = 0; c < NV; c += NSHIFT) {   /* move k: max(0, 1 - (k + 1) beta) uc */
+    for (c = 0; c < NV; c += NUSHIFT) {   /* move k: max(0, 1 - (k + 1) beta) uc */
         real_t f;
         lk -= beta;
         f = (lk > LIT(0)) ? lk : LIT(0);
         DAS_UNROLL
-        for (i = 0; i < NSHIFT; ++i) {
+        for (i = 0; i < NUSHIFT; ++i) {
             st->zf[c + i] = f * uc[i];
         }
     }
+    return ufin;
+}
+#endif
+
+/* This call's bounds from s = [u_prev; yfree] (k_bounds) and the shrink's centre zf
+ * (rate rows: das_hold_uprev; else 0), A zf and |A| |zf|.  A non-finite yfree[i] is taken
+ * as 0.  Returns whether u_prev and yfree were finite. */
+static int das_hold(QP_WORK *restrict st, const real_t *restrict u_prev,
+                    const real_t *restrict yfree)
+{
+    real_t s[NSHIFT];
+    int i, fin = 1;
+#if NYSHIFT > 0
+    real_t *sy = &s[NUSHIFT];   /* the yfree part of s */
+    DAS_UNROLL
+    for (i = 0; i < NYSHIFT; ++i) {
+        real_t d = yfree[i] - yfree[i];
+        int ok = d == LIT(0);
+        fin &= ok;
+        sy[i] = ok ? yfree[i] : LIT(0);
+    }
+#else
+    (void)yfree;
+#endif
+#if NUSHIFT > 0
+    fin &= das_hold_uprev(st, u_prev, s);
+#else
+    (void)u_prev;
+    DAS_UNROLL
+    for (i = 0; i < NV; ++i) {
+        st->zf[i] = LIT(0);
+    }
+#endif
     k_bounds(s, st->bu, st->bl, st->bm);
     k_az_abs(st->zf, st->yf, st->yfa);
-    return ufin;
+    return fin;
 }
 #define ZF(i) (st->zf[i])
 #else
@@ -553,23 +607,45 @@ static int das_finish(QP_WORK *restrict st, const real_t *restrict g, real_t *re
 {
     real_t viol = -HUGEV, t = LIT(1), gamr = LIT(4) * ((real_t)NNZ + LIT(2)) * EPSR;
     real_t rp = LIT(0), rdmax = LIT(0), rd2 = LIT(0), gap = LIT(0), tpc, tdc;
+    real_t vsoft = LIT(0);   /* soft rows: the largest violation beyond their give */
     int i, c, s, status, finite, zfin = 1;
     k_az_abs(z, st->y, st->ya);
+#if NSOFT > 0
+    /* a working soft row may be violated by SOFT lams (the soft QP's optimum) */
+    DAS_UNROLL
+    for (c = 0; c <= NROW; ++c) {
+        st->sa[c] = LIT(0);
+    }
+    DAS_UNROLL
+    for (s = 0; s < NSL; ++s) {
+        int cs = st->cid[s];
+        real_t mu = (st->lams[s] > LIT(0)) ? st->lams[s] : LIT(0);
+        st->sa[cs] = SOFT[cs] * mu;
+    }
+#endif
     DAS_UNROLL
     for (c = 0; c < NROW; ++c) {
-        real_t vu = st->y[c] - ROW_UP(c);
-        real_t vl = ROW_LO(c) - st->y[c];
+        real_t vu = st->y[c] - ROW_UP(c) - SOFT_ALLOW(c);
+        real_t vl = ROW_LO(c) - st->y[c] - SOFT_ALLOW(c);
+        real_t keep = HARD_ROW(c);   /* the shrink and tolp: hard rows only */
 #if NSHIFT > 0
         real_t d = st->y[c] - st->yf[c], mu = gamr * (st->ya[c] + st->yfa[c]);
-        real_t bup = ROW_UP(c) - st->yf[c], blo = st->yf[c] - ROW_LO(c);
+        real_t bup = keep * (ROW_UP(c) - st->yf[c]) + (LIT(1) - keep);
+        real_t blo = keep * (st->yf[c] - ROW_LO(c)) + (LIT(1) - keep);
 #else
         real_t d = st->y[c], mu = gamr * st->ya[c];
-        real_t bup = UP[c], blo = -LO[c];
+        real_t bup = keep * UP[c] + (LIT(1) - keep), blo = keep * -LO[c] + (LIT(1) - keep);
 #endif
-        real_t hi = d + mu;
-        real_t lo = -d + mu;
+        real_t hi = keep * (d + mu);
+        real_t lo = keep * (-d + mu);
         real_t th = bup / ((hi > LIT(0)) ? hi : LIT(1));
         real_t tl = blo / ((lo > LIT(0)) ? lo : LIT(1));
+#if NSOFT > 0
+        real_t vs = (vu > vl) ? vu : vl;   /* a soft row counts in vsoft, not in viol */
+        vsoft = (vs * (LIT(1) - keep) > vsoft) ? vs : vsoft;
+        vu = keep * vu - (LIT(1) - keep) * HUGEV;
+        vl = keep * vl - (LIT(1) - keep) * HUGEV;
+#endif
         viol = (vu > viol) ? vu : viol;
         viol = (vl > viol) ? vl : viol;
         t = (hi * t > bup) ? th : t;
@@ -583,8 +659,10 @@ static int das_finish(QP_WORK *restrict st, const real_t *restrict g, real_t *re
      * instance's told is far smaller on a float degenerate vertex: false alarms) */
     tpc = (st->tolp < TOLPC) ? st->tolp : TOLPC;
     tdc = TOLDC;
-    status = ((viol <= LIT(2) * tpc) & (lmin >= LIT(-2) * tdc) & !st->infeas)
-             ? QP_OK : QP_NOT_CONVERGED;
+    /* soft rows: their bounds can be far larger than the hard rows' (a step the moves
+     * barely reach), so their rounding is measured against the cap alone */
+    status = ((viol <= LIT(2) * tpc) & (vsoft <= LIT(2) * TOLPC) & (lmin >= LIT(-2) * tdc)
+              & !st->infeas) ? QP_OK : QP_NOT_CONVERGED;
     DAS_UNROLL
     for (i = 0; i < NV; ++i) {
 #if NSHIFT > 0
@@ -611,17 +689,20 @@ static int das_finish(QP_WORK *restrict st, const real_t *restrict g, real_t *re
     }
     DAS_UNROLL
     for (c = 0; c < NROW; ++c) {
-        real_t vu = (st->y[c] - ROW_UP(c)) * UNSCALE[c];
-        real_t vl = (ROW_LO(c) - st->y[c]) * UNSCALE[c];
+        real_t vu = (st->y[c] - ROW_UP(c) - SOFT_ALLOW(c)) * UNSCALE[c];
+        real_t vl = (ROW_LO(c) - st->y[c] - SOFT_ALLOW(c)) * UNSCALE[c];
         rp = (vu > rp) ? vu : rp;
         rp = (vl > rp) ? vl : rp;
     }
     DAS_UNROLL
-    for (s = 0; s < NV; ++s) {
+    for (s = 0; s < NSL; ++s) {
         int cs = st->cid[s], isup = st->sg[s] > LIT(0);
         real_t sgs = st->sg[s], fp = (real_t)isup;
         real_t mu = (st->lams[s] > LIT(0)) ? st->lams[s] : LIT(0);
         real_t sl = fp * (ROW_UP(cs) - st->y[cs]) + (LIT(1) - fp) * (st->y[cs] - ROW_LO(cs));
+#if NSOFT > 0
+        sl += SOFT[cs] * mu;   /* the soft row's slack in the soft QP */
+#endif
         mu = finite ? mu : LIT(0);
         gap += (sgs * sgs) * mu * sl;
         st->lc[cs] = sgs * mu;
@@ -648,8 +729,20 @@ static int das_finish(QP_WORK *restrict st, const real_t *restrict g, real_t *re
     return status;
 }
 
-#if NSHIFT > 0
+/* the run-time bound arguments each build takes (an absent one: NULL, never read) */
+#if NUSHIFT > 0 && NYSHIFT > 0
+#define DAS_UPREV u_prev
+#define DAS_YFREE yfree
+int QP_SOLVE(QP_WORK *ws, const real_t g[], const real_t u_prev[], const real_t yfree[],
+             real_t z[], QP_INFO *info)
+#elif NUSHIFT > 0
+#define DAS_UPREV u_prev
+#define DAS_YFREE NULL
 int QP_SOLVE(QP_WORK *ws, const real_t g[], const real_t u_prev[], real_t z[], QP_INFO *info)
+#elif NYSHIFT > 0
+#define DAS_UPREV NULL
+#define DAS_YFREE yfree
+int QP_SOLVE(QP_WORK *ws, const real_t g[], const real_t yfree[], real_t z[], QP_INFO *info)
 #else
 int QP_SOLVE(QP_WORK *ws, const real_t g[], real_t z[], QP_INFO *info)
 #endif
@@ -675,7 +768,7 @@ int QP_SOLVE(QP_WORK *ws, const real_t g[], real_t z[], QP_INFO *info)
         st->w[i] = zr;
     }
 #if NSHIFT > 0
-    ufin = das_hold(st, u_prev);  /* zf and this call's bounds */
+    ufin = das_hold(st, DAS_UPREV, DAS_YFREE);  /* zf and this call's bounds */
 #endif
     k_hiw(st->w, st->gg, st->zu); /* zu = -H^-1 g */
     k_az(st->zu, st->y);
@@ -703,7 +796,7 @@ int QP_SOLVE(QP_WORK *ws, const real_t g[], real_t z[], QP_INFO *info)
         st->B[i] = zr;
     }
     DAS_UNROLL
-    for (s = 0; s <= NV; ++s) {
+    for (s = 0; s <= NSL; ++s) {
         st->sg[s] = zr;
         st->lam[s] = zr;
         st->lams[s] = zr;
@@ -713,11 +806,11 @@ int QP_SOLVE(QP_WORK *ws, const real_t g[], real_t z[], QP_INFO *info)
         st->nu2[s] = zr;
         st->x[s] = zr;
         st->cid[s] = NROW;     /* free slots point at the dummy row NROW */
-        st->fs[s] = NV - 1 - s; /* free-slot stack, top = fs[nfree - 1] = slot 0 */
+        st->fs[s] = NSL - 1 - s; /* free-slot stack, top = fs[nfree - 1] = slot 0 */
     }
-    st->nfree = NV;
+    st->nfree = NSL;
     st->lmin = LIT(0);
-    st->kmin = NV;
+    st->kmin = NSL;
     st->infeas = 0;
     st->nwork = 0;
 
@@ -741,7 +834,7 @@ int QP_SOLVE(QP_WORK *ws, const real_t g[], real_t z[], QP_INFO *info)
             continue;
         }
 #endif
-        DAS_CAT(das_iter_, NV)(st, z);
+        DAS_CAT(das_iter_, NSL)(st, z);
     }
 
     /* one refinement step on the small residual of the working rows (rho = (sg A)_W z -
@@ -753,12 +846,16 @@ int QP_SOLVE(QP_WORK *ws, const real_t g[], real_t z[], QP_INFO *info)
     k_az(z, st->y);
     st->y[NROW] = LIT(0);
     DAS_UNROLL
-    for (s = 0; s < NV; ++s) {
+    for (s = 0; s < NSL; ++s) {
         int cs = st->cid[s], isup = st->sg[s] > LIT(0);
         real_t ru = st->y[cs] - ROW_UP(cs);
         real_t rl = ROW_LO(cs) - st->y[cs];
         real_t sgs = st->sg[s], fp = (real_t)isup;
+#if NSOFT > 0
+        st->x[s] = (sgs * sgs) * ((fp * ru + (LIT(1) - fp) * rl) - SOFT[cs] * st->lams[s]);
+#else
         st->x[s] = (sgs * sgs) * (fp * ru + (LIT(1) - fp) * rl);
+#endif
     }
     das_symv_full(st->B, st->x, st->v);
     DAS_UNROLL
@@ -766,7 +863,7 @@ int QP_SOLVE(QP_WORK *ws, const real_t g[], real_t z[], QP_INFO *info)
         st->lc[c] = zr;
     }
     DAS_UNROLL
-    for (s = 0; s < NV; ++s) {
+    for (s = 0; s < NSL; ++s) {
         st->lams[s] += st->v[s];
         lmin = (st->lams[s] < lmin) ? st->lams[s] : lmin;
         st->lc[st->cid[s]] = st->sg[s] * st->v[s];
@@ -781,7 +878,7 @@ int QP_SOLVE(QP_WORK *ws, const real_t g[], real_t z[], QP_INFO *info)
     }
     k_hiw(st->gg, st->w, z);
     status = das_finish(st, g, z, finite, lmin, info);
-    if (!(gfin & ufin)) {   /* g or u_prev not finite */
+    if (!(gfin & ufin)) {   /* g, u_prev or yfree not finite */
         info->status = QP_BAD_INPUT;
         status = QP_BAD_INPUT;
     }

@@ -11,7 +11,8 @@ instance whose solve at ``k_max`` changed the working set in ``w < k_max`` itera
    there) gives its result for all K >= w_i;
 2. the scan goes down from K = max w: at each K only the instances with w_i > K are
    run again; the first K that fails ends it;
-3. the certified K is the smallest with every count K' >= K passing (stronger than the
+3. the certified K is the smallest with every count K' >= K passing (within tolerance, and
+   at most :data:`FALSE_ALARM_SHARE` of the instances flagged: stronger than the
    interior point's "K and the next ``confirm`` counts"); K .. K + ``confirm`` are then
    run in full on every instance (not from the shortcut) and must pass.
 
@@ -63,6 +64,18 @@ def _scan_down(run, summary, top: InstanceErrors, ok) -> Tuple[int, List[Compari
     return chosen, []
 
 
+#: Most certification instances a certified count may flag NOT_CONVERGED, as a share (all
+#: of them correct: every answer is within tolerance).  A flag sends the period to the
+#: fallback plan, so a count whose first move is right but whose working set is not yet
+#: optimal on many instances (output rows of far steps still being added) is not enough.
+FALSE_ALARM_SHARE = 1e-3
+
+
+def _passes(c: Comparison, tol_du0: float, tol_violation: float) -> bool:
+    """Within the tolerances, and at most FALSE_ALARM_SHARE of the instances flagged."""
+    return c.passes(tol_du0, tol_violation) and c.n_not_ok <= FALSE_ALARM_SHARE * c.n
+
+
 def certify_das(problem: QpProblem, gs: np.ndarray, refs: Sequence[ExactSolution], *,
                 precision: str = "double", tol_du0: Optional[float] = None,
                 tol_violation: float = 1e-9, confirm: int = 2, k_max: Optional[int] = None,
@@ -108,17 +121,17 @@ def certify_das(problem: QpProblem, gs: np.ndarray, refs: Sequence[ExactSolution
         work = top.step
         unsettled = int(np.sum(work >= k_max))
         scan: List[Comparison] = []
-        if not summary(k_max, top).passes(tol_du0, tol_violation):
+        if not _passes(summary(k_max, top), tol_du0, tol_violation):
             scan.append(summary(k_max, top))
             return Certificate(precision=precision, iterations=None, tol_du0=tol_du0,
                                tol_violation=tol_violation, n=len(gs), scan=tuple(scan),
                                max_work=int(work.max()), unsettled=unsettled)
         chosen, failed = _scan_down(run, summary, top,
-                                    lambda c: c.passes(tol_du0, tol_violation))
+                                    lambda c: _passes(c, tol_du0, tol_violation))
         scan += failed
         for k in range(chosen, chosen + confirm + 1):
             c = summary(k, run(k))
-            if not c.passes(tol_du0, tol_violation):
+            if not _passes(c, tol_du0, tol_violation):
                 raise DesignError("certificate", f"das, {precision}: K = {k} fails in a full "
                                                  "run although its scan passed (the solver "
                                                  "does not keep an optimal working set)")

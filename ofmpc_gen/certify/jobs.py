@@ -29,7 +29,7 @@ from ..toolchain.compile import BuildError
 from ..workers import parallel_map
 from .cert_set import CertSet
 from .compare import run_instances
-from .das_schedule import certify_das
+from .das_schedule import FALSE_ALARM_SHARE, certify_das
 from .instances import QpProblem, exact_of
 from .region import statement
 from .schedules import Certificate, certify_schedule
@@ -180,6 +180,13 @@ def _failure(cert: Certificate, unit: str, cost_cap: Optional[float] = None) -> 
         return (f"an instance still changes its working set after {last} iterations "
                 f"({cert.precision}): the fixed count cannot be chosen (largest |du0| there "
                 f"{cert.scan[-1].max_du0:.3g} {unit}, tolerance {cert.tol_du0:g})")
+    flags = min(s.n_not_ok for s in cert.scan)
+    if best <= cert.tol_du0 and min(s.max_violation for s in cert.scan) <= cert.tol_violation \
+            and cert.max_work is not None and flags > FALSE_ALARM_SHARE * cert.scan[-1].n:
+        return (f"no count up to {last} iterations answers within tolerance without "
+                f"flagging more than {100 * FALSE_ALARM_SHARE:g} % of the instances NOT_CONVERGED ({cert.precision}; "
+                f"fewest {flags} of {cert.scan[-1].n}): the first move is right before the "
+                "working set is done")
     if best <= cert.tol_du0:
         worst_v = min(s.max_violation for s in cert.scan)
         return (f"no count up to {last} iterations keeps the constraint violation within "

@@ -332,8 +332,9 @@ def soften(H, g, G, h, soft):
     violation s_r = sqrt(soft_r) t_r, a_r'z - sqrt(soft_r) t_r <= h_r, cost |t_r|^2 / 2 =
     |s_r|^2 / (2 soft_r) (t_r free: the cost makes s_r = max(a_r'z - h_r, 0); a unit
     Hessian block keeps the augmented QP as well scaled as H).  Returns (H, g, G, h) of
-    the augmented QP; always feasible in its soft rows, and its first nv entries are the
-    soft QP's minimiser."""
+    the augmented QP, its soft rows scaled to unit norm (an output row's entries can be
+    1e-7 of an input row's: DAQP then reports the problem infeasible); always feasible in
+    its soft rows, and its first nv entries are the soft QP's minimiser."""
     soft = np.asarray(soft, float).reshape(-1)
     rows = np.nonzero(soft > 0.0)[0]
     nv, ns = H.shape[0], rows.size
@@ -342,7 +343,11 @@ def soften(H, g, G, h, soft):
     Ha[nv:, nv:] = np.eye(ns)
     Ga = np.hstack([np.asarray(G, float), np.zeros((G.shape[0], ns))])
     Ga[rows, nv + np.arange(ns)] = -np.sqrt(soft[rows])
-    return Ha, np.concatenate([np.asarray(g, float).reshape(-1), np.zeros(ns)]), Ga, h
+    ha = np.array(h, float).reshape(-1)
+    nrm = np.linalg.norm(Ga[rows], axis=1)
+    Ga[rows] /= nrm[:, None]
+    ha[rows] /= nrm
+    return Ha, np.concatenate([np.asarray(g, float).reshape(-1), np.zeros(ns)]), Ga, ha
 
 
 def solve_soft(H, g, G, h, soft=None) -> ExactSolution:
@@ -352,6 +357,11 @@ def solve_soft(H, g, G, h, soft=None) -> ExactSolution:
     if soft is None or not np.any(np.asarray(soft) > 0.0):
         return solve_exact(H, g, G, h)
     nv = np.asarray(H).shape[0]
-    sol = solve_exact(*soften(np.asarray(H, float), g, np.asarray(G, float), h, soft))
-    return ExactSolution(z=sol.z[:nv], lam=sol.lam, active=sol.active, polished=sol.polished,
+    Ha, ga, Ga, ha = soften(np.asarray(H, float), g, np.asarray(G, float), h, soft)
+    sol = solve_exact(Ha, ga, Ga, ha)
+    soft = np.asarray(soft, float).reshape(-1)
+    # a soft row was divided by the norm of [a_r, -sqrt(soft_r)]: its multiplier by it too
+    norm = np.sqrt(np.sum(np.asarray(G, float) ** 2, axis=1) + soft)
+    lam = np.where(soft > 0.0, sol.lam / norm, sol.lam)
+    return ExactSolution(z=sol.z[:nv], lam=lam, active=sol.active, polished=sol.polished,
                          residuals=sol.residuals, clarabel_status=sol.clarabel_status)
