@@ -138,6 +138,9 @@ def sample_instances(problem: QpProblem, n: int, seed: int = 0) -> np.ndarray:
 
     With rate rows every instance first draws u_prev (:func:`sample_u_prev`), and the
     constructed cases use the polytope of that u_prev (weakly active: a vertex of it).
+    With output rows every instance also holds free responses f: those of its own state
+    for the physical draws, of a state in the box otherwise (:func:`_sample_free`); the
+    constructed cases are vertices of the hard rows (the soft ones need none).
     """
     spec = problem.spec
     rng = np.random.default_rng(seed)

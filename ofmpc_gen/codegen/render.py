@@ -11,7 +11,8 @@ import json
 from typing import Dict, Optional
 
 from ..design.record import DesignRecord
-from .controller import check_generatable, controller_context, region_doc
+from .controller import check_generatable, controller_context
+from .region_doc import region_doc
 from .env import render
 from .manifest import files_of, manifest
 from .plant import plant_sources

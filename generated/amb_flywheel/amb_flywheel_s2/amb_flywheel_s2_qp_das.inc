@@ -568,9 +568,10 @@ static int das_hold(QP_WORK *restrict st, const real_t *restrict u_prev,
                     const real_t *restrict yfree)
 {
     real_t s[NSHIFT];
-    int i, fin = 1;
+    int fin = 1;
 #if NYSHIFT > 0
     real_t *sy = &s[NUSHIFT];   /* the yfree part of s */
+    int i;
     DAS_UNROLL
     for (i = 0; i < NYSHIFT; ++i) {
         real_t d = yfree[i] - yfree[i];
@@ -584,10 +585,11 @@ static int das_hold(QP_WORK *restrict st, const real_t *restrict u_prev,
 #if NUSHIFT > 0
     fin &= das_hold_uprev(st, u_prev, s);
 #else
+    int k;
     (void)u_prev;
     DAS_UNROLL
-    for (i = 0; i < NV; ++i) {
-        st->zf[i] = LIT(0);
+    for (k = 0; k < NV; ++k) {
+        st->zf[k] = LIT(0);
     }
 #endif
     k_bounds(s, st->bu, st->bl, st->bm);
