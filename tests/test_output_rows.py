@@ -96,3 +96,19 @@ def test_bad_output_row_settings_name_themselves(sets, field):
     with pytest.raises(DesignError) as e:
         build_design("amb_1dof", {**BAND, **sets})
     assert e.value.field == field
+
+
+def test_a_lost_plant_still_gets_commands_inside_the_input_limits():
+    """The cart-pole with |p| <= 0.3 m and a step to 0.29 m: at the band the cart may not
+    move right to catch the pole leaning right (soft rows on 5 steps are myopic on a plant
+    that is not minimum phase), so the pole falls.  The states then grow to 1e5 and the
+    exact QP fails (Clarabel: PrimalInfeasible, or an answer beyond the input limits);
+    the reference controller commands the shrunk unconstrained plan instead (status
+    Fallback), inside the limits, as the C does after NOT_CONVERGED."""
+    from conftest import CARTPOLE
+    d = build_design(CARTPOLE, {"y_horizon": 5, "y_min": [-0.3, -0.1],
+                                "y_max": [0.3, 0.1]})
+    res = simulate(d.plant, ReferenceController(d), d.Ts, 1150,
+                   reference=lambda t: np.array([0.29]))
+    assert "Fallback" in res.qp_status
+    assert np.max(np.abs(res.u)) <= 20.0 + 1e-8

@@ -24,6 +24,7 @@ import numpy as np
 
 from .record import DesignRecord
 from .exact_qp import solve_soft
+from .limits import shrink_move, shrink_rate_move
 from .targets import constrained_target
 
 
@@ -182,4 +183,30 @@ class ReferenceController:
         theta = np.concatenate([xq, dq, ut, self.u_prev])
         h = d.qp.rhs(theta)
         sol = self.qp_solver.solve(g, h)
+        hard = d.qp.soft_rows == 0.0
+        off = float(np.max(d.qp.G[hard] @ sol.z - h[hard], initial=0.0))
+        if d.limits is not None and ((sol.status != "Solved" and not sol.polished)
+                                     or off > 1e-9 * (1.0 + float(np.max(np.abs(h[hard]))))):
+            z = self._held_plan(g)     # the solver failed (a lost plant: huge states)
+            return z[:d.model.nu].copy(), "Fallback", z
         return sol.z[:d.model.nu].copy(), sol.status, sol.z
+
+    def _held_plan(self, g: np.ndarray) -> np.ndarray:
+        """The unconstrained minimiser with each move shrunk into the input (and rate)
+        limits, toward 0 (rate limits: toward the move before, u_prev first): a defined,
+        feasible command when the exact QP fails, as the C's fallback plan."""
+        d, lim = self.d, self.d.limits
+        nu = d.model.nu
+        z = -np.linalg.solve(d.qp.H, g)
+        du = d.options.du_max
+        eps = float(np.finfo(float).eps)
+        for k in range(d.M):
+            mv = slice(k * nu, (k + 1) * nu)
+            if du is None:
+                z[mv] = shrink_move(lim.A, lim.up, lim.lo, z[mv], eps)
+            else:
+                base = self.u_prev if k == 0 else z[(k - 1) * nu:k * nu]
+                z[mv] = shrink_rate_move(lim.A, lim.up, lim.lo,
+                                         np.broadcast_to(np.asarray(du, float), (nu,)),
+                                         base, z[mv], eps)
+        return z
