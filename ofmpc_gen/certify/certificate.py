@@ -268,6 +268,8 @@ def run_certification(record: DesignRecord, design_json: Optional[str] = None,
             f"{k}: {e['why']}" for k, e in entries.items()) + f" (remedies: fewer moves M "
             f"(NV = M x nu = {spec.nv}; das applies up to {NV_MAX}), a smaller declared region "
             "(region_x / region_d / region_r), or a better conditioned design (R, alpha)"
+            + ("; with output rows a larger give y_soft or fewer constrained steps "
+               "y_horizon" if spec.has_outputs else "")
             + ("; or, for a target with a double-precision FPU, precision=double "
                "(certifies double alone)" if only_float else "") + ")")
     chosen = min(costs, key=lambda k: (costs[k], k))
