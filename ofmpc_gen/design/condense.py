@@ -10,7 +10,10 @@ are *not* accumulated into the last column of Su (as getHF does):
     H = Su' Qbar Su + Rbar,  F = Sx' Qbar Su,  Qbar = blkdiag(Q, ..., Q, P)
 
 Constraints G z <= h + E theta, theta = [xhat; dhat; u_t; u_prev]; with only
-the coil limits (the default) E = 0 and h is constant.
+the coil limits (the default) E = 0 and h is constant.  The output rows (y_min / y_max,
+:func:`_state_rows`) are soft: ``CondensedQP.soft`` holds their softness delta
+(:func:`soft_deltas`), and the QP is min 1/2 z'Hz + g'z + sum_r s_r^2 / (2 delta_r) with
+s_r their violations (:func:`ofmpc_gen.design.exact_qp.soften`).
 
 The delta-u form (seed section 2.6, ``delta_u=True``) is the same QP in the same z with
 another cost: R weighs the moves du_k = u_k - u_{k-1} (u_{-1} the input applied last
