@@ -76,6 +76,13 @@ def _passes(c: Comparison, tol_du0: float, tol_violation: float) -> bool:
     return c.passes(tol_du0, tol_violation) and c.n_not_ok <= FALSE_ALARM_SHARE * c.n
 
 
+def _caps(slots: int, k_max: Optional[int], k_cap: Optional[int]) -> Tuple[int, int]:
+    """(first count, cap) of the scan: 2 NSL + 10 and 8 NSL + 40 unless given (NSL the
+    working set's slots: soft output rows add one each)."""
+    k_max = int(k_max) if k_max is not None else 2 * slots + 10
+    return k_max, int(k_cap) if k_cap is not None else max(k_max, 8 * slots + 40)
+
+
 def certify_das(problem: QpProblem, gs: np.ndarray, refs: Sequence[ExactSolution], *,
                 precision: str = "double", tol_du0: Optional[float] = None,
                 tol_violation: float = 1e-9, confirm: int = 2, k_max: Optional[int] = None,
@@ -95,9 +102,7 @@ def certify_das(problem: QpProblem, gs: np.ndarray, refs: Sequence[ExactSolution
     """
     tol_du0 = _tolerance(precision, tol_du0)
     spec = problem.spec
-    slots = spec.nv + spec.n_out             # the working set's room (soft rows add slots)
-    k_max = int(k_max) if k_max is not None else 2 * slots + 10
-    k_cap = int(k_cap) if k_cap is not None else max(k_max, 8 * slots + 40)
+    k_max, k_cap = _caps(spec.nv + spec.n_out, k_max, k_cap)
     refs = list(refs)
     rr = list(refs_rounded) if refs_rounded is not None else None
     with _workdir(workdir) as wd:

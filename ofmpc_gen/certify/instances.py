@@ -154,13 +154,9 @@ def sample_instances(problem: QpProblem, n: int, seed: int = 0) -> np.ndarray:
     lp_jobs = []  # (row, kind, c, lam candidates, zero mask, noise): random draws first
     for i, kind in enumerate(kinds):
         if kind == 0:
-            box = problem.x_box * (3.0 if rng.random() < 0.25 else 1.0)
-            dx = rng.uniform(-1.0, 1.0, box.size) * box
-            ut = _reach_direction(spec, rng, rng.uniform(0.0, 1.05)) if rng.random() < 0.8 \
-                else np.zeros(spec.nu)
-            out[i] = problem.g(dx, ut)
+            out[i], f = _physical(problem, rng)
             if spec.has_outputs:
-                fs[i] = problem.f(dx, ut)
+                fs[i] = f
             continue
         if kind == 1 and not spec.has_rate:
             zb = np.concatenate([_reach_direction(spec, rng, 1.0) for _ in range(spec.M)])
@@ -182,6 +178,17 @@ def sample_instances(problem: QpProblem, n: int, seed: int = 0) -> np.ndarray:
         gi = -H @ zb - G.T @ lam
         out[i] = gi * (1.0 + noise) if kind == 4 else gi
     return np.hstack([out, ups, fs])
+
+
+def _physical(problem: QpProblem, rng):
+    """(g, f) of a physical draw: x - xt in the state box (25 % in a box three times
+    larger), u_t in a random direction at 0-105 % of the reach (20 %: none)."""
+    spec = problem.spec
+    box = problem.x_box * (3.0 if rng.random() < 0.25 else 1.0)
+    dx = rng.uniform(-1.0, 1.0, box.size) * box
+    ut = _reach_direction(spec, rng, rng.uniform(0.0, 1.05)) if rng.random() < 0.8 \
+        else np.zeros(spec.nu)
+    return problem.g(dx, ut), problem.f(dx, ut)
 
 
 def _sample_free(problem: QpProblem, rng, n: int) -> np.ndarray:
