@@ -253,6 +253,7 @@ def controller_context(design: DesignRecord, design_json: str, pid: bool = False
     """Names, sizes and arrays of the controller templates (header, data, step); ``pid``:
     the PD read-off controller (no QP)."""
     m = design.model
+    spec = spec_from_record(design)
     digest = hashlib.sha256(design_json.encode()).hexdigest()[:16]
     return {
         "name": design.name, "NAME": design.name.upper(), "plant": design.info.name,
@@ -271,11 +272,11 @@ def controller_context(design: DesignRecord, design_json: str, pid: bool = False
         "reduced": 1 if design.options.observer == "reduced" or pid else 0,
         "pid": 1 if pid else 0, "delta_u": 0 if pid or design.qp.Gp is None else 1,
         "rate": 1 if design.options.du_max is not None and not pid else 0,
-        "nout": 0 if pid else spec_from_record(design).n_out,
-        "qp_args": "" if pid else _qp_args(design),
+        "nout": 0 if pid else spec.n_out,
+        "qp_args": "" if pid else _qp_args(spec),
         "tg": "targets_and_pd" if pid else "targets_and_gradient",
         **kernels(design, pid), **speed_context(design),
-        "fallback": fallback_code(spec_from_record(design), design.name.upper(),
+        "fallback": fallback_code(spec, design.name.upper(),
                                   design.info.input_unit(), plan=not pid),
         "y_limit_doc": "design.json y_range" if design.y_range is not None
         else "none given: only non-finite values are rejected",
@@ -291,10 +292,9 @@ def controller_context(design: DesignRecord, design_json: str, pid: bool = False
     }
 
 
-def _qp_args(design: DesignRecord) -> str:
+def _qp_args(spec) -> str:
     """The run-time bound arguments of the QP call: the last command (rate rows) and the
     free responses of the output rows, both kept in the workspace."""
-    spec = spec_from_record(design)
     return ("ws->u_prev, " if spec.has_rate else "") + ("ws->yfree, " if spec.has_outputs else "")
 
 

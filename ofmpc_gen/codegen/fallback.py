@@ -30,27 +30,9 @@ from typing import List, Optional
 
 import numpy as np
 
-from ..design.limits import shrink_move, shrink_rate_move
+from ..design.limits import shrink_plan
 from .literals import c_literal
 from .qp.spec import QpSolverSpec
-
-
-def _shrink(spec: QpSolverSpec, z: np.ndarray, eps: float,
-            u_prev: Optional[np.ndarray] = None) -> np.ndarray:
-    """Each move shrunk into its rows (:func:`ofmpc_gen.design.limits.shrink_move`); with
-    rate rows each move toward the one before (u_prev before move 0:
-    :func:`~ofmpc_gen.design.limits.shrink_rate_move`)."""
-    nu = spec.Ku.shape[1]
-    out = np.array(z, float)
-    for k in range(spec.M):
-        mv = slice(k * nu, (k + 1) * nu)
-        if spec.has_rate:
-            base = np.asarray(u_prev, float) if k == 0 else out[(k - 1) * nu:k * nu]
-            out[mv] = shrink_rate_move(spec.Ku, spec.b_up, spec.b_lo, spec.du_max, base,
-                                       out[mv], eps)
-        else:
-            out[mv] = shrink_move(spec.Ku, spec.b_up, spec.b_lo, out[mv], eps)
-    return out
 
 
 def fallback_plan(spec: QpSolverSpec, g: np.ndarray, z: np.ndarray,
@@ -61,7 +43,7 @@ def fallback_plan(spec: QpSolverSpec, g: np.ndarray, z: np.ndarray,
     unconstrained minimiser (``u_prev``: the previous input, with rate rows)."""
     H = np.asarray(spec.H, float)
     zs = -np.linalg.solve(H, np.asarray(g, float))
-    zb = _shrink(spec, zs, eps, u_prev)
+    zb = shrink_plan(spec.Ku, spec.b_up, spec.b_lo, zs, eps, spec.du_max, u_prev)
     L = np.linalg.cholesky(H)
     cb = float(np.sum((L.T @ (zb - zs)) ** 2))
     cz = float(np.sum((L.T @ (np.asarray(z, float) - zs)) ** 2))

@@ -155,4 +155,22 @@ def input_reach(A: np.ndarray, up: np.ndarray) -> np.ndarray:
     return out
 
 
-__all__ = ["InputLimits", "input_limits", "input_reach", "shrink_move", "shrink_rate_move"]
+def shrink_plan(A: np.ndarray, up: np.ndarray, lo: Optional[np.ndarray], z: np.ndarray,
+                eps: float, du_max: Optional[np.ndarray] = None,
+                u_prev: Optional[np.ndarray] = None) -> np.ndarray:
+    """Every move of plan ``z`` (nu = A's columns per move) shrunk into the rows of ``A``
+    (:func:`shrink_move`, toward 0); with a rate limit ``du_max`` each move toward the one
+    before, ``u_prev`` before move 0 (:func:`shrink_rate_move`)."""
+    nu = A.shape[1]
+    out = np.array(z, float)
+    for k in range(out.size // nu):
+        mv = slice(k * nu, (k + 1) * nu)
+        if du_max is None:
+            out[mv] = shrink_move(A, up, lo, out[mv], eps)
+        else:
+            base = np.asarray(u_prev, float) if k == 0 else out[(k - 1) * nu:k * nu]
+            out[mv] = shrink_rate_move(A, up, lo, du_max, base, out[mv], eps)
+    return out
+
+
+__all__ = ["shrink_plan", "InputLimits", "input_limits", "input_reach", "shrink_move", "shrink_rate_move"]

@@ -24,7 +24,7 @@ import numpy as np
 
 from .record import DesignRecord
 from .exact_qp import solve_soft
-from .limits import shrink_move, shrink_rate_move
+from .limits import shrink_plan
 from .targets import constrained_target
 
 
@@ -76,6 +76,7 @@ class ReferenceController:
         self.d = design
         self.offset_free = offset_free
         self.qp_solver = qp_solver or ExactQP(design.qp.H, design.qp.G, design.qp.soft)
+        self._hard = design.qp.soft_rows == 0.0   # the input and rate rows (not soft)
         self.reset()
 
     def reset(self, xhat0: Optional[np.ndarray] = None):
@@ -183,7 +184,7 @@ class ReferenceController:
         theta = np.concatenate([xq, dq, ut, self.u_prev])
         h = d.qp.rhs(theta)
         sol = self.qp_solver.solve(g, h)
-        hard = d.qp.soft_rows == 0.0
+        hard = self._hard
         off = float(np.max(d.qp.G[hard] @ sol.z - h[hard], initial=0.0))
         if d.limits is not None and ((sol.status != "Solved" and not sol.polished)
                                      or off > 1e-9 * (1.0 + float(np.max(np.abs(h[hard]))))):
@@ -193,20 +194,11 @@ class ReferenceController:
 
     def _held_plan(self, g: np.ndarray) -> np.ndarray:
         """The unconstrained minimiser with each move shrunk into the input (and rate)
-        limits, toward 0 (rate limits: toward the move before, u_prev first): a defined,
-        feasible command when the exact QP fails, as the C's fallback plan."""
+        limits (:func:`~.limits.shrink_plan`): a defined, feasible command when the exact
+        QP fails, as the C's fallback plan."""
         d, lim = self.d, self.d.limits
-        nu = d.model.nu
-        z = -np.linalg.solve(d.qp.H, g)
         du = d.options.du_max
-        eps = float(np.finfo(float).eps)
-        for k in range(d.M):
-            mv = slice(k * nu, (k + 1) * nu)
-            if du is None:
-                z[mv] = shrink_move(lim.A, lim.up, lim.lo, z[mv], eps)
-            else:
-                base = self.u_prev if k == 0 else z[(k - 1) * nu:k * nu]
-                z[mv] = shrink_rate_move(lim.A, lim.up, lim.lo,
-                                         np.broadcast_to(np.asarray(du, float), (nu,)),
-                                         base, z[mv], eps)
-        return z
+        return shrink_plan(lim.A, lim.up, lim.lo, -np.linalg.solve(d.qp.H, g),
+                           float(np.finfo(float).eps),
+                           None if du is None else np.broadcast_to(
+                               np.asarray(du, float), (d.model.nu,)), self.u_prev)
