@@ -10,7 +10,7 @@ from conftest import ROOT
 PKG = os.path.join(ROOT, "ofmpc_gen")
 #: The stages in pipeline order (docs/architecture.md); a module may import its own stage
 #: and earlier ones only.
-STAGES = {"errors": 0, "validate": 0, "workers": 0, "design": 1, "codegen": 2, "toolchain": 3,
+STAGES = {"errors": 0, "validate": 0, "workers": 0, "fixedla": 0, "design": 1, "codegen": 2, "toolchain": 3,
           "sim": 4, "certify": 5, "pipeline": 6, "schedule": 6.5, "bench": 7, "sweep": 8, "cli": 9,
           "progress": 0, "__init__": 0}
 

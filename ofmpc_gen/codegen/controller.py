@@ -12,6 +12,7 @@ from typing import List
 
 import numpy as np
 
+from .. import fixedla
 from ..design.record import DesignRecord
 from ..errors import DesignError
 from .abi import STEP_FLAGS
@@ -46,7 +47,7 @@ def check_generatable(design: DesignRecord) -> None:
         if val > MAX_DIM[key]:
             raise DesignError("M" if key != "nxa" else "plant",
                               f"{key} = {val} exceeds the generator's limit {MAX_DIM[key]}")
-    ev = np.linalg.eigvalsh(design.qp.H)
+    ev = fixedla.eigvalsh(design.qp.H)
     if ev[0] <= 1e-10 * ev[-1]:
         raise DesignError("R", f"QP is not strictly convex enough to generate (cond(H) = "
                                f"{ev[-1] / max(ev[0], 1e-300):.3g})")
@@ -85,7 +86,7 @@ def kernels(design: DesignRecord, pid: bool = False) -> dict:
     (``pid``: the PD read-off's command instead of the QP's linear term)."""
     aug, est, qp = design.aug, design.est, design.qp
     nu, M = design.model.nu, design.M
-    Hu = qp.H @ np.kron(np.ones((M, 1)), np.eye(nu))
+    Hu = fixedla.matmul(qp.H, np.kron(np.ones((M, 1)), np.eye(nu)))
     fns = [_function("e = Caug xa: the predicted measurement (design.json C, Cd)",
                      "predicted_output(const real_t *xa, real_t *e)",
                      product_body("e", [(aug.Caug, "xa")]))]
@@ -194,14 +195,14 @@ def speed_context(design: DesignRecord) -> dict:
         return {"update_call": call.format(""), "init_rotation": "", "speed_function": "",
                 "sync": 0}
     from ..design.synchronous import THETA_MAX
-    th = design.sync.omega * design.Ts
+    rot = design.sync.Rs          # [[cos, -sin], [sin, cos]](omega Ts), from the design
     name = design.name
     fn = SPEED_FUNCTION.format(name=name, NAME=name.upper(), Ts=c_literal(design.Ts),
                                theta_max=c_literal(THETA_MAX))
     return {"update_call": call.format("ws->rot, "), "sync": 1, "speed_function": fn,
-            "init_rotation": f"ws->rot[0] = LIT({c_literal(np.cos(th))});   /* the design "
+            "init_rotation": f"ws->rot[0] = LIT({c_literal(rot[0, 0])});   /* the design "
                              f"speed, {design.sync.omega:.6g} rad/s */\n    ws->rot[1] = "
-                             f"LIT({c_literal(np.sin(th))});"}
+                             f"LIT({c_literal(rot[1, 0])});"}
 
 
 #: ``<name>_set_speed``: cos and sin of omega Ts by Horner polynomials of theta / 2 (to

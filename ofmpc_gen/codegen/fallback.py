@@ -30,6 +30,7 @@ from typing import List, Optional
 
 import numpy as np
 
+from .. import fixedla
 from ..design.limits import shrink_plan
 from .literals import c_literal
 from .qp.spec import QpSolverSpec
@@ -69,7 +70,7 @@ def fallback_code(spec: QpSolverSpec, NAME: str, unit: str = "input units", *,
     lo: Optional[np.ndarray] = spec.b_lo
     parts = []
     if plan:
-        L = np.linalg.cholesky(np.asarray(spec.H, float))
+        L = fixedla.cholesky(spec.H)       # the same bits on every CPU
         parts += [
             _array("FB_L", "H = L L' (Cholesky of the QP Hessian), packed rows of the lower "
                            "triangle", _packed(L)),

@@ -216,7 +216,9 @@ def build_design(plant: "str | PlantSpec", overrides: Optional[Mapping[str, Any]
                           overrides=dict(overrides or {}), model=model, f0=lin.f0, aug=aug,
                           est=est, targets=sel, Q=Q, R=R, P=P, qp=qp, K=K, pd=pd,
                           dfilter=dfilt, coil=pm.coil, limits=limits, y_scale=y_scale,
-                          y_range=y_range, sync=sync, live_plant=pm)
+                          y_range=y_range, sync=sync, live_plant=pm,
+                          closed_loop_radius=loop_radius(model.A, model.B, K,
+                                                         previous_input_gain(qp)))
     _check_late(record)
     return record
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..errors import DesignError
 from .augment import AugmentedModel, augmented_matrices
-from .condense import CondensedQP, PDGains, loop_radius, previous_input_gain
+from .condense import CondensedQP, PDGains
 from .estimator import DerivativeFilter, Estimator
 from .limits import InputLimits
 from .linear import DiscreteModel
@@ -67,6 +67,11 @@ class DesignRecord:
     limits: Optional[InputLimits]
     y_scale: np.ndarray
     y_range: Optional[np.ndarray]
+    #: Spectral radius of the nominal unconstrained loop, full state: A - B K (on
+    #: [x; u_prev] in the delta-u form, :func:`~.condense.loop_radius`).  A design-stage
+    #: result (an eigenvalue solve, whose last bits depend on the CPU's LAPACK kernel):
+    #: computed by ``build_design`` and read back from design.json, never recomputed.
+    closed_loop_radius: float
     sync: Optional[SynchronousModel] = None
     live_plant: Optional[PlantModel] = field(default=None, compare=False, repr=False)
 
@@ -146,12 +151,6 @@ class DesignRecord:
         """Whether the QP depends on the last command (rate rows, or the delta-u form's
         gradient): then theta and the certificate's region hold u_prev."""
         return self.options.du_max is not None or self.qp.Gp is not None
-
-    @property
-    def closed_loop_radius(self) -> float:
-        """Spectral radius of the nominal unconstrained loop, full state: A - B K (on
-        [x; u_prev] in the delta-u form, :func:`~.condense.loop_radius`)."""
-        return loop_radius(self.model.A, self.model.B, self.K, previous_input_gain(self.qp))
 
     def to_dict(self) -> dict:
         """DESIGN.md section 4 keys plus what rebuilds the record (floats round-trip exact)."""
@@ -333,6 +332,7 @@ def record_from_dict(data: dict) -> DesignRecord:
                         P=_arr(data, "P"), qp=_qp_from(data, nx, nu), K=_arr(data, "K"), pd=pd,
                         dfilter=dfilter, coil=coil, limits=limits,
                         y_scale=_arr(data, "y_scale"), y_range=_opt_arr(data["y_range"]),
+                        closed_loop_radius=float(data["closed_loop_spectral_radius"]),
                         sync=sync)
 
 

@@ -16,6 +16,7 @@ from typing import Optional
 import numpy as np
 
 from .augment import AugmentedModel
+from .. import fixedla
 from ..errors import DesignError
 from .exact_qp import solve_exact
 from .linear import DiscreteModel
@@ -190,13 +191,14 @@ def target_qp(model: DiscreteModel, sel: TargetSelector, limits: InputLimits,
         raise DesignError("target", "target=constrained needs A - I invertible, but the "
                                     "plant has a pole at z = 1 (an integrator: the steady "
                                     "state does not fix xt from ut); use target=exact")
-    Xu = -np.linalg.solve(AmI, model.B)
-    Gm = sel.Hsel @ model.C @ Xu
-    w = 1.0 / (sel.Hsel @ np.asarray(y_scale, float) * np.ones(model.ny))
-    Hg = Gm.T @ np.diag(w ** 2) @ Gm
+    # rendered into the target solver's C: fixedla, the same bits on every CPU
+    Xu = -fixedla.solve(AmI, model.B)
+    Gm = fixedla.matmul(fixedla.matmul(sel.Hsel, model.C), Xu)
+    w = 1.0 / (fixedla.matmul(sel.Hsel, np.asarray(y_scale, float)) * np.ones(model.ny))
+    Hg = fixedla.matmul(Gm.T * w ** 2, Gm)
     Hg = 0.5 * (Hg + Hg.T)
     R = np.asarray(R, float)
-    rho = TARGET_REG * float(np.linalg.eigvalsh(Hg)[-1]) / float(np.linalg.eigvalsh(R)[-1])
+    rho = TARGET_REG * float(fixedla.eigvalsh(Hg)[-1]) / float(fixedla.eigvalsh(R)[-1])
     H = Hg + rho * 0.5 * (R + R.T)
     lo = None if limits.lo is None else share * limits.lo
     return TargetQp(H=H, Hg=Hg, Xu=Xu, limits=InputLimits(A=limits.A, up=share * limits.up,

@@ -25,6 +25,7 @@ from typing import Dict, List, Tuple
 
 import numpy as np
 
+from .... import fixedla
 from ....errors import DesignError
 from ..spec import QpSolverSpec
 from .rows import BIG, all_rows, rate_tightening, shift_range
@@ -268,10 +269,10 @@ def build_model(spec: QpSolverSpec) -> DasModel:
     check_spec(spec)
     A, up, lo, m2, rate, shift, scale, soft = all_rows(spec)
     m, nv = A.shape
-    Hi = np.linalg.inv(spec.H)
-    Hi = 0.5 * (Hi + Hi.T)
+    Hi = fixedla.spd_inverse(spec.H)          # fixedla: the same bits on every CPU
     Hi[np.abs(Hi) < 1e-14 * np.abs(Hi).max()] = 0.0
-    S = A @ Hi @ A.T
+    HiA = fixedla.matmul(Hi, A.T)
+    S = fixedla.matmul(A, HiA)
     S = 0.5 * (S + S.T) + np.diag(soft)
     acol, aval = _nonzeros(A)
     nnz = acol.shape[1]
@@ -285,7 +286,7 @@ def build_model(spec: QpSolverSpec) -> DasModel:
     bs += shift_range(spec) * float(scale[hard].max()) if spec.has_rate else 0.0
     as1 = float(np.abs(A).sum(1).max())
     sdmin = float(S.diagonal().min())
-    hia = float(np.abs(Hi @ A.T).max())            # |dz| per unit multiplier, worst row
+    hia = float(np.abs(HiA).max())                 # |dz| per unit multiplier, worst row
     prec = {}
     for p in ("double", "float"):
         t = TOL[p]
@@ -304,10 +305,10 @@ def build_model(spec: QpSolverSpec) -> DasModel:
             tolpc=float(rd(ACC_SHARE * t["acc"] * float(scale.min()))),
             toldc=float(rd(ACC_SHARE * t["acc"] / max(hia, 1e-300))))
     bmax = float(max(np.max(spec.b_up), np.max(spec.b_lo) if spec.b_lo is not None else 0.0))
-    wide = (float(np.linalg.cond(spec.H)) * TOL["float"]["eps"] * bmax
+    wide = (fixedla.spd_condition(spec.H) * TOL["float"]["eps"] * bmax
             > WIDE_REFINE_SHARE * TOL["float"]["acc"])
     return DasModel(spec=spec, A=A, scale=scale, m=m, m2=m2, nv=nv, nnz=nnz, Hi=Hi, acol=acol,
-                    phases=phase_schedule(nv + spec.n_out), m_h=float(np.linalg.eigvalsh(spec.H)[0]),
+                    phases=phase_schedule(nv + spec.n_out), m_h=float(fixedla.eigvalsh(spec.H)[0]),
                     prec=prec, shift=shift, soft=soft, wide_refine=bool(wide))
 
 

@@ -6,6 +6,7 @@ from typing import Tuple
 
 import numpy as np
 
+from .... import fixedla
 from ....design.limits import input_reach
 from ..spec import QpSolverSpec
 
@@ -99,7 +100,7 @@ def all_rows(spec: QpSolverSpec):
     shift[r_out:m2] = spec.n_uprev + np.arange(spec.n_out)
     soft = np.zeros(m)
     soft[r_out:m2] = spec.y_soft if spec.has_outputs else 0.0
-    nrm = np.linalg.norm(A, axis=1)
+    nrm = fixedla.row_norms(A)
     scale = np.ones(m)
     if np.ptp(nrm) > 1e-12 * nrm.max():
         scale = 1.0 / nrm

@@ -10,6 +10,7 @@ from typing import Dict, Mapping
 
 import numpy as np
 
+from .... import fixedla
 from ...abi import QP_INFO_FIELDS, QP_STATUS
 from ...literals import c_literal, literals
 from ..spec import QpSolverSpec
@@ -103,14 +104,12 @@ def solver_context(spec: QpSolverSpec, counts: Mapping[str, Mapping[str, object]
     nu, nv, M, Ku = spec.nu, spec.nv, spec.M, spec.Ku
     G, h, H = spec.G(), spec.h(), spec.H
     # Initial point (CVXOPT's): z0 = (H + G'G)^-1 (G'h - g) = Z0C - AINV g.
-    L0 = np.linalg.cholesky(H + G.T @ G)
-    ainv = np.linalg.solve(L0.T, np.linalg.solve(L0, np.eye(nv)))
-    ainv = 0.5 * (ainv + ainv.T)
-    z0c = ainv @ (G.T @ h)
+    ainv = fixedla.spd_inverse(H + fixedla.matmul(G.T, G))   # the same bits on every CPU
+    z0c = fixedla.matmul(ainv, fixedla.matmul(G.T, h))
     # Sparse Ku (row-major triplets) and the products Ku_jp Ku_jq (p >= q) of Ku' W Ku.
     ku = [(j, p, Ku[j, p]) for j in range(spec.n_coil) for p in range(nu) if Ku[j, p] != 0.0]
     nnz_row = int(np.max(np.sum(Ku != 0.0, axis=1)))
-    m_h = float(np.linalg.eigvalsh(H)[0])
+    m_h = float(fixedla.eigvalsh(H)[0])
     hmax = float(np.max(np.diag(H)))
     prec = {p: _precision(spec, p, nnz_row) for p in ("double", "float")}
     return {
