@@ -26,6 +26,7 @@ from .codegen.controller import check_generatable
 from .codegen.render import render_folder
 from .codegen.writer import check_out_dir, differences, write_tree
 from .design.build import build_design
+from .design.drift import adopt_kept, drift_text
 from .codegen.qp import spec_from_record
 from .design.record import DesignRecord
 from .errors import DesignError
@@ -87,6 +88,8 @@ def generate(plant: str, overrides: Mapping[str, object], out_dir: str, *,
     check_out_dir(out_dir)
     record = build_design(plant, overrides)
     check_generatable(record)
+    # the same design kept on disk (another CPU's last bits) is rendered from its own text
+    record, _, _ = adopt_kept(record, _kept_folders(out_dir, record.name))
     if default_float and record.options.precision == "double":
         raise DesignError("--float", "precision=double certifies double alone: a float "
                                      "default would not compile; drop --float")
@@ -138,13 +141,28 @@ def generate_pid(plant: str, overrides: Mapping[str, object], out_dir: str, *,
     return write_tree(out_dir, files), info
 
 
+def _kept_folders(out_dir: str, name: str) -> List[str]:
+    """Where a kept design.json of the controller ``name`` may be: the output folder, then
+    generated/<name>."""
+    return [out_dir, os.path.join(checked_in_root(), name)]
+
+
 def check(root: str) -> List[str]:
-    """Problems with the checked-in controllers under ``root`` (empty: up to date)."""
+    """Problems with the checked-in controllers under ``root`` (empty: up to date).
+
+    Each design is built anew and compared with the checked-in design.json within
+    :data:`~ofmpc_gen.design.drift.DESIGN_RTOL` (the last bits of the design stage depend
+    on the CPU's BLAS kernel); the certificate and the C must then be exactly what the
+    checked-in design.json gives (a function of that text alone, on every machine).
+    """
     problems = []
     for name, (plant, sets) in CHECKED_IN.items():
         out_dir = os.path.join(root, name)
-        record = build_design(plant, sets)
-        cert = _existing_certificate(out_dir, record, record.to_json())
+        record, text, drifts = adopt_kept(build_design(plant, sets), [out_dir])
+        if drifts:
+            problems.append(f"{name}: {drift_text(drifts)}")
+            continue
+        cert = _existing_certificate(out_dir, record, text)
         if cert is None:
             problems.append(f"{name}: certificate.json missing or out of date")
             continue

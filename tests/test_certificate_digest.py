@@ -15,7 +15,15 @@ NOT_RENDERED = {"DEFAULT_POLISH_STEPS"}
 
 @pytest.fixture(scope="module")
 def record():
-    return build_design("amb_cone")
+    """The default cone design as generate uses it: the checked-in design.json, which the
+    design built here equals within the design tolerance (its last bits are this CPU's)."""
+    import os
+    from ofmpc_gen.design.drift import adopt_kept
+    from ofmpc_gen.pipeline import checked_in_root
+    rec, _, drift = adopt_kept(build_design("amb_cone"), [os.path.join(checked_in_root(),
+                                                                       "amb_cone")])
+    assert drift == []
+    return rec
 
 
 def _digest(record):

@@ -8,7 +8,7 @@ import pytest
 from ofmpc_gen.design.build import build_design
 from ofmpc_gen.design.exact_qp import soften, solve_exact, solve_soft
 from ofmpc_gen.design.record import DesignRecord
-from ofmpc_gen.design.reference import ReferenceController
+from ofmpc_gen.design.reference import HARD_ROW_TOL, ReferenceController
 from ofmpc_gen.errors import DesignError
 from ofmpc_gen.sim.simulate import simulate
 
@@ -111,4 +111,5 @@ def test_a_lost_plant_still_gets_commands_inside_the_input_limits():
     res = simulate(d.plant, ReferenceController(d), d.Ts, 1150,
                    reference=lambda t: np.array([0.29]))
     assert "Fallback" in res.qp_status
-    assert np.max(np.abs(res.u)) <= 20.0 + 1e-8
+    # inside the limits as far as the controller checks them (the exact QP's accuracy)
+    assert np.max(np.abs(res.u)) <= 20.0 + HARD_ROW_TOL * (1.0 + 20.0)

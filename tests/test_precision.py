@@ -110,14 +110,21 @@ def test_a_both_precision_certificate_is_not_reused_for_double(double_only, tmp_
 
 
 def test_verify_fails_a_design_that_drops_the_plant_in_its_own_run(tmp_path):
-    """cart-pole, du_max = 2 N, M = 1: the certificate's lift-up (seed 1) holds, verify's
-    (seed 4) drops the pole in the Python loop at 6.8 s while the replayed controllers agree
-    to 1e-12: verify reports the closed loop FAILED (it raised a cert_offset error before)."""
+    """cart-pole, du_max = 2 N, M = 1: the certificate's lift-up (seed 1) holds, but the
+    design sits on the edge: in verify's runs of other seeds one loop or the other drops
+    the pole (which one, and in which seeds, rounding decides: the last bits of the design
+    differ per BLAS kernel) while the replayed controllers agree to 1e-11.  Every run that
+    loses the plant is FAILED (it raised a cert_offset error before); of 12 seeds about
+    half are lost, so at least one is on any machine."""
     from ofmpc_gen.certify.verify import _closed_loop_ok, closed_loop_agreement
     from ofmpc_gen.design.record import load_record
     out = str(tmp_path / "cp1")
     generate(CARTPOLE, {**RATE, "precision": "double", "M": 1}, out)
     build_controller(out, "double", example=False)
-    cl = closed_loop_agreement(load_record(out), out)
-    assert cl["replay_max_du_A"] <= 1e-9 and not cl["held"] and cl["left_at_s"] > 0
-    assert not _closed_loop_ok(cl)
+    record = load_record(out)
+    runs = [closed_loop_agreement(record, out, seed=s) for s in range(4, 16)]
+    lost = [cl for cl in runs if not cl["held"]]
+    assert lost, "no run of 12 dropped the pole: the design is no longer on the edge"
+    for cl in lost:
+        assert cl["replay_max_du_A"] <= 1e-9 and cl["left_at_s"] > 0
+        assert not _closed_loop_ok(cl)

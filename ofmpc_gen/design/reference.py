@@ -27,6 +27,10 @@ from .exact_qp import solve_soft
 from .limits import shrink_plan
 from .targets import constrained_target
 
+#: How far the exact QP's plan may pass a hard row, relative to 1 + the largest hard bound,
+#: before the reference controller takes the fallback plan instead (the solvers' own
+#: accuracy: Clarabel's answer on a lost plant's 1e5 states passes 20 A by 1.4e-8 A).
+HARD_ROW_TOL = 1e-9
 
 @dataclass
 class QPSolution:
@@ -187,7 +191,7 @@ class ReferenceController:
         hard = self._hard
         off = float(np.max(d.qp.G[hard] @ sol.z - h[hard], initial=0.0))
         if d.limits is not None and ((sol.status != "Solved" and not sol.polished)
-                                     or off > 1e-9 * (1.0 + float(np.max(np.abs(h[hard]))))):
+                                     or off > HARD_ROW_TOL * (1.0 + float(np.max(np.abs(h[hard]))))):
             z = self._held_plan(g)     # the solver failed (a lost plant: huge states)
             return z[:d.model.nu].copy(), "Fallback", z
         return sol.z[:d.model.nu].copy(), sol.status, sol.z

@@ -204,6 +204,33 @@ def common_counts(certs: list, records: List[DesignRecord]) -> list:
     return out
 
 
+def _adopt_kept(grid: ScheduleGrid, records: List[DesignRecord], search: Tuple[str, ...],
+                reuse_only: bool) -> Tuple[ScheduleGrid, List[DesignRecord]]:
+    """The grid and cell designs to render: those kept in the first of ``search`` where
+    they are the same as the ones built now (within the design tolerance: the last bits
+    depend on the CPU's BLAS kernel), else the ones built now (``reuse_only``: a
+    DesignError naming what moved)."""
+    from ..design.drift import adopt_kept, drift, drift_text
+    for folder in search[:1]:
+        try:
+            with open(os.path.join(folder, SCHEDULE_JSON), encoding="utf-8") as fh:
+                kept = json.load(fh)["grid"]
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+        moved = drift(grid.to_dict(), kept)
+        if not moved:
+            grid = ScheduleGrid.from_dict(kept)
+        elif reuse_only:
+            raise DesignError("schedule", drift_text(moved, "schedule.json's grid"))
+    out = []
+    for rec in records:
+        adopted, _, moved = adopt_kept(rec, [os.path.join(s, rec.name) for s in search])
+        if moved and reuse_only:
+            raise DesignError("design", f"{rec.name}: {drift_text(moved)}")
+        out.append(adopted)
+    return grid, out
+
+
 def render_scheduled(settings: ScheduleSettings, *, recertify: bool = False,
                      search: Tuple[str, ...] = (), progress=None,
                      reuse_only: bool = False) -> Tuple[Dict[str, str], dict]:
@@ -221,6 +248,7 @@ def render_scheduled(settings: ScheduleSettings, *, recertify: bool = False,
     check_cells(records)
     for r in records:
         check_generatable(r)
+    grid, records = _adopt_kept(grid, records, search, reuse_only)
     certs = common_counts(_certificates(settings, grid, records, recertify=recertify,
                                         search=search, progress=progress,
                                         reuse_only=reuse_only), records)

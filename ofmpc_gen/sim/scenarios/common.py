@@ -54,11 +54,12 @@ def _c_design(c_dir: str):
 
 
 def matches(c_design, design) -> bool:
-    """Same controller: first-move gain K and estimator gain L agree."""
-    for other, mine in ((c_design.K, design.K), (c_design.est.L, design.est.L)):
-        if other.shape != mine.shape or not np.allclose(other, mine, rtol=1e-6, atol=1e-9):
-            return False
-    return True
+    """Same controller: first-move gain K and estimator gain L agree within the design
+    tolerance (:data:`~ofmpc_gen.design.drift.DESIGN_RTOL` of each one's largest entry:
+    the last bits of a design depend on the CPU's BLAS kernel)."""
+    from ...design.drift import drift
+    gains = lambda d: {"K": d.K.tolist(), "L": d.est.L.tolist()}  # noqa: E731
+    return not drift(gains(c_design), gains(design))
 
 
 def c_controller(c_dir: str, design):
