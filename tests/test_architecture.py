@@ -10,7 +10,8 @@ from conftest import ROOT
 PKG = os.path.join(ROOT, "ofmpc_gen")
 #: The stages in pipeline order (docs/architecture.md); a module may import its own stage
 #: and earlier ones only.
-STAGES = {"errors": 0, "validate": 0, "workers": 0, "fixedla": 0, "design": 1, "codegen": 2, "toolchain": 3,
+STAGES = {"errors": 0, "validate": 0, "workers": 0, "fixedla": 0, "version": 0, "plants": 1,
+          "api": 9.5, "design": 1, "codegen": 2, "toolchain": 3,
           "sim": 4, "certify": 5, "pipeline": 6, "schedule": 6.5, "bench": 7, "sweep": 8, "cli": 9,
           "progress": 0, "__init__": 0}
 
@@ -59,8 +60,10 @@ GRAPH = {m: _imports(m) for m in MODULES}
 
 
 def _stage(mod):
+    """The stage of a module; the package's own __init__ is the public facade (lazy
+    names of every stage: ``import ofmpc_gen as og``), above them all."""
     parts = mod.split(".")
-    return STAGES[parts[1]] if len(parts) > 1 else 0
+    return STAGES[parts[1]] if len(parts) > 1 else max(STAGES.values())
 
 
 def test_stages_import_only_earlier_stages():

@@ -33,6 +33,20 @@ def main(argv: Optional[List[str]] = None) -> int:
     except BuildError as exc:
         print(f"error: build: {exc}", file=sys.stderr)
         return 3
+    except BrokenPipeError:        # the reader went away (cli.py plants | head): quietly
+        _quiet_stdout()
+        return 0
+
+
+def _quiet_stdout() -> None:
+    """Point stdout at /dev/null, so that the interpreter's final flush of a closed pipe
+    prints no second error."""
+    import os
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
 
 
 if __name__ == "__main__":  # pragma: no cover

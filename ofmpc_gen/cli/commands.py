@@ -312,6 +312,16 @@ def _cmd_fuzz(args) -> int:
     return 0 if res["returncode"] == 0 and not res["crashes"] and not res["violations"] else 1
 
 
+def _cmd_fmu(args) -> int:
+    from ..toolchain.fmu import default_precision, write_fmu
+    from ..design.record import load_record
+    path = write_fmu(args.dir, args.out)
+    name = load_record(args.dir).name
+    print(f"wrote {path}: FMI 2.0 Co-Simulation, {default_precision(args.dir, name)} "
+          "(the folder's default precision), a binary for this host and the C sources")
+    return 0
+
+
 def _cmd_demo(args) -> int:
     from .demo import run_demo
     return 0 if run_demo(args.out) else 1
@@ -319,4 +329,4 @@ def _cmd_demo(args) -> int:
 
 COMMANDS = {"demo": _cmd_demo, "plants": _cmd_plants, "design": _cmd_design,
             "generate": _cmd_generate, "build": _cmd_build, "verify": _cmd_verify,
-            "check": _cmd_check, "fuzz": _cmd_fuzz}
+            "check": _cmd_check, "fuzz": _cmd_fuzz, "fmu": _cmd_fmu}

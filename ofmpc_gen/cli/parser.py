@@ -99,12 +99,18 @@ def _folder_parsers(sub) -> None:
     f.add_argument("--seconds", type=int, default=60, help="time limit (default 60 s)")
     f.add_argument("--float", dest="precision", action="store_const", const="float",
                    default="double", help="fuzz the float build")
+    u = sub.add_parser("fmu", help="an FMI 2.0 Co-Simulation FMU of a generated folder (the same "
+                                   "C, a binary for this host; docs/fmu.md)")
+    u.add_argument("dir")
+    u.add_argument("--out", metavar="FILE.fmu", help="where to write it (default DIR/<name>.fmu)")
 
 
 def parser() -> argparse.ArgumentParser:
     """The whole parser of ``cli.py``."""
     p = argparse.ArgumentParser(
         prog="cli.py", description="Offset-free MPC design and C generation for magnetic bearings.")
+    from ..version import __version__
+    p.add_argument("--version", action="version", version=f"ofmpc_gen {__version__}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _design_parsers(sub)
     _folder_parsers(sub)

@@ -152,6 +152,22 @@ class DesignRecord:
         gradient): then theta and the certificate's region hold u_prev."""
         return self.options.du_max is not None or self.qp.Gp is not None
 
+    def controller(self, kind: str = "ofmpc") -> "control.StateSpace":
+        """The unconstrained controller as a python-control ``StateSpace`` from the
+        measurements (deviations) to the command (the estimator, targets at r = 0 and the
+        first-move gain; ``kind="pid"``: the PD read-off with the same estimator),
+        discrete with period Ts (:func:`ofmpc_gen.design.loop.controller_ss`)."""
+        from .loop import _control, controller_ss
+        return _control().ss(*controller_ss(self, kind), self.Ts)
+
+    def loop(self, kind: str = "ofmpc", model=None) -> "control.StateSpace":
+        """The closed loop with the design's linear plant (or ``model``) from a signal w
+        added to the measurements to ym = y + w: its diagonal is the output sensitivity,
+        so margins and Bode plots are one python-control call
+        (:func:`ofmpc_gen.design.loop.loop`, the sensitivity scenario's loop)."""
+        from .loop import loop
+        return loop(self, kind, model)
+
     def to_dict(self) -> dict:
         """DESIGN.md section 4 keys plus what rebuilds the record (floats round-trip exact)."""
         return record_to_dict(self)
