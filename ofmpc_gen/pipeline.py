@@ -38,6 +38,10 @@ CHECKED_IN: Dict[str, Tuple[str, Dict[str, object]]] = {
     "amb_cone": ("amb_cone", {}),
     "amb_cone_m5": ("amb_cone", {"M": 5, "name": "amb_cone_m5"}),
 }
+#: name -> time budget [s per precision] of the exact certification of the checked-in
+#: controllers (generate --exact): amb_1dof finishes (about 4 min); the cone's partition is
+#: far larger than the budget, and its certificate says how far it got.
+CHECKED_IN_EXACT: Dict[str, float] = {"amb_1dof": 900.0, "amb_cone": 300.0, "amb_cone_m5": 60.0}
 
 
 def checked_in_root() -> str:
@@ -76,11 +80,13 @@ def render_all(record: DesignRecord, cert: Certification,
 
 
 def generate(plant: str, overrides: Mapping[str, object], out_dir: str, *,
-             recertify: bool = False, default_float: bool = False, method: str = "auto"
-             ) -> Tuple[List[str], Certification]:
+             recertify: bool = False, default_float: bool = False, method: str = "auto",
+             exact_seconds: float = 0.0) -> Tuple[List[str], Certification]:
     """Design, certify every QP method and choose (or reuse a current certificate), render,
     write.  ``method`` "das" or "ipm" certifies that method alone, uncapped (a part short of
     flash takes the interior point); "auto" keeps the certified one of least cost.
+    ``exact_seconds`` > 0 adds the das solver's exact certification over the region with
+    that budget per precision (:mod:`ofmpc_gen.certify.exact_cert`; kept while current).
 
     Every argument (the folder, the settings, that the design can be generated) is checked
     before the certification starts.
@@ -105,7 +111,22 @@ def generate(plant: str, overrides: Mapping[str, object], out_dir: str, *,
         cert = None
     if cert is None:
         cert = run_certification(DesignRecord.from_json(design_json), design_json, only=only)
+    if exact_seconds > 0:
+        cert = with_exact(record, design_json, cert, exact_seconds)
     return write_tree(out_dir, render_all(record, cert, default_float)), cert
+
+
+def with_exact(record: DesignRecord, design_json: str, cert: Certification,
+               seconds: float) -> Certification:
+    """``cert`` with a current exact certification of its das solver (run now with
+    ``seconds`` per precision unless it has one); other methods unchanged."""
+    from .certify.exact_cert import apply_exact, exact_certificate, exact_current
+    from .certify.certificate import precisions_of
+    if cert.method.name != "das" or exact_current(cert.data):
+        return cert
+    precs = precisions_of(record)
+    exact = exact_certificate(record, design_json, cert.digest, precs, seconds)
+    return Certification(apply_exact(cert.data, exact, precs))
 
 
 def generate_pid(plant: str, overrides: Mapping[str, object], out_dir: str, *,
@@ -166,8 +187,14 @@ def check(root: str) -> List[str]:
         if cert is None:
             problems.append(f"{name}: certificate.json missing or out of date")
             continue
+        if name in CHECKED_IN_EXACT and cert.method.name == "das":
+            from .certify.exact_cert import exact_current
+            if not exact_current(cert.data):
+                problems.append(f"{name}: certificate.json has no current exact certification")
+                continue
         problems += [f"{name}/{d}" for d in differences(out_dir, render_all(record, cert))]
     return problems
 
 
-__all__ = ["CHECKED_IN", "check", "checked_in_root", "generate", "generate_pid", "render_all"]
+__all__ = ["CHECKED_IN", "CHECKED_IN_EXACT", "check", "checked_in_root", "generate",
+           "generate_pid", "render_all", "with_exact"]

@@ -31,6 +31,7 @@ from ..toolchain.build import build_controller, library_sources
 from ..toolchain.compile import compile_library
 from .certificate import Certification
 from .cert_set import certification_set
+from .exact_cert import check_samples
 from .closed_loop import envelope_run
 from .compare import compare
 from .instances import exact_solutions, problem_from_design
@@ -210,4 +211,8 @@ def verify(out_dir: str, *, n: Optional[int] = None) -> dict:
     if "targets" in cert.data:
         report["targets"] = verify_targets(design, out_dir, cert.data["targets"])
         report["ok"] = report["ok"] and report["targets"]["ok"]
+    exact = check_samples(design, cert.data)
+    if exact:                       # the exact certificate's pieces, re-run at sample points
+        report["exact"] = exact
+        report["ok"] = report["ok"] and all(e["ok"] for e in exact.values())
     return report

@@ -68,8 +68,10 @@ def _cmd_generate(args) -> int:
             print("generated/ is up to date" if not problems else
                   f"{len(problems)} differences: run 'python cli.py generate --all'")
             return 1 if problems else 0
+        from ..pipeline import CHECKED_IN_EXACT
         for name, (plant, sets) in CHECKED_IN.items():
-            _, cert = generate(plant, sets, os.path.join(root, name), recertify=args.recertify)
+            _, cert = generate(plant, sets, os.path.join(root, name), recertify=args.recertify,
+                               exact_seconds=CHECKED_IN_EXACT.get(name, 0.0))
             _print_certificate(name, cert.data)
         from ..schedule.generate import (CHECKED_IN_SCHEDULED, checked_in_settings,
                                          generate_scheduled)
@@ -89,8 +91,12 @@ def _cmd_generate(args) -> int:
               + ", ".join(f"{v:.4g}" for v in info["Kd"])
               + f"; certification run: peak |y| {run['max_abs_y_over_range']:.3g} of the range")
         return 0
+    if args.exact is not None and not args.exact > 0:
+        raise DesignError("--exact", f"a time budget in seconds per precision, > 0, got "
+                                     f"{args.exact:g}")
     _, cert = generate(args.plant, values, args.out, recertify=args.recertify,
-                       default_float=args.default_float, method=args.method)
+                       default_float=args.default_float, method=args.method,
+                       exact_seconds=args.exact or 0.0)
     _print_certificate(args.out, cert.data)
     return 0
 
@@ -150,6 +156,9 @@ def _print_certificate(label: str, c: dict) -> None:
               f"{each(lambda p: str(v[p]['false_alarms']))}; adversarial worst "
               f"({s['double']['score']}) {each(lambda p: format(s[p]['worst'], '.3g'))}")
     print(f"  {choice_text(c)}")
+    from ..certify.exact_cert import exact_text
+    for line in exact_text(c):
+        print(f"  {line}")
     t = c.get("targets")
     if t:
         print(f"  target QP (target=constrained): {t['instances']} instances "
@@ -223,6 +232,10 @@ def _cmd_verify(args) -> int:
                   "starts there, else retune (alpha, N, M, du_max)")
         if "targets" in rep:
             print(_targets_line(rep["targets"], rep["controller"], rep.get("unit", "A")))
+        for prec, e in rep.get("exact", {}).items():
+            print(f"exact certificate ({prec}): {e['agree']} of {e['points']} sample points of "
+                  f"its pieces change the working set as the piece says, {e['status_ok']} "
+                  f"status OK: {'ok' if e['ok'] else 'FAILED'}")
     return 0 if rep["ok"] else 1
 
 

@@ -45,6 +45,10 @@ def _design_parsers(sub) -> None:
                    help="with --all: exit 1 when generated/ differs from a fresh generation")
     g.add_argument("--root", default=None, metavar="DIR",
                    help="with --all: where the checked-in controllers live (default generated/)")
+    g.add_argument("--exact", type=float, default=None, metavar="SECONDS",
+                   help="also certify the das solver's worst case exactly over the region "
+                        "(a partition of the region by its decisions), with this time budget "
+                        "per precision; certificate.json \"exact\" says whether it finished")
     g.add_argument("--float", dest="default_float", action="store_true",
                    help="make float the default real type of the generated headers "
                         "(-D<NAME>_USE_DOUBLE still selects double)")

@@ -52,6 +52,7 @@ def region_doc(record, certificate: dict) -> List[str]:
     if precs == ["double"]:
         lines.append("Certified in double only (precision=double): a float build stops with "
                      "#error.")
+    lines += _count_lines(certificate, precs)
     t = certificate.get("targets")
     if t:
         tv = {p: t[p]["validation"] for p in precs}
@@ -61,6 +62,21 @@ def region_doc(record, certificate: dict) -> List[str]:
                      f"({' / '.join(precs)}); {' / '.join(str(tv[p]['failures']) for p in precs)} "
                      f"of {tv[precs[0]]['draws']} fresh draws beyond tolerance.")
     return lines
+
+
+def _count_lines(certificate: dict, precs) -> List[str]:
+    """Whether the QP's iteration count is proven over the region or sampled."""
+    e = certificate.get("exact")
+    proven = [p for p in precs if e and e.get("applies") and (e.get(p) or {}).get("proven")]
+    if proven and len(proven) == len(precs):
+        k = " / ".join(str(e[p]["iterations"]) for p in precs)
+        pieces = " / ".join(str(e[p]["pieces"]) for p in precs)
+        return [f"QP iteration count: PROVEN over the region (exact certification: {k} "
+                f"working-set", f"changes at most, {' / '.join(precs)}, {pieces} pieces; "
+                "float rounding is covered by the sampled check).",
+                ]
+    return ["QP iteration count: SAMPLED (the worst of the certification's instances and a "
+            "search),", "not a proven bound on the worst case."]
 
 
 __all__ = ["region_doc"]

@@ -39,17 +39,51 @@ class AugmentedModel:
         return self.nd - self.ns
 
 
+#: Relative singular-value tolerance of the rank decisions, taken on equilibrated matrices.
+RANK_TOL = 1e-9
+#: Entries below this share of their row's largest are rounding (of the ZOH, of a
+#: transform), set to zero before equilibrating so that scaling cannot blow them up.
+NOISE = 1e-13
+
+
+def equilibrated(M: np.ndarray, sweeps: int = 30) -> np.ndarray:
+    """``M`` with its rows and columns scaled (Ruiz: by 1 / sqrt of their largest entry,
+    repeated) until every nonzero row and column has its largest entry near 1, after
+    entries below :data:`NOISE` of their row's largest are cleared.  The rank does not
+    change; a change of units of the states, disturbances, outputs or inputs (a
+    diagonal scaling of rows and columns) gives the same equilibrated matrix, so a rank
+    decision taken on it does not depend on the units."""
+    M = np.array(M, dtype=complex if np.iscomplexobj(M) else float)
+    rowmax = np.max(np.abs(M), axis=1, keepdims=True)
+    M[np.abs(M) <= NOISE * rowmax] = 0.0
+    for _ in range(sweeps):
+        r = np.max(np.abs(M), axis=1)
+        c = np.max(np.abs(M), axis=0)
+        r = 1.0 / np.sqrt(np.where(r > 0.0, r, 1.0))
+        c = 1.0 / np.sqrt(np.where(c > 0.0, c, 1.0))
+        M = M * r[:, None] * c[None, :]
+        if np.all(np.abs(r - 1.0) < 1e-3) and np.all(np.abs(c - 1.0) < 1e-3):
+            break
+    return M
+
+
+def numerical_rank(M: np.ndarray, tol: float = RANK_TOL) -> int:
+    """Rank of ``M`` decided on its equilibrated form (independent of units)."""
+    s = np.linalg.svd(equilibrated(M), compute_uv=False)
+    return int(np.sum(s > tol * max(1.0, float(s[0]) if s.size else 0.0)))
+
+
 def _unobservable_modes(A: np.ndarray, C: np.ndarray, *, only_unstable: bool,
-                        tol: float = 1e-9) -> list:
-    """Eigenvalues lambda of A with rank [A - lambda I; C] < n (PBH test)."""
+                        tol: float = RANK_TOL) -> list:
+    """Eigenvalues lambda of A with rank [A - lambda I; C] < n (PBH test, decided on the
+    equilibrated matrix: the verdict is the same in any units)."""
     n = A.shape[0]
     bad = []
     for lam in np.linalg.eigvals(A):
         if only_unstable and abs(lam) < 1.0 - 1e-12:
             continue
         M = np.vstack([A - lam * np.eye(n), C.astype(complex)])
-        s = np.linalg.svd(M, compute_uv=False)
-        if s[-1] <= tol * max(1.0, s[0]):
+        if numerical_rank(M, tol) < n:
             bad.append(complex(lam))
     return bad
 
@@ -92,7 +126,7 @@ def augment(model: DiscreteModel, Bd: Optional[np.ndarray] = None,
         raise DesignError("Bd", f"{nd} disturbances but only {ny} measurements: the augmented "
                                 "model cannot be detectable (need nd <= ny)")
     rank_mat = np.block([[model.A - np.eye(nx), Bd], [model.C, Cd]])
-    r = np.linalg.matrix_rank(rank_mat)
+    r = numerical_rank(rank_mat)
     if r < nx + nd:
         raise DesignError("Bd", f"rank test of eq. (2.4) fails: rank [[A-I, Bd], [C, Cd]] = {r} "
                                 f"< nx + nd = {nx + nd}; choose Bd/Cd so that every disturbance "

@@ -30,6 +30,8 @@
  * Validation: 0 / 0 (double / float) of 4000 fresh region draws beyond tolerance
  * (1e-6 / 1e-3 A); outside the region u is still inside the limits but its accuracy is not
  * certified: the status NOT_CONVERGED says when the solver cannot vouch for it.
+ * QP iteration count: SAMPLED (the worst of the certification's instances and a search),
+ * not a proven bound on the worst case.
  */
 #ifndef AMB_FLYWHEEL_S0_H
 #define AMB_FLYWHEEL_S0_H

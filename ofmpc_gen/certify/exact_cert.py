@@ -1,0 +1,166 @@
+"""certificate.json's ``"exact"`` entry: the das solver's proven worst case over the region.
+
+:func:`exact_certificate` runs the exact certification (:mod:`.exact`) of each precision's
+decisions over the declared region with a time budget, in worker processes
+(:func:`ofmpc_gen.workers.parallel_map`), and records per precision the proven count of
+working-set changes, the pieces, the time and sample points of the pieces (their
+centres, with the count each stops at).  Where it does not finish, it says so and why
+(pieces reached, time spent), and the sampled certificate stands alone.  A proven count
+above the sampled one raises the shipped count (:func:`apply_exact`).
+
+:func:`check_samples` is ``verify``'s re-check: the solver's bit-exact Python mirror
+(:class:`~.das_reference.DasReference`) run at the sample points must change its working
+set exactly as many times as the piece says (double) and at most the proven count (float).
+"""
+from __future__ import annotations
+
+from typing import Dict, Optional, Sequence
+
+import numpy as np
+
+from ..codegen.qp import spec_from_record
+from ..codegen.qp.das.model import build_model
+from ..design.record import DesignRecord
+from ..design.region import default_region, gradient_map
+
+#: Bump when the exact certification's rules change (recorded with the entry).
+EXACT_SCHEME = ("exact v2: the das decisions on affine maps of the normalised region, margin "
+                "64 double ulps of each quantity's scale, tolp / told between their smallest "
+                "and largest values followed both ways, pieces holding no ball of radius "
+                "1e-9 of the normalised box dropped")
+#: Sample points kept per precision.
+N_SAMPLES = 48
+#: Working-set changes after which a piece is taken as cycling (the certification stops).
+MAX_WORK_FACTOR = 6
+
+
+def applies(record: DesignRecord) -> Optional[str]:
+    """None where exact certification applies to the design, else why not."""
+    if record.uses_u_prev:
+        return "the QP depends on the previous input (du_max or the delta-u form)"
+    if record.qp.y_rows != (0, 0):
+        return "output rows (y_min / y_max) move with the free response"
+    if record.sync is not None:
+        return "unbalance rejection: the rotating states' part of g is not in the region box"
+    return None
+
+
+def _job(precision: str, design_json: str, seconds: float) -> dict:
+    from .exact import DasCertifier, explore, root_piece
+    record = DesignRecord.from_json(design_json)
+    model = build_model(spec_from_record(record))
+    Gt, _ = gradient_map(record)
+    half = default_region(record).half_widths
+    cert = DasCertifier(model, Gt, half, precision)
+    res = explore(cert, [root_piece(half.size)], seconds, MAX_WORK_FACTOR * model.nv + 20,
+                  max_samples=4 * N_SAMPLES)
+    step = max(1, len(res.samples) // N_SAMPLES)
+    samples = [{"theta": (half * np.asarray(s["t"])).tolist(), "work": int(s["work"])}
+               for s in res.samples[::step][:N_SAMPLES]]
+    out = {"proven": bool(res.finished), "pieces": int(res.pieces),
+           "seconds": round(float(res.seconds), 1), "samples": samples}
+    if res.worst_t is not None:          # a parameter that needs the largest count found
+        out["worst_theta"] = (half * np.asarray(res.worst_t)).tolist()
+    if res.finished:
+        out["iterations"] = int(res.iterations)
+        out["worst_sequence"] = " ".join(res.worst_trail)
+    else:
+        out.update(why=res.why, iterations_reached=int(res.iterations))
+    return out
+
+
+def exact_certificate(record: DesignRecord, design_json: str, input_digest: str,
+                      precisions: Sequence[str], seconds: float) -> dict:
+    """The ``"exact"`` entry of certificate.json for the das solver of ``record``."""
+    why = applies(record)
+    base = {"scheme": EXACT_SCHEME, "input_digest": input_digest,
+            "covers": "the declared region (certificate.json \"region\": the boxes of xhat, "
+                      "dhat and r), cold start, the solver's own decisions and tolerances"}
+    if why is not None:
+        return {**base, "applies": False, "why": why}
+    from ..workers import parallel_map
+    results = parallel_map(_job, list(precisions), design_json, seconds, min_chunk=1,
+                           desc="exact certification")
+    return {**base, "applies": True, "seconds_budget": seconds,
+            **dict(zip(precisions, results))}
+
+
+def apply_exact(data: dict, exact: dict, precisions: Sequence[str]) -> dict:
+    """Certificate ``data`` with its ``"exact"`` entry; where a precision's proven count is
+    above its sampled count, the shipped count follows the proof (the sampled one kept as
+    ``sampled_iterations``)."""
+    out = dict(data)
+    out["exact"] = exact
+    for p in precisions:
+        e = exact.get(p, {})
+        if e.get("proven") and e["iterations"] > int(data[p]["iterations"]):
+            entry = dict(data[p])
+            entry["sampled_iterations"] = int(data[p]["iterations"])
+            entry["iterations"] = int(e["iterations"])
+            out[p] = entry
+    return out
+
+
+def exact_current(data: dict) -> bool:
+    """Whether certificate ``data`` holds an exact entry made for its own input digest."""
+    e = data.get("exact")
+    return bool(e) and e.get("input_digest") == data.get("input_digest") \
+        and e.get("scheme") == EXACT_SCHEME
+
+
+def exact_text(data: dict) -> list:
+    """Lines on the exact certification of certificate ``data`` (empty without one): per
+    precision the proven count against the sampled one, or how far it got."""
+    e = data.get("exact")
+    if not e:
+        return []
+    if not e.get("applies"):
+        return [f"exact certification: does not apply ({e['why']}); the count is sampled"]
+    out = []
+    for p in ("double", "float"):
+        x = e.get(p)
+        if not x:
+            continue
+        sampled = data[p].get("sampled_iterations", data[p]["iterations"])
+        if x["proven"]:
+            out.append(f"exact ({p}): proven worst case {x['iterations']} working-set changes "
+                       f"over the region ({x['pieces']} pieces, {x['seconds']:.0f} s); "
+                       f"sampled {sampled}")
+        else:
+            out.append(f"exact ({p}): not finished ({x['why']}; {x['pieces']} pieces "
+                       f"closed, worst so far {x['iterations_reached']}); the count "
+                       f"{sampled} is sampled, not a bound")
+    return out
+
+
+def check_samples(record: DesignRecord, data: dict) -> Dict[str, dict]:
+    """verify's re-check of the exact entry: per precision, the sample points run through
+    the bit-exact mirror of the C with the shipped count; ``ok`` when every point's
+    working-set changes equal the piece's (double) or stay within the proven count (float)
+    and every status is OK."""
+    from .das_reference import DasReference
+    exact = data.get("exact") or {}
+    if not exact.get("applies"):
+        return {}
+    spec = spec_from_record(record)
+    Gt, _ = gradient_map(record)
+    out: Dict[str, dict] = {}
+    for p in ("double", "float"):
+        e = exact.get(p)
+        if not e or not e.get("proven") or not e.get("samples"):
+            continue
+        theta = np.array([s["theta"] for s in e["samples"]], float)
+        claim = np.array([s["work"] for s in e["samples"]], int)
+        res = DasReference(spec, p, int(data[p]["iterations"])).solve(theta @ Gt.T)
+        if p == "double":
+            ok = res.work == claim
+        else:
+            ok = res.work <= int(e["iterations"])
+        out[p] = {"points": int(claim.size), "agree": int(np.sum(ok)),
+                  "status_ok": int(np.sum(res.status == 0)),
+                  "ok": bool(np.all(ok) and np.all(res.status == 0))}
+    return out
+
+
+__all__ = ["EXACT_SCHEME", "N_SAMPLES", "applies", "apply_exact", "check_samples",
+           "exact_certificate", "exact_current", "exact_text"]
