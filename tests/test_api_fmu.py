@@ -65,9 +65,11 @@ def test_the_old_plants_path_works_and_names_the_new_one():
 
 
 def test_generate_from_python_and_from_the_cli_write_the_same_folder(tmp_path):
+    """The same design through og.generate (from a DesignRecord) and cli.py generate (both
+    reuse the checked-in certificate of the design: no certification run here)."""
     a, b = tmp_path / "api", tmp_path / "cli"
-    ctl = og.generate(og.design("amb_1dof", name="a1"), str(a))
-    assert main(["generate", "amb_1dof", "--set", "name=a1", "--out", str(b)]) == 0
+    ctl = og.generate(og.design("amb_1dof"), str(a))
+    assert main(["generate", "amb_1dof", "--out", str(b)]) == 0
     files = sorted(f for f in os.listdir(b) if f != "build")
     assert sorted(f for f in os.listdir(a) if f != "build") == files
     match, mismatch, errors = filecmp.cmpfiles(a, b, files, shallow=False)
