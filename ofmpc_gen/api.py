@@ -145,16 +145,13 @@ class Controller:
     @property
     def estimate(self) -> Tuple[np.ndarray, np.ndarray]:
         """(xhat, dhat): the estimate the next step starts from (deviations)."""
-        xa = np.zeros(self.binding.nxa, dtype=self.binding.dtype)
-        self.binding._est(self.binding._wsp(), xa)
+        xa = self.binding.estimate()
         return xa[:self.binding.nx].astype(float), xa[self.binding.nx:].astype(float)
 
     @property
     def targets(self) -> Tuple[np.ndarray, np.ndarray]:
         """(xt, ut): the last step's targets (deviations)."""
-        b = self.binding
-        xt, ut = np.zeros(b.nx, dtype=b.dtype), np.zeros(b.nu, dtype=b.dtype)
-        b._tgt(b._wsp(), xt, ut)
+        xt, ut = self.binding.targets()
         return xt.astype(float), ut.astype(float)
 
     def qp(self, g) -> Tuple[np.ndarray, int]:

@@ -132,11 +132,23 @@ class CController:
         self._init(self._wsp())
         self.statuses = []
 
+    def estimate(self) -> np.ndarray:
+        """``<name>_get_estimate``: the augmented estimate [xhat; dhat] (deviations)."""
+        xa = np.zeros(self.nxa, dtype=self.dtype)
+        self._est(self._wsp(), xa)
+        return xa
+
+    def targets(self) -> Tuple[np.ndarray, np.ndarray]:
+        """``<name>_get_targets``: the last step's (xt, ut) (deviations)."""
+        xt = np.zeros(self.nx, dtype=self.dtype)
+        ut = np.zeros(self.nu, dtype=self.dtype)
+        self._tgt(self._wsp(), xt, ut)
+        return xt, ut
+
     def step(self, y, r=None, w=None):
         """One control period of the compiled controller; returns (u, StepInfo)."""
         # the estimate the controller uses this period is the one held before the step
-        xa = np.zeros(self.nxa, dtype=self.dtype)
-        self._est(self._wsp(), xa)
+        xa = self.estimate()
         yy = np.ascontiguousarray(np.asarray(y, dtype=self.dtype).reshape(self.ny))
         u = np.zeros(self.nu, dtype=self.dtype)
         if r is None:
@@ -146,9 +158,7 @@ class CController:
             rp = rr.ctypes.data_as(ctypes.c_void_p)
         status = self._call_step(yy, rp, u, w)
         self.statuses.append(status)
-        xt = np.zeros(self.nx, dtype=self.dtype)
-        ut = np.zeros(self.nu, dtype=self.dtype)
-        self._tgt(self._wsp(), xt, ut)
+        xt, ut = self.targets()
         info = StepInfo(xhat=xa[:self.nx].astype(float), dhat=xa[self.nx:].astype(float),
                         xt=xt.astype(float), ut=ut.astype(float), qp_status=str(status),
                         z=u.astype(float))
