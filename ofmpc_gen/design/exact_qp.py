@@ -267,7 +267,40 @@ def _pdas(H, g, G, h, act, scale_g: float, scale_h: float, attempt):
 
 
 def solve_exact(H, g, G, h) -> ExactSolution:
-    """Exact minimiser of 1/2 z'Hz + g'z s.t. G z <= h (Clarabel + active-set polish).
+    """Exact minimiser of 1/2 z'Hz + g'z s.t. G z <= h, solved on the equilibrated QP.
+
+    z = D y with D = diag(H)^-1/2, rows of G D scaled to a largest entry of 1: the tolerances
+    then mean the same in amperes and in degrees (an aircraft's QP, |g| ~ 3e4, cond(H) ~ 3e5,
+    left Clarabel "AlmostSolved" 6e-3 off unscaled).  Mapped back (z = D y, lam = R^-1 lam_y),
+    residuals on the QP as given; unpolished, the unscaled QP is tried and the better kept.
+    Arguments and result as :func:`solve_unscaled`."""
+    H, G = np.asarray(H, float), np.asarray(G, float)
+    g, h = np.asarray(g, float).reshape(-1), np.asarray(h, float).reshape(-1)
+    if not all(np.all(np.isfinite(a)) for a in (H, g, G, h)):
+        raise DesignError("g", "QP data must be finite")
+    dH = np.diag(H).copy() if H.size else np.zeros(0)
+    if not np.all(dH > 0):
+        return solve_unscaled(H, g, G, h)
+    D = 1.0 / np.sqrt(dH)
+    GD = G * D
+    rn = np.max(np.abs(GD), axis=1, initial=0.0) if G.size else np.zeros(G.shape[0])
+    rn = np.where(rn > 0, rn, 1.0)
+    sol = solve_unscaled(H * D[:, None] * D[None, :], D * g, GD / rn[:, None], h / rn)
+    z, lam = D * sol.z, sol.lam / rn
+    m = strong_convexity(H)
+    scaled = ExactSolution(z=z, lam=lam, active=sol.active, polished=sol.polished,
+                           residuals=kkt_residuals(H, g, G, h, z, lam, m),
+                           clarabel_status=sol.clarabel_status)
+    if scaled.polished:
+        return scaled
+    plain = solve_unscaled(H, g, G, h)
+    better = plain.polished or plain.residuals.error_bound < scaled.residuals.error_bound
+    return plain if better else scaled
+
+
+def solve_unscaled(H, g, G, h) -> ExactSolution:
+    """Exact minimiser of 1/2 z'Hz + g'z s.t. G z <= h (Clarabel + active-set polish) on the
+    QP as given (:func:`solve_exact` equilibrates it first).
 
     Parameters
     ----------
