@@ -85,7 +85,7 @@ def _metric_list(field: str, text, measured, allow_many: bool = True):
 
 def build_spec(args):
     """The checked :class:`~ofmpc_gen.sweep.SweepSpec` of the command line (DesignError)."""
-    from ..design.options import option_names
+    from ..design.options import PLANT_PREFIX, option_names
     from ..design.plants import get_plant
     from ..sweep.run import SweepSpec
     from ..sweep.space import parse_axes
@@ -96,7 +96,8 @@ def build_spec(args):
     if args.random is not None and args.random < 1:
         raise DesignError("--random", f"must be a positive number of candidates, got {args.random}")
     axes = parse_axes(args.grid, args.random)
-    known = set(option_names()) | {p.name for p in spec.params}
+    known = set(option_names()) | {p.name for p in spec.params} \
+        | {PLANT_PREFIX + p.name for p in spec.params}
     for a in axes:
         if a.key not in known:
             raise DesignError(a.key, f"unknown option; design options: "

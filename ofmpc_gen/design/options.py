@@ -15,6 +15,8 @@ from typing import Any, Literal, Mapping, Optional, Tuple, Union, get_args, get_
 
 from ..errors import DesignError
 from ..validate import finite_scalar, int_in
+from .plant_defaults import (DEFAULT_HORIZON, DEFAULT_VARIABLES, TAIL_GROWTH, default_horizon,
+                             default_moves)
 
 #: A matrix or vector as the user wrote it (JSON lists, frozen into tuples).
 Matrix = Union[Tuple[Tuple[float, ...], ...], Tuple[float, ...]]
@@ -43,14 +45,18 @@ class DesignOptions:
 
     name: Optional[str] = _opt(None, "controller name used as C prefix (default: the plant name)")
     Ts: Optional[float] = _opt(None, "sampling time", "s")
-    N: int = _opt(30, "prediction horizon (steps)")
+    N: Optional[int] = _opt(None, "prediction horizon (steps; default 30 for a stable "
+                                  "plant; an unstable one: M plus the steps in which its "
+                                  "fastest unstable mode grows 10-fold, at most 30)")
     M: Optional[int] = _opt(None, "control moves, 1 <= M <= N; inputs frozen at u_t after move "
-                                  "M-1 (default N)")
+                                  "M-1 (default about 10 decision variables: "
+                                  "round(10 / inputs), at most N)")
     alpha: Optional[PerChannel] = _opt(None, "aggressiveness per output in [0, 1], scalar or "
                                              "list (eq. 4.22); or give Q and R", group="weights")
     Q: Optional[Matrix] = _opt(None, "state weight matrix (instead of alpha)", group="weights")
     R: Optional[Matrix] = _opt(None, "input weight matrix (instead of alpha)", group="weights")
-    P: Union[str, Matrix] = _opt("Q", "terminal weight: 'Q', 'dare' or a matrix", group="weights")
+    P: Union[str, Matrix] = _opt("dare", "terminal weight: 'dare' (the Riccati weight), 'Q' "
+                                         "(the seed's) or a matrix", group="weights")
     y_frac: float = _opt(0.25, "alpha rule: fraction of the output scale in eq. 4.22a",
                          group="weights")
     u_frac: float = _opt(0.5, "alpha rule: fraction of u_max in eq. 4.22b", group="weights")
@@ -71,8 +77,10 @@ class DesignOptions:
                               group="estimator")
     var_wd: PerChannel = _opt(1e-4, "disturbance process-noise variance (scalar or list)",
                               group="estimator")
-    var_wn: PerChannel = _opt(2.5e-11, "measurement noise variance (scalar or list)",
-                              group="estimator")
+    var_wn: Optional[PerChannel] = _opt(None, "measurement noise variance (scalar or list; "
+                                              "default (1 % of y_range, else of y_scale)^2, "
+                                              "the certification run's noise)",
+                                        "output units^2", group="estimator")
     unbalance: bool = _opt(False, "unbalance rejection: estimate the disturbance that turns "
                                   "with the rotor (the plant's synchronous pairs, at its "
                                   "speed omega) and hold the outputs still against it "
@@ -88,7 +96,8 @@ class DesignOptions:
                                           "derivatives; only d estimated)", group="estimator")
     pid_tau_inv: Optional[PerChannel] = _opt(None, "derivative-filter bandwidths 1/tau_f of the "
                                                    "reduced observer and the PD read-off "
-                                                   "(default 2500)", "1/s", group="estimator")
+                                                   "(default 2500, at most 1 / Ts)", "1/s",
+                                             group="estimator")
     target: TargetMode = _opt("exact", "'exact' (eq. 2.11) or 'constrained' (small QP keeping "
                                        "u_t inside the coil limits)", group="constraints")
     target_share: float = _opt(1.0, "target=constrained: share of every input limit the "
@@ -163,15 +172,17 @@ class DesignOptions:
         if self.Ts is None:
             raise DesignError("Ts", "no sampling time: give --set Ts=<seconds>")
         object.__setattr__(self, "Ts", finite_scalar("Ts", self.Ts, lower=0.0, lower_open=True))
-        object.__setattr__(self, "N", int_in("N", self.N, 1, 500))
-        M = self.N if self.M is None else int_in("M", self.M, 1)
-        if M > self.N:
-            raise DesignError("M", f"must satisfy 1 <= M <= N = {self.N}, got {M}")
-        object.__setattr__(self, "M", M)
+        if self.N is not None:     # None: chosen with the plant (with_plant)
+            object.__setattr__(self, "N", int_in("N", self.N, 1, 500))
+        if self.M is not None:
+            M = int_in("M", self.M, 1)
+            if self.N is not None and M > self.N:
+                raise DesignError("M", f"must satisfy 1 <= M <= N = {self.N}, got {M}")
+            object.__setattr__(self, "M", M)
         object.__setattr__(self, "rho", finite_scalar("rho", self.rho, lower=0.0))
         if self.y_horizon is not None:
             object.__setattr__(self, "y_horizon", int_in("y_horizon", self.y_horizon, 1,
-                                                         self.N))
+                                                         self.N or 500))
         object.__setattr__(self, "y_soft", finite_scalar("y_soft", self.y_soft, lower=0.0,
                                                          lower_open=True, upper=1.0))
         _check_alpha(self.alpha)
@@ -188,6 +199,16 @@ class DesignOptions:
         if not isinstance(name, str) or not name.isidentifier() or not name.isascii() \
                 or name.startswith("_"):
             raise DesignError("name", f"must be a C identifier (letters, digits, _), got {name!r}")
+
+    def with_plant(self, nu: int, radius: float) -> "DesignOptions":
+        """These options with the horizon and the moves set: as given, else from the plant
+        (``nu`` inputs, open-loop spectral radius ``radius`` per period):
+        :func:`default_moves` and :func:`default_horizon`."""
+        if self.N is not None and self.M is not None:
+            return self
+        M = self.M if self.M is not None else default_moves(self.N or 500, nu)
+        N = self.N if self.N is not None else default_horizon(radius, M)
+        return replace(self, N=N, M=min(M, N))
 
     def to_json_dict(self) -> dict:
         """The options as JSON values (tuples as lists)."""
@@ -311,6 +332,10 @@ class ResolvedOptions:
     explicit: frozenset
 
 
+#: The prefix that names a plant parameter in ``--set`` (``plant.M=1.5``: the cart mass,
+#: not the design option M); a bare name that is no design option also names one.
+PLANT_PREFIX = "plant."
+
 #: A user value of one of these replaces plant defaults of the keys listed.
 _REPLACES = {"alpha": ("Q", "R"), "Q": ("alpha",), "R": ("alpha",),
              "var_wx": ("W0",), "var_wd": ("W0",), "var_wn": ("V0",)}
@@ -333,9 +358,23 @@ def resolve(spec, overrides: Optional[Mapping[str, Any]]) -> ResolvedOptions:
     """
     overrides = dict(overrides or {})
     pnames = {p.name for p in spec.params}
-    plant_ov = {k: v for k, v in overrides.items() if k in pnames}
-    design_ov = {k: v for k, v in overrides.items() if k not in pnames}
     known = option_names()
+    plant_ov, design_ov = {}, {}
+    for k, v in overrides.items():
+        if k.startswith(PLANT_PREFIX):
+            name = k[len(PLANT_PREFIX):]
+            if name not in pnames:
+                raise DesignError(k, f"is not a parameter of plant {spec.name}; its "
+                                     f"parameters: {', '.join(sorted(pnames)) or 'none'}")
+            if name in plant_ov:
+                raise DesignError(k, f"given twice (as {name} and {k})")
+            plant_ov[name] = v
+        elif k in pnames and k not in known:     # a bare name that is no option
+            if k in plant_ov:
+                raise DesignError(k, f"given twice (as {k} and {PLANT_PREFIX}{k})")
+            plant_ov[k] = v
+        else:
+            design_ov[k] = v
     unknown = sorted(k for k in design_ov if k not in known)
     if unknown:
         raise DesignError(unknown[0], f"unknown option; design options: "
@@ -357,5 +396,5 @@ def resolve(spec, overrides: Optional[Mapping[str, Any]]) -> ResolvedOptions:
                            explicit=frozenset(overrides))
 
 
-__all__ = ["DesignOptions", "ResolvedOptions", "choices", "load_config", "option_names",
+__all__ = ["DEFAULT_HORIZON", "PLANT_PREFIX", "DEFAULT_VARIABLES", "TAIL_GROWTH", "default_horizon", "DesignOptions", "ResolvedOptions", "choices", "default_moves", "load_config", "option_names",
            "options_help", "options_table", "parse_sets", "parse_value", "resolve"]

@@ -9,7 +9,9 @@ used either by registering it::
     register(my_module.SPEC)
 
 or, from the command line, by passing its path instead of a name
-(``python cli.py design path/to/my_plant.py``) or a ``module:ATTR`` reference.
+(``python cli.py design path/to/my_plant.py``) or a ``module:ATTR`` reference.  A linear
+plant can also be a file of matrices (``plant.npz``, ``.json``, ``.mat``:
+:mod:`.linear_file`).
 """
 from __future__ import annotations
 
@@ -23,6 +25,7 @@ from . import amb_1dof
 from . import amb_cone
 from . import amb_flywheel
 from .base import CoilMap, Param, PlantModel, PlantSpec, positive_param
+from .linear_file import SUFFIXES, load_linear_plant
 
 __all__ = ["CoilMap", "Param", "PlantModel", "PlantSpec", "positive_param",
            "register", "get_plant", "builtin_names"]
@@ -59,9 +62,12 @@ def _load_module_file(path: str):
 
 
 def get_plant(ref: str) -> PlantSpec:
-    """Return a plant by registry name, ``.py`` path or ``module:ATTR``."""
+    """Return a plant by registry name, ``.py`` path, ``module:ATTR`` or the path of a linear
+    plant file (``.npz``, ``.json``, ``.mat``: :mod:`.linear_file`)."""
     if ref in _REGISTRY:
         return _REGISTRY[ref]
+    if ref.lower().endswith(SUFFIXES):
+        return load_linear_plant(ref)
     if ref.endswith(".py"):
         if not os.path.isfile(ref):
             raise DesignError("plant", f"no such file {ref!r}")
@@ -74,7 +80,8 @@ def get_plant(ref: str) -> PlantSpec:
             raise DesignError("plant", f"cannot import module {mod_name!r}: {exc}") from None
     else:
         raise DesignError("plant", f"unknown plant {ref!r}; built-in: {', '.join(builtin_names())} "
-                                   "(or give a path to a .py file defining SPEC)")
+                                   "(or give a path to a .py file defining SPEC, or a linear plant "
+                                   "file .npz / .json / .mat)")
     if not isinstance(obj, PlantSpec):
         raise DesignError("plant", f"{ref!r} does not define a PlantSpec named SPEC")
     return obj

@@ -98,6 +98,9 @@ SPEC = PlantSpec(
         "P": "dare",
         "W0": [[4e-10, 0, 0], [0, 4e-10, 0], [0, 0, 1.0]],   # Table 3.2
         "V0": [[4e-10]],
+        # unused (V0 is given); the value the default was before it came from the range,
+        # kept so that the checked-in design records the same options
+        "var_wn": 2.5e-11,
         "rho": 0.0,
     },
 )

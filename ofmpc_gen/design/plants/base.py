@@ -166,14 +166,6 @@ class PlantSpec:
     design_defaults: Mapping[str, object] = field(default_factory=dict)
     schedule_ranges: Mapping[str, Tuple[float, float]] = field(default_factory=dict)
 
-    def __post_init__(self):
-        from ..options import option_names
-        clash = sorted({p.name for p in self.params} & set(option_names()))
-        if clash:
-            raise DesignError("plant", f"{self.name}: parameter {clash[0]!r} has the name of a "
-                                       "design option (--set could not tell them apart); "
-                                       "rename the parameter")
-
     def param(self, name: str) -> Param:
         """The :class:`Param` called ``name`` (KeyError if none)."""
         for p in self.params:
@@ -195,7 +187,13 @@ class PlantSpec:
                                        f"known: {', '.join(sorted(names))}")
             values[key] = val
         checked = {p.name: p.check(values[p.name]) for p in self.params}
-        return self.build(checked)
+        try:
+            return self.build(checked)
+        except DesignError:
+            raise
+        except Exception as exc:   # the plant's own code failed: one line, naming it
+            raise DesignError("plant", f"{self.name}: build() failed for parameters "
+                                       f"{checked}: {type(exc).__name__}: {exc}") from None
 
 
 def rk4_step(plant: PlantModel, Ts: float, substeps: int = 4,
