@@ -25,6 +25,8 @@ import json
 from dataclasses import dataclass
 from typing import Dict, List, Mapping, Optional, Tuple
 
+import numpy as np
+
 from ..codegen.qp import (PRECISIONS, QpMethod, QpSolverSpec, Schedule, get_method, methods,
                           spec_from_record)
 from ..codegen.qp.ipm.context import DEFAULT_POLISH_STEPS
@@ -236,6 +238,33 @@ def _method_entries(spec: QpSolverSpec, why: Dict[str, Optional[str]], results: 
     return entries, costs
 
 
+#: Unit roundoff of float, for the conditioning estimate of a float refusal.
+FLOAT_EPS = 2.0 ** -24
+
+
+def _float_cause(record: DesignRecord, spec, only_float: bool) -> str:
+    """The leading cause of a refusal where double certifies and float does not, when the
+    QP's conditioning alone explains it: float's rounding of the first move, about
+    eps cond(H) |u| (H equilibrated, |u| the inputs' reach), above float's tolerance."""
+    if not only_float:
+        return ""
+    from ..design.region import input_box
+    from .schedules import _tolerance
+    H = np.asarray(spec.H, float)
+    D = 1.0 / np.sqrt(np.diag(H))
+    ev = np.linalg.eigvalsh(H * D[:, None] * D[None, :])
+    cond = float(ev[-1] / ev[0])
+    reach = float(np.max(input_box(record)))
+    est, tol = FLOAT_EPS * cond * reach, _tolerance("float", None)
+    if est <= tol:
+        return ""
+    unit = record.info.input_unit()
+    return (f"float is ruled out by the QP's conditioning: cond(H) = {cond:.3g} (equilibrated), "
+            f"so float's rounding alone moves the first move by about {est:.3g} {unit} "
+            f"(2^-24 x cond x the inputs' reach {reach:.3g}) against float's tolerance "
+            f"{tol:g} {unit}: precision=double certifies it for a double-precision FPU; ")
+
+
 def run_certification(record: DesignRecord, design_json: Optional[str] = None,
                       n: int = CERT_INSTANCES, seed: int = CERT_SEED,
                       only: Optional[List[str]] = None) -> Certification:
@@ -264,7 +293,8 @@ def run_certification(record: DesignRecord, design_json: Optional[str] = None,
     if not costs:
         only_float = "float" in precisions and any(   # a method double certifies alone
             why_not(results[(k, "double")]) is None for k in names)
-        raise DesignError("certificate", "no QP method certifies: " + "; ".join(
+        raise DesignError("certificate", _float_cause(record, spec, only_float)
+                          + "no QP method certifies: " + "; ".join(
             f"{k}: {e['why']}" for k, e in entries.items()) + f" (remedies: fewer moves M "
             f"(NV = M x nu = {spec.nv}; das applies up to {NV_MAX}), a smaller declared region "
             "(region_x / region_d / region_r), or a better conditioned design (R, alpha)"

@@ -20,6 +20,43 @@ from ..codegen.qp.spec import spec_from_record
 from .instances import valid_u_prev
 
 
+#: The run's measurement noise, as a share of each output's range (the estimator's
+#: default var_wn assumes the same, ofmpc_gen.design.build.NOISE_SHARE).
+NOISE_SHARE = 0.01
+#: Without a declared range (no y_range, no output_scale) an output this many y_scales off
+#: its operating point has diverged: the run stops there (with one, at twice the range).
+DIVERGED_SCALES = 100.0
+#: The end of the run that must be settled (after the last pulse, which ends by 90 %) ...
+SETTLE_SHARE = 0.05
+#: ... its mean |y - y0| within this share of each output's range: a loop stuck away from
+#: its set point or cycling at large amplitude fails, a loop that a design tuned for less
+#: noise than the run's 1 % keeps wandering (tests/plants/servo2.py: a mean of 0.1 - 0.2)
+#: does not.
+SETTLED = 0.5
+
+
+def lost_limit(design: DesignRecord) -> np.ndarray:
+    """Per output, the |y - y0| at which a run counts as lost: twice the declared range
+    (y_range or the plant's output_scale), else :data:`DIVERGED_SCALES` y_scales."""
+    if design.y_range is not None:
+        return 2.0 * np.asarray(design.y_range, float)
+    return DIVERGED_SCALES * np.asarray(design.y_scale, float)
+
+
+def unsettled(design: DesignRecord, res):
+    """(output index, mean |y - y0| / range) of the end of a run that has not settled
+    (:data:`SETTLE_SHARE`, :data:`SETTLED`; the controlled outputs, whose references are
+    the operating point), else None."""
+    n = len(res.t)
+    tail = np.asarray(res.y_true, float)[n - max(1, int(round(SETTLE_SHARE * n))):]
+    if tail.size == 0:
+        return None
+    err = np.mean(np.abs(tail - design.info.y0), axis=0) / np.asarray(run_scale(design), float)
+    err = np.where(np.any(design.targets.Hsel != 0, axis=0), err, 0.0)
+    k = int(np.argmax(err))
+    return (k, float(err[k])) if err[k] > SETTLED or not np.isfinite(err[k]) else None
+
+
 def _offset_state(design: DesignRecord, y_off: np.ndarray) -> np.ndarray:
     """A design-coordinate state deviation with output deviation ``y_off`` (exact when C
     selects states, least squares otherwise)."""
@@ -60,18 +97,31 @@ def envelope_run(design: DesignRecord, controller, steps: int = 1500, seed: int 
         k0 = int(steps * (0.3 + 0.6 * j / max(1, plant.nd)))
         pulse[k0:k0 + 2, j] = reach[j] * rng.choice([-1.0, 1.0])
     y0 = design.info.y0
+    limit = lost_limit(design)
     res = simulate(plant, controller, design.Ts, steps, x0=x0,
                    disturbance=lambda t: pulse[min(int(round(t / design.Ts)), steps - 1)],
-                   noise=0.01 * float(np.min(scale)), seed=seed,
-                   stop=lambda t, y, x: bool(np.any(np.abs(y - y0) > 2.0 * scale)))
-    if strict and not np.isnan(res.stopped_at):
-        raise DesignError("cert_offset", f"the certification run (every output "
-                                         f"{o.cert_offset:g} of its range off the operating "
-                                         f"point, pulses at {o.cert_pulse:g} of the actuators' "
-                                         f"reach) leaves twice the range at t = "
-                                         f"{res.stopped_at:.4g} s: the controller cannot hold "
-                                         "the plant from there; lower cert_offset or "
-                                         "cert_pulse, or retune the design")
+                   noise=NOISE_SHARE * np.asarray(scale, float), seed=seed,
+                   stop=lambda t, y, x: bool(np.any(np.abs(y - y0) > limit)))
+    if not strict:
+        return res
+    what = (f"the certification run (every output {o.cert_offset:g} of its range off the "
+            f"operating point, pulses at {o.cert_pulse:g} of the actuators' reach)")
+    if not np.isnan(res.stopped_at):
+        where = "twice the range" if design.y_range is not None else \
+            f"{DIVERGED_SCALES:g} times y_scale (the plant declares no range)"
+        raise DesignError("cert_offset", f"{what} leaves {where} at t = {res.stopped_at:.4g} "
+                                         "s: the controller cannot hold the plant from there; "
+                                         "lower cert_offset or cert_pulse, or retune the design")
+    off = unsettled(design, res)
+    if off is not None:
+        raise DesignError("cert_offset", f"{what} has not settled at its end: output "
+                                         f"{design.info.output_names[off[0]]} is {off[1]:.3g} "
+                                         f"{'ranges' if design.y_range is not None else 'y_scales'} "
+                                         f"off its operating point on average over the last "
+                                         f"{SETTLE_SHARE:.0%} of the run (at most "
+                                         f"{SETTLED:g}): the loop is lost or limit-cycling; "
+                                         "retune the design (alpha, var_wd), or lower "
+                                         "cert_offset or cert_pulse")
     return res
 
 
@@ -112,4 +162,5 @@ def scenario_gradients(design: DesignRecord, steps: int = 1500, seed: int = 1) -
     return np.hstack(parts)
 
 
-__all__ = ["envelope_run", "run_free_responses", "run_gradients", "scenario_gradients"]
+__all__ = ["DIVERGED_SCALES", "NOISE_SHARE", "SETTLED", "SETTLE_SHARE", "envelope_run",
+           "lost_limit", "unsettled", "run_free_responses", "run_gradients", "scenario_gradients"]

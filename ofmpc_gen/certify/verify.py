@@ -5,8 +5,8 @@
    region draws, stress cases, validation draws and the worst instances its search
    found) with the folder's own ``<name>_qp.c`` as it ships (the certified schedule is
    its header default):
-   max |du0| and constraint violation against the exact reference (double: 1e-6 A /
-   1e-9 A, float: 1e-3 A);
+   max |du0| and constraint violation against the exact reference (double: 1e-6 /
+   1e-9, float: 1e-3 / 1e-9, in the inputs' units);
 3. closed loop on the nonlinear plant, the compiled controller against the
    Python reference controller (lift-up from 40 % of the clearance, noise and
    impacts): max input difference and max state difference.
@@ -24,7 +24,7 @@ from ..codegen.abi import precision_macro
 from ..codegen.manifest import folder_kind
 from ..codegen.qp import PRECISIONS, get_method
 from ..design.record import DesignRecord, load_record
-from ..design.reference import ReferenceController
+from ..design.reference import HARD_ROW_TOL, ReferenceController
 from ..errors import DesignError
 from ..toolchain.binding import CController, CompiledQp
 from ..toolchain.build import build_controller, library_sources
@@ -91,13 +91,33 @@ def shipped_solver(out_dir: str, spec, precision: str, work: str, method=None,
     return CompiledQp(res.shared_lib, spec, precision, method)
 
 
-def _closed_loop_ok(cl: dict) -> bool:
-    """The replayed controllers agree, the compiled loop stays inside its limits, and both
+#: Where a folder has no certificate (a PD read-off), the replay's tolerance: double's
+#: certified first-move accuracy (schedules._tolerance) [input units].
+REPLAY_TOL = 1e-6
+#: How far outside its limits a compiled command may be (the hard rows' rounding, as the
+#: reference's HARD_ROW_TOL) [input units].
+LIMIT_TOL = HARD_ROW_TOL
+
+
+def replay_tolerance(cert_data: Optional[dict]) -> float:
+    """The closed-loop replay's tolerance: the certificate's double first-move tolerance
+    (the compiled step and the reference differ by the QP's certified accuracy and the
+    estimator's rounding), else float's for a float-only certificate, else REPLAY_TOL."""
+    for prec in ("double", "float"):
+        if cert_data and prec in cert_data and "tol_du0_A" in cert_data[prec]:
+            return float(cert_data[prec]["tol_du0_A"])
+    return REPLAY_TOL
+
+
+def _closed_loop_ok(cl: dict, tol: float = REPLAY_TOL) -> bool:
+    """The replayed controllers agree within ``tol`` (recorded as ``replay_tol``), the
+    compiled loop stays inside its limits (``limit_tol``), and both
     loops hold the plant (inside twice the range: verify's run has another seed than the
     certificate's, so a design that held that one only fails here; one loop of the two
     dropping it means the design sits on the edge, where rounding decides); the independent
     runs are reported: they may drift apart where the loop amplifies rounding."""
-    return bool(cl["replay_max_du_A"] <= 1e-9 and cl["limit_margin"] <= 1e-9 and cl["held"])
+    cl["replay_tol"], cl["limit_tol"] = float(tol), float(LIMIT_TOL)
+    return bool(cl["replay_max_du_A"] <= tol and cl["limit_margin"] <= LIMIT_TOL and cl["held"])
 
 
 def verify_pid(out_dir: str) -> dict:
@@ -135,7 +155,7 @@ def verify_targets(design: DesignRecord, out_dir: str, entry: dict) -> dict:
             tol = float(entry[prec]["tol_du0_A"])
             out[prec] = {"iterations": k, "max_du0": c.max_du0, "tol_du0": tol,
                          "max_violation": c.max_violation,
-                         "ok": bool(c.max_du0 <= tol and c.max_violation <= 1e-9)}
+                         "ok": bool(c.max_du0 <= tol and c.max_violation <= LIMIT_TOL)}
     out["saturation_run"] = saturation_agreement(design, out_dir)
     sr = out["saturation_run"]
     out["ok"] = bool(all(out[p]["ok"] for p in precs) and sr["ok"])
@@ -170,7 +190,8 @@ def saturation_agreement(design: DesignRecord, out_dir: str) -> dict:
            "periods_saturated": saturated}
     Gu, hu = design.limits.rows
     out["limit_margin"] = float(np.max((rc.u - design.info.u0) @ Gu.T - hu))
-    out["ok"] = bool(du_replay <= 1e-9 and out["limit_margin"] <= 1e-9)
+    out["replay_tol"], out["limit_tol"] = replay_tolerance(None), float(LIMIT_TOL)
+    out["ok"] = bool(du_replay <= out["replay_tol"] and out["limit_margin"] <= LIMIT_TOL)
     return out
 
 
@@ -203,10 +224,10 @@ def verify(out_dir: str, *, n: Optional[int] = None) -> dict:
             report[prec] = {"iterations": k, "polish_steps": cp.get("polish_steps"),
                             "instances": len(gs), "max_du0_A": c.max_du0,
                             "max_violation_A": c.max_violation, "tol_du0_A": tol,
-                            "ok": bool(c.max_du0 <= tol and c.max_violation <= 1e-9)}
+                            "ok": bool(c.max_du0 <= tol and c.max_violation <= LIMIT_TOL)}
     report["closed_loop"] = closed_loop_agreement(design, out_dir)
     cl = report["closed_loop"]
-    cl["ok"] = _closed_loop_ok(cl)
+    cl["ok"] = _closed_loop_ok(cl, replay_tolerance(cert.data))
     report["ok"] = all(report[p]["ok"] for p in precs) and cl["ok"]
     if "targets" in cert.data:
         report["targets"] = verify_targets(design, out_dir, cert.data["targets"])

@@ -220,8 +220,9 @@ def _cmd_verify(args) -> int:
         limits = (f"coils in [{cl['coil_min_A']:.4f}, {cl['coil_max_A']:.4f}] A" if "coil_min_A" in cl
                   else f"limit margin {cl['limit_margin']:.3g} (<= 0: inside)")
         print(f"closed loop vs Python reference ({cl['steps']} steps): replayed measurements "
-              f"max |du| {cl['replay_max_du_A']:.3g}; independent runs max |du| "
-              f"{cl['max_du_A']:.3g}, max |dx| {cl['max_dx']:.3g}; {limits}: "
+              f"max |du| {cl['replay_max_du_A']:.3g} {unit} (tol {cl['replay_tol']:g}); "
+              f"independent runs max |du| {cl['max_du_A']:.3g}, max |dx| "
+              f"{cl['max_dx']:.3g}; {limits} (tol {cl['limit_tol']:g}): "
               f"{'ok' if cl['ok'] else 'FAILED'}")
         if not cl.get("held", True):
             who = {(False, False): "both loops", (False, True): "the compiled loop",
@@ -248,7 +249,7 @@ def _targets_line(t: dict, name: str, unit: str) -> str:
             f"{'ok' if all(t[p]['ok'] for p in ('double', 'float') if p in t) else 'FAILED'}\n"
             f"saturation run vs Python reference ({s['steps']} steps, {s['periods_saturated']} "
             f"with the exact targets outside the limits): replayed measurements max |du| "
-            f"{s['replay_max_du']:.3g}; independent runs max |du| {s['max_du']:.3g}, max |dx| "
+            f"{s['replay_max_du']:.3g} {unit} (tol {s['replay_tol']:g}); independent runs max |du| {s['max_du']:.3g}, max |dx| "
             f"{s['max_dx']:.3g} (relative): {'ok' if s['ok'] else 'FAILED'}"
             + ("" if s["held"] else
                f"\n  note: the design itself left twice its output range after {s['steps']} "

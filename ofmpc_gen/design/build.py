@@ -29,6 +29,14 @@ from .synchronous import (SynchronousModel, regulator, rotating_input, rotation_
 from .targets import TargetSelector, selection, target_selector
 from .weights import alpha_weights, check_weights, delta_u_terminal, terminal_weight
 
+#: The alpha rule's aggressiveness when a plant gives neither alpha nor Q and R: outputs
+#: and inputs weighed alike (eq. 4.22).
+DEFAULT_ALPHA = 0.5
+
+#: The measurement noise the estimator assumes by default, as a share of each output's
+#: range: the noise of the certification run (:func:`ofmpc_gen.certify.closed_loop.envelope_run`).
+NOISE_SHARE = 0.01
+
 #: Derivative-filter bandwidth 1/tau_f of the PD read-off when none is given [1/s].
 DEFAULT_TAU_INV = 2500.0
 
@@ -50,10 +58,11 @@ def _weights(model: DiscreteModel, plant: PlantModel, o: DesignOptions, y_scale,
     if o.Q is not None and o.R is not None:
         Q, R = o.Q, o.R
     else:
-        if o.alpha is None:
+        if o.alpha is None and (o.Q is not None or o.R is not None):
             missing = "R" if o.Q is not None else "Q"
             raise DesignError(missing, "give Q and R, or alpha (eq. 4.22)")
-        Qa, Ra = alpha_weights(model, o.alpha, y_scale, _u_scale(plant, o, limits), o.y_frac,
+        alpha = DEFAULT_ALPHA if o.alpha is None else o.alpha
+        Qa, Ra = alpha_weights(model, alpha, y_scale, _u_scale(plant, o, limits), o.y_frac,
                                o.u_frac)
         Q = Qa if o.Q is None else o.Q
         R = Ra if o.R is None else o.R
@@ -83,9 +92,10 @@ def _scales(plant: PlantModel, o: DesignOptions, ny: int):
                                                           lower_open=True)
 
 
-def _estimator(aug: AugmentedModel, o: DesignOptions, pairs=()) -> Estimator:
+def _estimator(aug: AugmentedModel, o: DesignOptions, scale: np.ndarray, pairs=()) -> Estimator:
     """Kalman gains from W0/V0 or the per-channel variances (rotating states: var_ws,
-    default 100 var_wd of their channels)."""
+    default 100 var_wd of their channels; var_wn: default the certification run's noise,
+    1 % of ``scale``, the outputs' range)."""
     nx, nd, ny = aug.nx, aug.nd_const, aug.Caug.shape[0]
     W0 = o.W0 if o.W0 is not None else block_covariance(nx, nd, o.var_wx, o.var_wd)
     if aug.ns and o.W0 is None:
@@ -98,7 +108,8 @@ def _estimator(aug: AugmentedModel, o: DesignOptions, pairs=()) -> Estimator:
     if o.V0 is not None:
         V0 = o.V0
     else:
-        V0 = np.diag(per_channel("var_wn", o.var_wn, ny, lower=0.0))
+        wn = (NOISE_SHARE * np.asarray(scale, float)) ** 2 if o.var_wn is None else o.var_wn
+        V0 = np.diag(per_channel("var_wn", wn, ny, lower=0.0))
     return kalman(aug, W0, V0, o.rho, o.estimator)
 
 
@@ -106,12 +117,21 @@ def _estimator(aug: AugmentedModel, o: DesignOptions, pairs=()) -> Estimator:
 STABILITY_MARGIN = 1e-9
 
 
-def has_pd_structure(model: DiscreteModel) -> bool:
-    """Whether the states are [y; dy/dt] with C = [I 0] and one input per output (where a
-    decentralised PD read-off exists)."""
+def has_pd_structure(model: DiscreteModel, Ac: Optional[np.ndarray] = None) -> bool:
+    """Whether the states are [y; dy/dt]: C = [I 0], one input per output and, given the
+    continuous-time A in the same coordinates, the first block row of A equal to [0 I]
+    (the second half of the states really are the outputs' rates; a plant whose C merely
+    selects the first half of its states, such as four tank levels of which two are
+    measured, has no PD read-off)."""
     ny, nx = model.ny, model.nx
-    return nx == 2 * ny and model.nu == ny and np.allclose(model.C, np.hstack([np.eye(ny), np.zeros((ny, ny))]),
-                                        atol=1e-12)
+    if not (nx == 2 * ny and model.nu == ny and np.allclose(
+            model.C, np.hstack([np.eye(ny), np.zeros((ny, ny))]), atol=1e-12)):
+        return False
+    if Ac is None:
+        return True
+    tol = 1e-9 * max(1.0, float(np.max(np.abs(Ac))))
+    kin = np.hstack([np.zeros((ny, ny)), np.eye(ny)])
+    return bool(np.all(np.abs(Ac[:ny] - kin) <= tol))
 
 
 def check_stabilising(model: DiscreteModel, K: np.ndarray, o: DesignOptions,
@@ -182,19 +202,19 @@ def build_design(plant: "str | PlantSpec", overrides: Optional[Mapping[str, Any]
     """
     spec = _spec(plant)
     ro = resolve(spec, overrides)
-    o = ro.options
-    delta_u = o.formulation == "delta_u"
     pm = spec.instantiate(ro.plant_overrides)
     lin = linearise(pm)
-    model = discretise(lin, o.Ts)
+    model = discretise(lin, ro.options.Ts)
+    o = ro.options.with_plant(pm.nu, float(np.max(np.abs(np.linalg.eigvals(model.A)))))
+    delta_u = o.formulation == "delta_u"
     if pm.state_transform is not None:
         model = transform(model, pm.state_transform, pm.transformed_state_names, pm.dist_transform)
     aug = _delta_u_model(model, o) if delta_u else augment(model, o.Bd, o.Cd)
     rot = _rotating(pm, lin, o) if o.unbalance else None
     if rot is not None:
         aug_c, aug = aug, augment(model, o.Bd, o.Cd, rot[1], rot[2])
-    est = _estimator(aug, o, rot[0] if rot else ())
     y_scale, y_range = _scales(pm, o, model.ny)
+    est = _estimator(aug, o, y_scale if y_range is None else y_range, rot[0] if rot else ())
     lo_u, hi_u = _abs_input_limits(pm, o) or (None, None)
     limits = input_limits(np.asarray(pm.u0, float), pm.coil, lo_u, hi_u)
     Q, R, P = _weights(model, pm, o, y_scale, limits)
@@ -210,7 +230,9 @@ def build_design(plant: "str | PlantSpec", overrides: Optional[Mapping[str, Any]
         sync, sel = _synchronous(model, sel, qp, aug, rot, float(pm.w0[pm.spin_input]))
     K = first_move_gain(qp)
     check_stabilising(model, K, o, previous_input_gain(qp))
-    pd, dfilt = _pd_read_off(model, K, o)
+    Tx = pm.state_transform
+    Ac = lin.A if Tx is None else Tx @ lin.A @ np.linalg.inv(Tx)
+    pd, dfilt = _pd_read_off(model, K, o, Ac)
     ref = plant if isinstance(plant, str) else spec.name
     record = DesignRecord(name=o.name, info=PlantInfo.of(pm, ref, y0), options=o,
                           overrides=dict(overrides or {}), model=model, f0=lin.f0, aug=aug,
@@ -232,20 +254,23 @@ def _check_late(record: DesignRecord) -> None:
         record.target_qp
 
 
-def _pd_read_off(model: DiscreteModel, K: np.ndarray, o: DesignOptions):
+def _pd_read_off(model: DiscreteModel, K: np.ndarray, o: DesignOptions, Ac: np.ndarray):
     """(PD gains, derivative filter) where the states are [y; dy/dt] (no gains in the
     delta-u form), else (None, None);
     DesignError for the reduced observer without that structure."""
-    if has_pd_structure(model):
-        tau = DEFAULT_TAU_INV if o.pid_tau_inv is None else o.pid_tau_inv
+    if has_pd_structure(model, Ac):
+        # the default bandwidth, at most the sampling rate (a slow loop's filter pole
+        # exp(-2500 Ts) would underflow to 0)
+        tau = min(DEFAULT_TAU_INV, 1.0 / model.Ts) if o.pid_tau_inv is None else o.pid_tau_inv
         dfilt = derivative_filter(tau, model.ny, model.Ts)
         if o.formulation == "delta_u":     # its first move also acts on u_prev: no PD
             return None, dfilt
         return pd_gains(K, model, -np.log(dfilt.a) / model.Ts), dfilt
     if o.observer == "reduced":
         raise DesignError("observer", "the reduced observer needs states [y; dy/dt] with "
-                                      "y the measured positions (C = [I 0]) and one input per "
-                                      "output; use observer=full")
+                                      "y the measured positions (C = [I 0], dy/dt the second "
+                                      "half of the states) and one input per output; use "
+                                      "observer=full")
     return None, None
 
 

@@ -92,11 +92,26 @@ def _state_box(d: DesignRecord, scale: np.ndarray) -> Tuple[np.ndarray, str]:
         nz = np.nonzero(np.abs(C[i]) > 1e-9 * np.max(np.abs(C[i])))[0]
         if nz.size == 1:
             box[nz[0]] = scale[i] / abs(C[i, nz[0]])
+    how = "measured states over y_range"
+    if np.all(np.isnan(box)):       # no output reads one state alone (modal coordinates)
+        box = _seen_states(C, scale)
+        how = "the states the outputs see over the least-squares reading of y_range"
     pos = box[~np.isnan(box)]
     fill = (float(np.max(pos)) if pos.size else float(np.max(scale))) * rate
     box[np.isnan(box)] = fill
-    return box, (f"derived: measured states over y_range, the others over y_range x the "
-                 f"fastest open-loop rate {rate:.4g} 1/s")
+    return box, (f"derived: {how}, the others over that x the fastest open-loop rate "
+                 f"{rate:.4g} 1/s")
+
+
+def _seen_states(C: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """Per state, the largest |x_i| of the least-squares state x = pinv(C) y over the outputs'
+    box |y| <= scale (states that C does not see: NaN).  For a rotor in modal coordinates
+    read by sensors at two planes this bounds the rigid and bending coordinates at the
+    air-gap scale instead of the range times a rate."""
+    P = np.linalg.pinv(C)
+    seen = np.abs(np.diag(P @ C)) > 1e-6
+    box = np.abs(P) @ np.asarray(scale, float)
+    return np.where(seen & (box > 0), box, np.nan)
 
 
 def default_region(d: DesignRecord) -> Region:

@@ -16,6 +16,7 @@ from typing import Optional
 
 import numpy as np
 
+from ..certify.closed_loop import NOISE_SHARE, lost_limit
 from ..design.record import load_record
 from ..design.scheduled import ScheduledReference, load_schedule
 from ..sim.simulate import simulate
@@ -46,9 +47,10 @@ def runup(design, controller, grid, seconds: float = RUNUP_S, seed: int = 5,
         w[grid.w_index] = grid.lo + (grid.hi - grid.lo) * min(1.0, t / seconds)
         return w
     y0 = design.info.y0
+    limit = lost_limit(design)
     return simulate(plant, controller, Ts, steps, x0=x0, schedule=sched,
-                    disturbance=disturbance, noise=0.01 * float(np.min(scale)), seed=seed,
-                    stop=lambda t, y, x: bool(np.any(np.abs(y - y0) > 2.0 * scale)))
+                    disturbance=disturbance, noise=NOISE_SHARE * np.asarray(scale, float),
+                    seed=seed, stop=lambda t, y, x: bool(np.any(np.abs(y - y0) > limit)))
 
 
 #: The synchronous disturbance of the run-up with unbalance rejection: on each rotating
