@@ -69,7 +69,12 @@ def _offset_state(design: DesignRecord, y_off: np.ndarray) -> np.ndarray:
     return np.linalg.lstsq(C, y_off, rcond=None)[0]
 
 
-def envelope_run(design: DesignRecord, controller, steps: int = 1500, seed: int = 1, *,
+#: The certification run's length [periods]; a shorter run (the benchmarks' 300) ends
+#: before its last pulse has settled, so only a run this long is checked for settling.
+RUN_STEPS = 1500
+
+
+def envelope_run(design: DesignRecord, controller, steps: int = RUN_STEPS, seed: int = 1, *,
                  strict: bool = True):
     """The certification run: a lift-up and impacts on the nonlinear plant (``strict``
     False: a run that leaves twice the range ends there, ``stopped_at`` set, no error).
@@ -112,7 +117,7 @@ def envelope_run(design: DesignRecord, controller, steps: int = 1500, seed: int 
         raise DesignError("cert_offset", f"{what} leaves {where} at t = {res.stopped_at:.4g} "
                                          "s: the controller cannot hold the plant from there; "
                                          "lower cert_offset or cert_pulse, or retune the design")
-    off = unsettled(design, res)
+    off = unsettled(design, res) if steps >= RUN_STEPS else None
     if off is not None:
         raise DesignError("cert_offset", f"{what} has not settled at its end: output "
                                          f"{design.info.output_names[off[0]]} is {off[1]:.3g} "
