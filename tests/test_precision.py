@@ -119,7 +119,11 @@ def test_verify_fails_a_design_that_drops_the_plant_in_its_own_run(tmp_path):
     from ofmpc_gen.certify.verify import _closed_loop_ok, closed_loop_agreement
     from ofmpc_gen.design.record import load_record
     out = str(tmp_path / "cp1")
-    generate(CARTPOLE, {**RATE, "precision": "double", "M": 1}, out)
+    try:
+        generate(CARTPOLE, {**RATE, "precision": "double", "M": 1}, out)
+    except DesignError as exc:   # the certification run's own end already shows the loss
+        assert exc.field == "cert_offset" and "not settled" in str(exc)
+        return
     build_controller(out, "double", example=False)
     record = load_record(out)
     runs = [closed_loop_agreement(record, out, seed=s) for s in range(4, 16)]
