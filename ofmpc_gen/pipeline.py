@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import json
 import os
-from typing import Dict, List, Mapping, Optional, Tuple
+from typing import Callable, Dict, List, Mapping, Optional, Tuple
 
 from .certify.certificate import Certification, certificate_current, run_certification
 from .codegen.controller import check_generatable
@@ -81,9 +81,10 @@ def render_all(record: DesignRecord, cert: Certification,
 
 def generate(plant: str, overrides: Mapping[str, object], out_dir: str, *,
              recertify: bool = False, default_float: bool = False, method: str = "auto",
-             exact_seconds: float = 0.0) -> Tuple[List[str], Certification]:
+             exact_seconds: float = 0.0, notice: Optional[Callable[[str], None]] = None
+             ) -> Tuple[List[str], Certification]:
     """Design, certify every QP method and choose (or reuse a current certificate), render,
-    write.  ``method`` "das" or "ipm" certifies that method alone, uncapped (a part short of
+    write; the design's notices (defaults the user should know of) go to ``notice`` first.  ``method`` "das" or "ipm" certifies that method alone, uncapped (a part short of
     flash takes the interior point); "auto" keeps the certified one of least cost.
     ``exact_seconds`` > 0 adds the das solver's exact certification over the region with
     that budget per precision (:mod:`ofmpc_gen.certify.exact_cert`; kept while current).
@@ -93,6 +94,8 @@ def generate(plant: str, overrides: Mapping[str, object], out_dir: str, *,
     """
     check_out_dir(out_dir)
     record = build_design(plant, overrides)
+    for text in record.notices if notice is not None else ():
+        notice(text)
     check_generatable(record)
     # the same design kept on disk (another CPU's last bits) is rendered from its own text
     record, _, _ = adopt_kept(record, _kept_folders(out_dir, record.name))

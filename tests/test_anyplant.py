@@ -20,7 +20,7 @@ def test_two_outputs_one_input_controls_the_chosen_output():
     d = build_design(CARTPOLE)
     assert d.targets.Hsel.tolist() == [[1.0, 0.0]]          # p controlled, theta measured
     assert d.model.ny == 2 and d.model.nu == 1 and d.pd is None
-    xt, ut = d.targets(np.zeros(1), np.array([0.3]))
+    xt, ut = d.targets(np.zeros(d.aug.nd_const), np.array([0.3]))
     assert np.isclose((d.model.C @ xt)[0], 0.3) and abs(ut[0]) < 1e-12
 
 

@@ -197,6 +197,12 @@ def test_flexible_rotor_from_a_file_generates_certifies_both_precisions_and_veri
     assert gen.returncode == 0, gen.stderr
     cert = json.load(open(out_dir / "certificate.json"))
     assert cert["double"]["iterations"] and cert["float"]["iterations"]
+    # how much of the declared region the certification run uses, in the file and printed
+    reach = cert["region_run_reach"]
+    assert len(reach["xhat"]) == len(cert["region"]["xhat"]) and 0 < max(reach["xhat"]) <= 1
+    assert "  the certification run uses at most" in gen.stdout or \
+        "  the certification run leaves the declared region (F_A" in gen.stdout  # dhat 1.01
+    assert "note: y_range: the plant declares no sensor range" in gen.stderr
     ver = run("verify", str(out_dir), "--held-out", "1000")
     assert ver.returncode == 0, ver.stdout + ver.stderr
     ver = run("verify", str(out_dir))

@@ -18,14 +18,14 @@ certificate.json is about them.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import List
+from typing import List, Optional
 
 import numpy as np
 
 from ..design.exact_qp import ExactSolution
 from ..design.record import DesignRecord
 from ..design.region import Region, default_region, parameter_map
-from .closed_loop import scenario_gradients
+from .closed_loop import certification_run, run_reach
 from .instances import QpProblem, exact_solutions, sample_instances
 from .region import region_instances
 
@@ -50,6 +50,8 @@ class CertSet:
     validation_refs: List[ExactSolution]
     seed: int
     unit: str = "A"
+    #: How much of the region the closed-loop run uses (:func:`.closed_loop.run_reach`).
+    run_reach: Optional[dict] = None
 
     def counts(self) -> dict:
         """How many instances of each kind (certificate.json)."""
@@ -61,7 +63,7 @@ def certification_set(record: DesignRecord, problem: QpProblem, n: int, seed: in
                       n_region: int = N_REGION, n_validation: int = N_VALIDATION) -> CertSet:
     """The instances of a certification of ``record`` (module docstring), from ``seed``."""
     region = default_region(record)
-    g_cl = scenario_gradients(record)
+    g_cl, estimates = certification_run(record)
     n_region = min(n_region, max(0, n - len(g_cl)))
     draws = region_instances(record, n_region, seed, region)
     n_stress = max(0, n - len(g_cl) - n_region)
@@ -71,7 +73,8 @@ def certification_set(record: DesignRecord, problem: QpProblem, n: int, seed: in
     return CertSet(gs=gs, refs=refs[:len(gs)], n_closed_loop=len(g_cl), n_region=n_region,
                    n_stress=n_stress, region=region, Gt=parameter_map(record),
                    region_theta=draws.theta, validation_g=val.g,
-                   validation_refs=refs[len(gs):], seed=seed, unit=record.info.input_unit())
+                   validation_refs=refs[len(gs):], seed=seed, unit=record.info.input_unit(),
+                   run_reach=run_reach(estimates, region))
 
 
 __all__ = ["CertSet", "N_REGION", "N_VALIDATION", "certification_set"]

@@ -87,8 +87,10 @@ def envelope_run(design: DesignRecord, controller, steps: int = RUN_STEPS, seed:
     Raises
     ------
     DesignError
-        Naming ``cert_offset`` when the loop leaves twice the range: the design cannot hold
-        the plant from that start (lower cert_offset or cert_pulse, or retune).
+        When the loop leaves twice the range (the design cannot hold the plant): naming
+        ``cert_offset`` when it was lost from the initial offset, ``cert_pulse`` when after
+        a pulse (and which); or, for a run of full length, ``cert_offset`` when it has not
+        settled at its end.
     """
     plant, o = design.plant, design.options
     rng = np.random.default_rng(seed)
@@ -98,8 +100,8 @@ def envelope_run(design: DesignRecord, controller, steps: int = RUN_STEPS, seed:
     x0 = plant.x0 + (np.linalg.solve(Tx, dq) if Tx is not None else dq)
     reach = o.cert_pulse * disturbance_reach(design)
     pulse = np.zeros((steps, plant.nd))
-    for j in range(plant.nd):
-        k0 = int(steps * (0.3 + 0.6 * j / max(1, plant.nd)))
+    starts = [int(steps * (0.3 + 0.6 * j / max(1, plant.nd))) for j in range(plant.nd)]
+    for j, k0 in enumerate(starts):
         pulse[k0:k0 + 2, j] = reach[j] * rng.choice([-1.0, 1.0])
     y0 = design.info.y0
     limit = lost_limit(design)
@@ -107,16 +109,40 @@ def envelope_run(design: DesignRecord, controller, steps: int = RUN_STEPS, seed:
                    disturbance=lambda t: pulse[min(int(round(t / design.Ts)), steps - 1)],
                    noise=NOISE_SHARE * np.asarray(scale, float), seed=seed,
                    stop=lambda t, y, x: bool(np.any(np.abs(y - y0) > limit)))
-    if not strict:
-        return res
+    if strict:
+        _check_run(design, res, [k * design.Ts for k in starts], steps)
+    return res
+
+
+def _lost_after(design: DesignRecord, t_lost: float, pulse_times) -> Tuple[str, str]:
+    """(setting, what the loop was lost after) for a run lost at ``t_lost``: the last event
+    before it, the initial offset or a disturbance pulse (its channel)."""
+    o = design.options
+    before = [(t, j) for j, t in enumerate(pulse_times) if t <= t_lost]
+    if not before:
+        return "cert_offset", (f"from the initial offset ({o.cert_offset:g} of the range), "
+                               "before the first pulse")
+    t, j = max(before)
+    names = design.info.dist_names
+    name = names[j] if j < len(names) else f"d[{j}]"
+    rate = (" with the input rates limited to du_max" if o.du_max is not None else "")
+    return "cert_pulse", (f"{t_lost - t:.4g} s after the pulse on disturbance {name} at "
+                          f"t = {t:.4g} s ({o.cert_pulse:g} of its static reach){rate}")
+
+
+def _check_run(design: DesignRecord, res, pulse_times, steps: int) -> None:
+    """Refuse a certification run that was lost, naming the event it was lost after and the
+    setting that lowers it; or one of full length that has not settled at its end."""
+    o = design.options
     what = (f"the certification run (every output {o.cert_offset:g} of its range off the "
             f"operating point, pulses at {o.cert_pulse:g} of the actuators' reach)")
     if not np.isnan(res.stopped_at):
         where = "twice the range" if design.y_range is not None else \
             f"{DIVERGED_SCALES:g} times y_scale (the plant declares no range)"
-        raise DesignError("cert_offset", f"{what} leaves {where} at t = {res.stopped_at:.4g} "
-                                         "s: the controller cannot hold the plant from there; "
-                                         "lower cert_offset or cert_pulse, or retune the design")
+        key, after = _lost_after(design, float(res.stopped_at), pulse_times)
+        raise DesignError(key, f"{what} leaves {where} at t = {res.stopped_at:.4g} s, "
+                               f"{after}: the controller cannot hold the plant from there; "
+                               f"lower {key}, or retune the design")
     off = unsettled(design, res) if steps >= RUN_STEPS else None
     if off is not None:
         raise DesignError("cert_offset", f"{what} has not settled at its end: output "
@@ -127,7 +153,6 @@ def envelope_run(design: DesignRecord, controller, steps: int = RUN_STEPS, seed:
                                          f"{SETTLED:g}): the loop is lost or limit-cycling; "
                                          "retune the design (alpha, var_wd), or lower "
                                          "cert_offset or cert_pulse")
-    return res
 
 
 def run_gradients(design: DesignRecord, res) -> Tuple[np.ndarray, np.ndarray]:
@@ -157,6 +182,14 @@ def scenario_gradients(design: DesignRecord, steps: int = 1500, seed: int = 1) -
     """QP instances met in :func:`envelope_run` with the reference controller: rows
     [g; u_prev; f], the linear terms g (:func:`run_gradients`), with a rate limit u_prev,
     with output rows their free responses f (:func:`run_free_responses`)."""
+    return certification_run(design, steps, seed)[0]
+
+
+def certification_run(design: DesignRecord, steps: int = 1500, seed: int = 1
+                      ) -> Tuple[np.ndarray, np.ndarray]:
+    """(the instances of :func:`scenario_gradients`, the run's estimates [xhat, dhat] as
+    rows): the second says how much of the declared region the loop uses
+    (:func:`run_reach`)."""
     res = envelope_run(design, ReferenceController(design), steps, seed)
     gs, u_prev = run_gradients(design, res)
     parts = [gs]
@@ -164,8 +197,54 @@ def scenario_gradients(design: DesignRecord, steps: int = 1500, seed: int = 1) -
         parts.append(u_prev)
     if design.qp.y_rows != (0, 0):
         parts.append(run_free_responses(design, res, u_prev))
-    return np.hstack(parts)
+    return np.hstack(parts), np.hstack([np.asarray(res.xhat, float),
+                                        np.asarray(res.dhat, float)])
 
 
-__all__ = ["DIVERGED_SCALES", "NOISE_SHARE", "SETTLED", "SETTLE_SHARE", "envelope_run",
-           "lost_limit", "unsettled", "run_free_responses", "run_gradients", "scenario_gradients"]
+#: A region whose every part is this many times what the certification run reaches is
+#: reported as wide (draws mostly far from what the loop meets: most of them at limits).
+WIDE_REGION = 10.0
+
+
+def run_reach(estimates: np.ndarray, region) -> dict:
+    """How much of ``region`` the certification run's ``estimates`` ([xhat, dhat] rows)
+    use: per part, max |.| / half-width (above 1: the run leaves the region there; its own
+    instances are certified all the same, the region's statement is not about them)."""
+    nx = region.x.size
+    peak = np.max(np.abs(estimates), axis=0) if len(estimates) else np.zeros(
+        nx + region.d.size)
+
+    def share(v, w):
+        return np.where(w > 0, v / np.where(w > 0, w, 1.0), 0.0)
+    return {"xhat": share(peak[:nx], region.x).tolist(),
+            "dhat": share(peak[nx:nx + region.d.size], region.d).tolist(),
+            "xhat_peak": peak[:nx].tolist(), "dhat_peak": peak[nx:nx + region.d.size].tolist()}
+
+
+def reach_text(reach: dict, state_names, dist_names) -> str:
+    """One line on the run's reach: inside, outside (where), or the region far wider."""
+    x, dd = np.asarray(reach["xhat"]), np.asarray(reach["dhat"])
+    top = max(float(np.max(x, initial=0.0)), float(np.max(dd, initial=0.0)))
+    names = list(state_names) + list(dist_names)
+    both = np.concatenate([x, dd])
+    names = names if len(names) == both.size else \
+        [f"xhat[{i}]" for i in range(x.size)] + [f"dhat[{i}]" for i in range(dd.size)]
+    if top > 1.0:
+        out = [f"{n} {v:.3g}" for n, v in zip(names, both) if v > 1.0]
+        return (f"the certification run leaves the declared region ({', '.join(out)} of its "
+                "half-widths; its own instances are certified, the region's statement is "
+                "not about them): widen region_x / region_d")
+    text = (f"the certification run uses at most {top:.3g} of the declared region "
+            f"(xhat {float(np.max(x, initial=0.0)):.3g}, dhat "
+            f"{float(np.max(dd, initial=0.0)):.3g})")
+    if top > 0 and top * WIDE_REGION < 1.0:
+        wx = 2.0 * np.asarray(reach["xhat_peak"])
+        text += (f"; the region is over {WIDE_REGION:g}x wider than the loop's own reach: "
+                 "region_x=[" + ",".join(f"{v:.3g}" for v in wx) + "] (twice the run's) "
+                 "would draw closer to what the loop meets")
+    return text
+
+
+__all__ = ["DIVERGED_SCALES", "NOISE_SHARE", "SETTLED", "SETTLE_SHARE", "WIDE_REGION",
+           "certification_run", "envelope_run", "lost_limit", "reach_text", "run_free_responses",
+           "run_gradients", "run_reach", "scenario_gradients", "unsettled"]

@@ -107,7 +107,12 @@ def cross_check(job: Tuple[str, str], problem: QpProblem, cs: CertSet, first: Jo
                 return _failure(cert, cs.unit, cost_cap)
             val = validate(solver, problem, cs, counts_of(name, cert), cert.tol_du0,
                            cert.tol_violation)
-            return JobResult(cert=cert, search=first.search, validation=val)
+            search = first.search
+            if name != "das":     # its score depends on the counts, which were raised
+                score, _ = method_score(name, problem, solver, counts_of(name, cert),
+                                        cert.tol_du0)
+                search = search.rescored(score)
+            return JobResult(cert=cert, search=search, validation=val)
     except DesignError as exc:
         return str(exc).splitlines()[0][:300]
     except BuildError as exc:
@@ -163,6 +168,10 @@ def _run(name: str, precision: str, problem: QpProblem, cs: CertSet, solver: Com
         if search.worst_score > 1.0:
             cert = certify_counts(name, problem, *_with(problem, cs, search), precision,
                                   solver, cost_cap)
+            if cert.iterations is not None:    # what the search found, at the raised counts
+                score, _ = method_score(name, problem, solver, counts_of(name, cert),
+                                        cert.tol_du0)
+                search = search.rescored(score)
     if cert.iterations is None:
         raise DesignError("certificate", _failure(cert, cs.unit, cost_cap))
     val = validate(solver, problem, cs, counts_of(name, cert), cert.tol_du0,

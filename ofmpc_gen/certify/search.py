@@ -14,7 +14,7 @@ added to the certification instances) and the worst it found.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable, Mapping, Optional
 
 import numpy as np
@@ -43,11 +43,30 @@ class SearchResult:
     worst_score: float
     evaluations: int
     score: str
+    #: The population's theta rows (the rows of g).
+    population_theta: Optional[np.ndarray] = None
+    #: The worst score at the counts the climb ran at, when the counts were raised after it
+    #: (the other fields then hold the population's worst at the raised counts).
+    before_raise: Optional[float] = None
+
+    def rescored(self, score: Callable[[np.ndarray], np.ndarray]) -> "SearchResult":
+        """This result with its worst re-scored over the population at the final counts
+        (``score`` measures them); the climb's own worst kept as ``before_raise``."""
+        vals = np.asarray(score(self.g), float)
+        i = int(np.argmax(vals))
+        theta = self.population_theta[i] if self.population_theta is not None \
+            else self.worst_theta
+        return replace(self, worst_g=self.g[i], worst_theta=theta, worst_score=float(vals[i]),
+                       before_raise=self.worst_score)
 
     def to_dict(self) -> dict:
         """certificate.json's ``search`` entry (the worst instance's g in full)."""
-        return {"score": self.score, "worst": self.worst_score, "evaluations": self.evaluations,
-                "worst_theta": self.worst_theta.tolist(), "worst_g": self.worst_g.tolist()}
+        out = {"score": self.score, "worst": self.worst_score,
+               "evaluations": self.evaluations,
+               "worst_theta": self.worst_theta.tolist(), "worst_g": self.worst_g.tolist()}
+        if self.before_raise is not None:
+            out["worst_before_raise"] = self.before_raise
+        return out
 
 
 def method_score(name: str, problem: QpProblem, solver: CompiledQp,
@@ -83,7 +102,8 @@ def adversarial(Gt: np.ndarray, region: Region, theta: np.ndarray, score: Callab
     starts = theta[np.argsort(-s0, kind="stable")[:POPULATION]]
     w = worst_search(Gt, region, score, starts, budget, seed, spec)
     return SearchResult(g=w.population @ Gt.T, worst_g=w.g, worst_theta=w.theta,
-                        worst_score=w.score, evaluations=w.evaluations + len(theta), score=what)
+                        worst_score=w.score, evaluations=w.evaluations + len(theta), score=what,
+                        population_theta=w.population)
 
 
 __all__ = ["BUDGET", "POPULATION", "SearchResult", "adversarial", "das_search_iterations",

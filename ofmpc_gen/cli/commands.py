@@ -28,11 +28,18 @@ def _cmd_plants(args) -> int:
     return 0
 
 
+def _notice(text: str) -> None:
+    """A design notice (a default the user should know of) on stderr."""
+    print(f"note: {text}", file=sys.stderr)
+
+
 def _cmd_design(args) -> int:
     values = settings(args, args.plant)
     from ..design.build import build_design
     from ..design.summary import design_summary
     design = build_design(args.plant, values)
+    for note in design.notices:
+        _notice(note)
     text = design.to_json()
     if args.out:
         from ..codegen.writer import write_file
@@ -96,7 +103,7 @@ def _cmd_generate(args) -> int:
                                      f"{args.exact:g}")
     _, cert = generate(args.plant, values, args.out, recertify=args.recertify,
                        default_float=args.default_float, method=args.method,
-                       exact_seconds=args.exact or 0.0)
+                       exact_seconds=args.exact or 0.0, notice=_notice)
     _print_certificate(args.out, cert.data)
     return 0
 
@@ -135,6 +142,15 @@ def schedule_summary(label: str, data: dict) -> str:
     return "\n".join(lines)
 
 
+def _worst_text(search: dict) -> str:
+    """The search's worst score at the certified counts (and the climb's own, at the counts
+    before certification raised them)."""
+    text = format(search["worst"], ".3g")
+    if "worst_before_raise" in search:
+        text += f" (at the counts before they were raised: {search['worst_before_raise']:.3g})"
+    return text
+
+
 def _print_certificate(label: str, c: dict) -> None:
     from ..certify.certificate import choice_text, schedule_text
     unit = c.get("input_unit", "A")
@@ -154,7 +170,16 @@ def _print_certificate(label: str, c: dict) -> None:
         print(f"  region: fresh draws beyond tolerance {each(lambda p: str(v[p]['failures']))} "
               f"of {v['double']['draws']} ({both}), flagged correct "
               f"{each(lambda p: str(v[p]['false_alarms']))}; adversarial worst "
-              f"({s['double']['score']}) {each(lambda p: format(s[p]['worst'], '.3g'))}")
+              f"({s['double']['score']}) {each(lambda p: _worst_text(s[p]))}")
+    if c.get("region_run_reach"):
+        from ..certify.closed_loop import reach_text
+        from ..design.record import load_record
+        try:
+            rec = load_record(label)
+            names = (rec.model.state_names, rec.disturbance_state_names)
+        except (OSError, ValueError, KeyError):
+            names = ((), ())
+        print(f"  {reach_text(c['region_run_reach'], *names)}")
     print(f"  {choice_text(c)}")
     from ..certify.exact_cert import exact_text
     for line in exact_text(c):

@@ -7,7 +7,7 @@ blkdiag(I, Rs) instead of I).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
+from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -101,6 +101,36 @@ def augmented_matrices(model: DiscreteModel, Bd: np.ndarray, Cd: np.ndarray,
     Baug = np.vstack([model.B, np.zeros((nd, model.nu))])
     Caug = np.hstack([model.C, Cd])
     return Aaug, Baug, Caug
+
+
+def output_disturbances(model: DiscreteModel, controlled: Sequence[int]
+                        ) -> Tuple[np.ndarray, np.ndarray, Tuple[int, ...]]:
+    """(Bd, Cd, outputs) of the default disturbance model when the plant has fewer
+    disturbance channels than measurements: its own Bd, plus a constant output disturbance
+    on each ``controlled`` output (in order, skipping any that would fail the rank test of
+    eq. 2.4) until nd = ny.
+
+    With nd < ny the estimator cannot explain every steady-state mismatch of the
+    measurements, so the controlled outputs keep an offset under a disturbance the plant's
+    own channels do not describe exactly, or under its nonlinearity; with nd = ny and the
+    rank condition they do not (Maeder, Borrelli and Morari, Automatica 2009).  Only
+    controlled outputs take one (the output-disturbance model of DMC): a bias state on a
+    measured-only output is a modelling choice that can cost robustness (on
+    tests/plants/cartpole.py the pendulum angle's loses the pendulum), so it is left to
+    the user's Bd / Cd.  Where the controlled outputs do not reach nd = ny the plant's
+    model stays short, and the design says so."""
+    nx, ny = model.nx, model.ny
+    Bd, Cd, added = np.array(model.Bd, float), np.zeros((ny, model.nd)), []
+    for i in controlled:
+        if Bd.shape[1] >= ny:
+            break
+        Bt = np.hstack([Bd, np.zeros((nx, 1))])
+        Ct = np.hstack([Cd, np.eye(ny)[:, [int(i)]]])
+        if numerical_rank(np.block([[model.A - np.eye(nx), Bt], [model.C, Ct]])) \
+                == nx + Bt.shape[1]:
+            Bd, Cd = Bt, Ct
+            added.append(int(i))
+    return Bd, Cd, tuple(added)
 
 
 def augment(model: DiscreteModel, Bd: Optional[np.ndarray] = None,

@@ -14,10 +14,10 @@ import numpy as np
 
 from ..errors import DesignError
 from ..validate import per_channel
-from .augment import AugmentedModel, augment
+from .augment import AugmentedModel, augment, output_disturbances
 from .condense import condense, first_move_gain, loop_radius, pd_gains, previous_input_gain
 from .region import default_region
-from .estimator import Estimator, block_covariance, derivative_filter, kalman
+from .estimator import Estimator, block_covariance, derivative_filter, disturbance_scale, kalman
 from .linear import DiscreteModel, discretise, linearise, transform
 from .options import DesignOptions, resolve
 from .plants import get_plant
@@ -80,29 +80,84 @@ def _abs_input_limits(plant: PlantModel, o: DesignOptions):
 
 
 def _scales(plant: PlantModel, o: DesignOptions, ny: int):
-    """(y_scale of the alpha rule, y_range of the measurement check or None)."""
+    """(y_scale of the alpha rule, y_range of the measurement check or None, notices):
+    y_range is the option, else the plant's sensor_range, else its output_scale (with a
+    notice: a size for the weights is not a sensor's range)."""
     base = plant.output_scale
     y_scale = per_channel("y_scale", o.y_scale if o.y_scale is not None
                           else (base if base is not None else 1.0), ny, lower=0.0,
                           lower_open=True)
     if o.y_range == "off":
-        return y_scale, None
-    rng = o.y_range if o.y_range is not None else base
-    return y_scale, None if rng is None else per_channel("y_range", rng, ny, lower=0.0,
-                                                          lower_open=True)
+        return y_scale, None, ()
+    rng = o.y_range if o.y_range is not None else plant.sensor_range
+    if rng is not None or base is None:
+        return y_scale, None if rng is None else per_channel("y_range", rng, ny, lower=0.0,
+                                                              lower_open=True), ()
+    rng = per_channel("y_range", base, ny, lower=0.0, lower_open=True)
+    units = plant.output_units or ("",) * ny
+    text = ", ".join(f"{n} {v:.4g}{(' ' + u) if u else ''}"
+                     for n, v, u in zip(plant.output_names, rng, units))
+    return y_scale, rng, (
+        f"y_range: the plant declares no sensor range, so the controller takes |y - y0| "
+        f"beyond its output_scale ({text}) as a sensor fault and stops reading that "
+        f"measurement; set y_range to the sensors' range (or y_range=off)",)
 
 
-def _estimator(aug: AugmentedModel, o: DesignOptions, scale: np.ndarray, pairs=()) -> Estimator:
+def _disturbance_model(model: DiscreteModel, o: DesignOptions, pm: PlantModel):
+    """(augmented model, notices): the given Bd / Cd, else the plant's own disturbances,
+    with output disturbances added on the controlled outputs where it has fewer than
+    measurements (:func:`~.augment.output_disturbances`), and a notice either way."""
+    if o.Bd is not None or o.Cd is not None or model.nd >= model.ny:
+        return augment(model, o.Bd, o.Cd), ()
+    sel = selection(pm.output_names, o.controlled, model.nu, pm.controlled)
+    controlled = [int(np.argmax(row)) for row in sel]
+    Bd, Cd, added = output_disturbances(model, controlled)
+    short = (f"Bd/Cd: the plant has {model.nd} disturbance channel(s) for {model.ny} "
+             f"measurements, too few for offset-free tracking in general (the estimator "
+             f"cannot explain every steady-state mismatch)")
+    if Bd.shape[1] == model.ny:
+        names = ", ".join(pm.output_names[i] for i in added)
+        note = (f"{short}; constant output disturbances were added on {names} "
+                f"(nd = {model.ny}); give Bd and Cd to choose the model yourself")
+    else:
+        note = (f"{short}; the controlled outputs do not take enough output disturbances "
+                f"(rank test, eq. 2.4), so offset-free holds only for the plant's own "
+                f"disturbances on a linear plant: give Bd and Cd with nd = {model.ny}")
+    return augment(model, Bd, Cd), (note,)
+
+
+def _disturbance_variances(aug: AugmentedModel, o: DesignOptions, scale: np.ndarray,
+                           plant_nd: int) -> np.ndarray:
+    """var_wd per constant disturbance state: the option (a scalar, or a list for the plant's
+    channels or for every state), else 1 % of each one's size in the outputs' terms
+    (:func:`~.estimator.disturbance_scale`) squared; output disturbances the design added
+    (:func:`~.augment.output_disturbances`) take that default unless the list covers them."""
+    nd = aug.nd_const
+    default = (NOISE_SHARE * disturbance_scale(aug, scale)) ** 2
+    if o.var_wd is None:
+        return default
+    if np.ndim(o.var_wd) and len(o.var_wd) == nd:
+        return per_channel("var_wd", o.var_wd, nd, lower=0.0)
+    given = per_channel("var_wd", o.var_wd, plant_nd if nd > plant_nd and o.Bd is None
+                        and o.Cd is None else nd, lower=0.0)
+    return np.concatenate([given, default[len(given):]])
+
+
+def _estimator(aug: AugmentedModel, o: DesignOptions, scale: np.ndarray, pairs=(),
+               plant_nd: Optional[int] = None) -> Estimator:
     """Kalman gains from W0/V0 or the per-channel variances (rotating states: var_ws,
     default 100 var_wd of their channels; var_wn: default the certification run's noise,
-    1 % of ``scale``, the outputs' range)."""
+    1 % of ``scale``, the outputs' range; var_wd: default 1 % of each disturbance's size in
+    the outputs' terms, :func:`~.estimator.disturbance_scale`, squared)."""
     nx, nd, ny = aug.nx, aug.nd_const, aug.Caug.shape[0]
-    W0 = o.W0 if o.W0 is not None else block_covariance(nx, nd, o.var_wx, o.var_wd)
+    plant_nd = nd if plant_nd is None else plant_nd
+    var_wd = _disturbance_variances(aug, o, scale, plant_nd)
+    W0 = o.W0 if o.W0 is not None else block_covariance(nx, nd, o.var_wx, var_wd)
     if aug.ns and o.W0 is None:
         if o.var_ws is not None:
             ws = per_channel("var_ws", o.var_ws, aug.ns, lower=0.0)
         else:
-            wd = per_channel("var_wd", o.var_wd, nd, lower=0.0)
+            wd = per_channel("var_wd", var_wd, nd, lower=0.0)
             ws = 100.0 * np.array([wd[c] for p in pairs for c in p])
         W0 = np.diag(np.concatenate([np.diag(W0), ws]))
     if o.V0 is not None:
@@ -209,12 +264,16 @@ def build_design(plant: "str | PlantSpec", overrides: Optional[Mapping[str, Any]
     delta_u = o.formulation == "delta_u"
     if pm.state_transform is not None:
         model = transform(model, pm.state_transform, pm.transformed_state_names, pm.dist_transform)
-    aug = _delta_u_model(model, o) if delta_u else augment(model, o.Bd, o.Cd)
+    if delta_u:
+        aug, dist_notes = _delta_u_model(model, o), ()
+    else:
+        aug, dist_notes = _disturbance_model(model, o, pm)
     rot = _rotating(pm, lin, o) if o.unbalance else None
     if rot is not None:
-        aug_c, aug = aug, augment(model, o.Bd, o.Cd, rot[1], rot[2])
-    y_scale, y_range = _scales(pm, o, model.ny)
-    est = _estimator(aug, o, y_scale if y_range is None else y_range, rot[0] if rot else ())
+        aug_c, aug = aug, augment(model, aug.Bd, aug.Cd, rot[1], rot[2])
+    y_scale, y_range, notices = _scales(pm, o, model.ny)
+    est = _estimator(aug, o, y_scale if y_range is None else y_range, rot[0] if rot else (),
+                     model.nd)
     lo_u, hi_u = _abs_input_limits(pm, o) or (None, None)
     limits = input_limits(np.asarray(pm.u0, float), pm.coil, lo_u, hi_u)
     Q, R, P = _weights(model, pm, o, y_scale, limits)
@@ -240,7 +299,8 @@ def build_design(plant: "str | PlantSpec", overrides: Optional[Mapping[str, Any]
                           dfilter=dfilt, coil=pm.coil, limits=limits, y_scale=y_scale,
                           y_range=y_range, sync=sync, live_plant=pm,
                           closed_loop_radius=loop_radius(model.A, model.B, K,
-                                                         previous_input_gain(qp)))
+                                                         previous_input_gain(qp)),
+                          notices=dist_notes + notices)
     _check_late(record)
     return record
 

@@ -194,9 +194,10 @@ def condense(model: DiscreteModel, Q, R, P, N: int, M: int,
     predictions k = 1..``y_horizon`` (default N) and are soft with relative softness
     ``y_soft`` (:func:`soft_deltas`).  Raises DesignError when H is not positive definite
     or the prediction overflows."""
-    nx, nu, nd = model.nx, model.nu, model.nd
+    nx, nu = model.nx, model.nu
     Bd = model.Bd if Bd is None else np.asarray(Bd, float)
     Cd = np.zeros((model.ny, Bd.shape[1])) if Cd is None else np.asarray(Cd, float)
+    nd = Bd.shape[1]        # the estimate's disturbances (theta's dhat), not the plant's
     y_min = None if y_min is None else per_channel("y_min", y_min, model.ny)
     y_max = None if y_max is None else per_channel("y_max", y_max, model.ny)
     if y_min is not None and y_max is not None and np.any(y_min >= y_max):

@@ -151,6 +151,22 @@ def kalman(aug: AugmentedModel, W0, V0, rho: float = 0.0, form: str = "predictor
     return Estimator(L=L, Lc=Lc, Pcov=P, W=W, V=V, rho=rho, form=form, spectral_radius=rad)
 
 
+def disturbance_scale(aug: AugmentedModel, y_scale: np.ndarray) -> np.ndarray:
+    """The size of each constant disturbance channel in the outputs' terms: the d_i whose
+    steady-state effect on the outputs, Gd = C (I - A)^+ Bd + Cd (least squares where A has
+    an eigenvalue at 1), reaches y_scale on the output it moves most.  A default variance
+    in these units does not depend on the units the plant writes d in (newtons or
+    kilonewtons give the same estimator); a channel with no steady-state effect keeps 1."""
+    nx, nd = aug.nx, aug.nd_const
+    A, C = aug.Aaug[:nx, :nx], aug.Caug[:, :nx]
+    Gd = C @ np.linalg.lstsq(np.eye(nx) - A, aug.Bd[:, :nd], rcond=None)[0] + aug.Cd[:, :nd]
+    effect = np.max(np.abs(Gd) / np.asarray(y_scale, float).reshape(-1, 1), axis=0)
+    out = np.ones(nd)
+    ok = np.isfinite(effect) & (effect > 0.0)
+    out[ok] = 1.0 / effect[ok]
+    return out
+
+
 def block_covariance(nx: int, nd: int, var_wx, var_wd) -> np.ndarray:
     """W0 = blockdiag(var_wx I, var_wd I) (eq. 4.17a) from scalars or per-channel lists."""
     wx = per_channel("var_wx", var_wx, nx, lower=0.0)

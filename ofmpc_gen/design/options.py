@@ -75,8 +75,10 @@ class DesignOptions:
                                 group="estimator")
     var_wx: PerChannel = _opt(0.0, "state process-noise variance (scalar or list)",
                               group="estimator")
-    var_wd: PerChannel = _opt(1e-4, "disturbance process-noise variance (scalar or list)",
-                              group="estimator")
+    var_wd: Optional[PerChannel] = _opt(None, "disturbance process-noise variance (scalar or "
+                                              "list; default (1 % of the d whose steady-state "
+                                              "effect is y_range)^2: free of d's units)",
+                                        "disturbance units^2", group="estimator")
     var_wn: Optional[PerChannel] = _opt(None, "measurement noise variance (scalar or list; "
                                               "default (1 % of y_range, else of y_scale)^2, "
                                               "the certification run's noise)",
@@ -104,14 +106,11 @@ class DesignOptions:
                                     "steady-state targets may use, in (0, 1]; the rest is "
                                     "left for regulation (an unstable plant needs some)",
                                group="constraints")
-    y_min: Optional[PerChannel] = _opt(None, "lower output (air-gap) limit on the "
-                                             "predictions: soft QP rows (y_soft, y_horizon); "
-                                             "the generated C needs y_max too", "m",
-                                       group="constraints")
-    y_max: Optional[PerChannel] = _opt(None, "upper output (air-gap) limit on the "
-                                             "predictions: soft QP rows (y_soft, y_horizon); "
-                                             "the generated C needs y_min too", "m",
-                                       group="constraints")
+    y_min: Optional[PerChannel] = _opt(None, "lower output limit (absolute; with y_max) on the "
+                                             "predictions: soft QP rows (y_soft, y_horizon)",
+                                       "output units", group="constraints")
+    y_max: Optional[PerChannel] = _opt(None, "upper output limit (absolute; with y_min)",
+                                       "output units", group="constraints")
     y_horizon: Optional[int] = _opt(None, "output rows on the predictions k = 1..y_horizon "
                                           "(default N): fewer rows, a smaller generated "
                                           "solver", group="constraints")

@@ -74,6 +74,9 @@ class DesignRecord:
     closed_loop_radius: float
     sync: Optional[SynchronousModel] = None
     live_plant: Optional[PlantModel] = field(default=None, compare=False, repr=False)
+    #: What the user should know about defaults the design took (printed by design and
+    #: generate; not part of design.json).
+    notices: Tuple[str, ...] = field(default=(), compare=False, repr=False)
 
     @property
     def disturbance_state_names(self) -> Tuple[str, ...]:
@@ -82,12 +85,22 @@ class DesignRecord:
         names = tuple(self.info.dist_names)
         if self.options.formulation == "delta_u":    # Bd = B: one per input (u-hat - u_prev)
             names = tuple(f"d_{u}" for u in self.info.input_names)
-        elif len(names) != self.aug.nd_const:          # a Bd of the user's
-            names = tuple(f"d{i + 1}" for i in range(self.aug.nd_const))
+        elif len(names) != self.aug.nd_const:          # a Bd of the user's, or added ones
+            names = tuple(self._added_name(j) if j >= len(names) else names[j]
+                          for j in range(self.aug.nd_const)) \
+                if self.options.Bd is None and self.options.Cd is None \
+                else tuple(f"d{i + 1}" for i in range(self.aug.nd_const))
         if self.sync is None:
             return names
         from .synchronous import state_names
         return names + state_names(names, self.sync.pairs)
+
+    def _added_name(self, j: int) -> str:
+        """The name of disturbance state ``j`` that the design added (an output disturbance
+        on one output, :func:`~.augment.output_disturbances`): ``dy_<output>``."""
+        col = self.aug.Cd[:, j]
+        i = int(np.argmax(np.abs(col)))
+        return f"dy_{self.info.output_names[i]}"
 
     def augmented_at(self, omega: float) -> AugmentedModel:
         """The augmented model with the rotating states turning at ``omega`` [rad/s]

@@ -27,14 +27,25 @@ from .limits import input_reach
 from .record import DesignRecord
 
 
-def disturbance_reach(design: DesignRecord) -> np.ndarray:
+def disturbance_reach(design: DesignRecord, estimated: bool = False) -> np.ndarray:
     """Per disturbance channel, the constant disturbance whose input target just reaches a
-    coil limit (the actuator's static reach on that channel)."""
+    coil limit (the actuator's static reach on that channel): the plant's channels, or with
+    ``estimated`` every constant disturbance state of the estimate (the plant's, then any
+    the design added, :func:`~.augment.output_disturbances`)."""
     nx = design.model.nx
-    Tu = design.targets.T[nx:, :design.model.nd]          # ut = Tu d (r = 0)
+    n = design.aug.nd_const if estimated else design.model.nd
+    Tu = design.targets.T[nx:, :n]                          # ut = Tu d (r = 0)
     Gu, hu = design.limits.rows
     use = np.abs(Gu @ Tu)                                   # coil current per unit d_j
-    return np.array([np.min(hu[use[:, j] > 0] / use[use[:, j] > 0, j]) for j in range(Tu.shape[1])])
+    reach = np.array([np.min(hu[use[:, j] > 0] / use[use[:, j] > 0, j], initial=np.inf)
+                      for j in range(Tu.shape[1])])
+    # an added output disturbance: at most its output's range (on an output that is only
+    # measured no input answers it, and the reach is unbounded)
+    scale = run_scale(design)
+    for j in range(design.model.nd, n):
+        i = int(np.argmax(np.abs(design.aug.Cd[:, j])))
+        reach[j] = min(reach[j], float(scale[i]))
+    return reach
 
 
 def run_scale(design: DesignRecord) -> np.ndarray:
@@ -124,9 +135,11 @@ def default_region(d: DesignRecord) -> Region:
     else:
         x, src["xhat"] = _state_box(d, scale)
     if o.region_d is not None:
-        dd, src["dhat"] = per_channel("region_d", o.region_d, d.model.nd, lower=0.0), "given"
+        dd, src["dhat"] = per_channel("region_d", o.region_d, d.aug.nd_const,
+                                      lower=0.0), "given"
     else:
-        dd, src["dhat"] = disturbance_reach(d), "derived: the actuators' static reach"
+        dd, src["dhat"] = disturbance_reach(d, estimated=True), \
+            "derived: the actuators' static reach"
     if d.sync is not None:   # the rotating states: up to their channels' box
         dd = np.concatenate([dd, [dd[c] for p in d.sync.pairs for c in p]])
         src["dhat"] += "; the rotating unbalance states as their channels"

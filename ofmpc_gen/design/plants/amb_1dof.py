@@ -79,6 +79,7 @@ def build(p: Mapping[str, float]) -> PlantModel:
                      i_max=p["i_max"], i_min=None),
         input_units=("A",), output_units=("m",),
         output_scale=np.array([p["q0"]]),
+        sensor_range=np.array([p["q0"]]),    # the air gap: the rotor cannot leave it
     )
 
 
@@ -98,8 +99,9 @@ SPEC = PlantSpec(
         "P": "dare",
         "W0": [[4e-10, 0, 0], [0, 4e-10, 0], [0, 0, 1.0]],   # Table 3.2
         "V0": [[4e-10]],
-        # unused (V0 is given); the value the default was before it came from the range,
-        # kept so that the checked-in design records the same options
+        # unused (W0 and V0 are given); the values the defaults were before they came
+        # from the ranges, kept so that the checked-in design records the same options
+        "var_wd": 1e-4,
         "var_wn": 2.5e-11,
         "rho": 0.0,
     },

@@ -162,6 +162,7 @@ def build(p: Mapping[str, float]) -> PlantModel:
         state_transform=Tx, transformed_state_names=sensor_names,
         input_units=("A",) * 5, output_units=("m",) * 5,
         output_scale=np.full(5, p["g0"]),
+        sensor_range=np.full(5, p["g0"]),    # the air gap: the rotor cannot leave it
         # static unbalance turns (F_x, F_y), couple unbalance (M_x, M_y), at omega = w[0]
         synchronous=(("F_x", "F_y"), ("M_x", "M_y")), spin_input=0,
     )

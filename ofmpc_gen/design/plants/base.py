@@ -69,8 +69,9 @@ class PlantModel:
 
     Optional parts: ``coil`` (coil-current limits), ``input_limits`` ((u_min, u_max),
     absolute), ``state_transform`` / ``dist_transform`` (preferred coordinates),
-    ``output_scale`` (the outputs' physical size: the alpha rule's scale and the
-    measurement range by default), ``controlled`` (names of the controlled outputs;
+    ``output_scale`` (the outputs' physical size: the alpha rule's scale), ``sensor_range``
+    (|y - y0| a measurement can have; beyond it the controller takes a sensor fault;
+    default output_scale, with a notice), ``controlled`` (names of the controlled outputs;
     default all), ``input_units`` / ``output_units`` (for messages and the C header),
     ``synchronous`` (pairs of disturbance channels a rotor's unbalance drives, turning at
     the spin speed ``w[spin_input]`` [rad/s]; used by ``--set unbalance=true``,
@@ -98,6 +99,7 @@ class PlantModel:
     transformed_state_names: Optional[Tuple[str, ...]] = None
     dist_transform: Optional[np.ndarray] = None
     output_scale: Optional[np.ndarray] = None
+    sensor_range: Optional[np.ndarray] = None
     controlled: Optional[Tuple[str, ...]] = None
     input_limits: Optional[Tuple[np.ndarray, np.ndarray]] = None
     input_units: Optional[Tuple[str, ...]] = None

@@ -15,7 +15,9 @@
   ``Bdf`` (nq x nd, default ``Bf``).  The states are [q; q'].
 
 Both take the operating point ``x0`` / ``u0`` / ``y0`` (default 0 and ``C x0``), limits
-``u_min`` / ``u_max`` (absolute, per input), ``output_scale``, ``controlled``, names
+``u_min`` / ``u_max`` (absolute, per input), ``output_scale`` (the outputs' size for the
+weights), ``sensor_range`` (|y - y0| a sensor reads; default output_scale, with a
+notice), ``controlled``, names
 (``state_names``, ``input_names``, ``dist_names``, ``output_names``), units
 (``input_units``, ``output_units``), ``name``, ``description``, a sampling time ``Ts`` [s]
 and further design defaults ``design`` (a JSON object; in .npz / .mat a JSON string).
@@ -43,6 +45,7 @@ _STATE_SPACE = ("A", "B", "C")
 _SECOND_ORDER = ("M", "K", "Bf", "Cq")
 _KNOWN = set(_STATE_SPACE) | set(_SECOND_ORDER) | {
     "D", "Bd", "G", "Bdf", "omega", "x0", "u0", "y0", "u_min", "u_max", "output_scale",
+    "sensor_range",
     "controlled", "state_names", "input_names", "dist_names", "output_names", "input_units",
     "output_units", "name", "description", "Ts", "design"}
 
@@ -305,6 +308,9 @@ def load_linear_plant(path: str) -> PlantSpec:
     scale = f.vector("output_scale", ny)
     if scale is not None and np.any(scale <= 0):
         f.fail("output_scale", "must be > 0 for every output")
+    sensor = f.vector("sensor_range", ny)
+    if sensor is not None and np.any(sensor <= 0):
+        f.fail("sensor_range", "must be > 0 for every output")
     names = dict(state_names=state_names, input_names=f.names("input_names", nu, "u"),
                  dist_names=f.names("dist_names", nd, "d"),
                  output_names=f.names("output_names", ny, "y"))
@@ -338,7 +344,8 @@ def load_linear_plant(path: str) -> PlantSpec:
         w0 = np.array([p["omega"]]) if gyro is not None else np.zeros(0)
         return PlantModel(name=name, params=dict(p), x=x, u=u, d=d, w=w, xdot=xdot, y=y,
                           x0=x0.copy(), u0=u0.copy(), d0=np.zeros(nd), w0=w0,
-                          input_limits=limits, output_scale=scale, controlled=controlled,
+                          input_limits=limits, output_scale=scale, sensor_range=sensor,
+                          controlled=controlled,
                           **names, **units)
 
     params = () if gyro is None else (

@@ -11,7 +11,9 @@ controller.  From the operating point, on the nonlinear plant:
 
 Gaussian measurement noise with the design's own variance (var_wn, times ``noise_scale``).  Metrics (in the plant's units): the
 steady-state tracking error after the reference step and after the load step (offset-free:
-below 0.1 % of the range), peak deviations, settling times, the input extremes and the
+below 0.1 % of the range), the recovery after the pulse (back within 2 % of the range at
+the end of the run), that no fault status was seen (a lost loop or a rejected sensor fails), peak
+deviations, settling times, the input extremes and the
 limit margin, and the status flags seen.
 """
 from __future__ import annotations
@@ -31,6 +33,9 @@ GENERIC_PARAMS = {"duration_s": 0.0, "t_ref_frac": 0.1, "t_load_frac": 0.4,
                   "pulse_periods": 2, "noise_scale": 1.0, "seed": 3}
 #: Steady-state error of an offset-free loop, as a fraction of the output range.
 OFFSET_TOL = 1e-3
+#: After the pulse, the run must end back within this share of the range (the settling
+#: band): a loop that was lost, or sits elsewhere, fails; one still converging does not.
+RECOVERY_TOL = 0.02
 
 
 def _duration(d, par) -> float:
@@ -106,6 +111,7 @@ def _metrics(d, res, times, r_step, scale, noise_scale: float = 1.0) -> dict:
     r0 = Hsel @ y0
     err_ref = _window_error(res, span(t_ref, t_load), r0 + r_step, Hsel, y0)
     err_load = _window_error(res, span(t_load, t_pulse), r0 + r_step, Hsel, y0)
+    err_pulse = _window_error(res, span(t_pulse, float(t[-1]) + d.Ts), r0 + r_step, Hsel, y0)
     Gu, hu = d.limits.rows if d.limits is not None else (np.zeros((0, d.plant.nu)), np.zeros(0))
     margin = float(np.max((res.u - d.info.u0) @ Gu.T - hu)) if hu.size else float("-inf")
     rng_c = Hsel @ scale
@@ -119,6 +125,7 @@ def _metrics(d, res, times, r_step, scale, noise_scale: float = 1.0) -> dict:
                                                               np.argmax(Hsel, axis=1)],
             "ref_step": r_step.tolist(), "ref_error_rel": (err_ref / rng_c).tolist(),
             "load_error_rel": (err_load / rng_c).tolist(),
+            "recovery_error_rel": (err_pulse / rng_c).tolist(),
             "settle_2pct_s": settle,
             "peak_dev_rel": (np.max(np.abs(res.y_true - y0), axis=0) / scale).tolist(),
             "u_min": res.u.min(axis=0).tolist(), "u_max": res.u.max(axis=0).tolist(),
@@ -129,15 +136,35 @@ def _metrics(d, res, times, r_step, scale, noise_scale: float = 1.0) -> dict:
     return out
 
 
+#: Status bits of a fault the run must not show: the QP not converged, a measurement
+#: rejected (not finite, or beyond y_range), a reference rejected (the C's statuses).
+FAULT_BITS = {1: "NOT_CONVERGED", 2: "BAD_MEASUREMENT", 4: "BAD_REFERENCE", 8: "OUT_OF_RANGE"}
+
+
+def _within(errors, tols) -> bool:
+    """Every error below its tolerance (a NaN, a lost run, is not)."""
+    return all(bool(e < t) for e, t in zip(errors, tols))
+
+
 def _claims(d, m) -> list:
+    tol = m["offset_tol_rel"]
     worst = max(m["load_error_rel"] + m["ref_error_rel"])
-    ok = all(max(a, b) < tol for a, b, tol in zip(m["ref_error_rel"], m["load_error_rel"],
-                                                  m["offset_tol_rel"]))
+    ok = _within(m["ref_error_rel"], tol) and _within(m["load_error_rel"], tol)
+    rec = max(m["recovery_error_rel"])
+    faults = sorted({name for s in m["statuses_seen"] for bit, name in FAULT_BITS.items()
+                     if s & bit})
     return [Claim("offset-free", "no steady-state error after a reference step and under a "
                                  "constant load (below 0.1 % of the range, plus 3 standard "
                                  "errors of the noise)",
                   f"worst {100 * worst:.3g} % of the range (tolerance "
-                  f"{100 * min(m['offset_tol_rel']):.3g} %)", bool(ok)),
+                  f"{100 * min(tol):.3g} %)", bool(ok)),
+            Claim("recovery", f"back at the reference after the disturbance pulse: within "
+                              f"{100 * RECOVERY_TOL:g} % of the range at the end of the run",
+                  f"worst {100 * rec:.3g} % of the range",
+                  _within(m["recovery_error_rel"], [RECOVERY_TOL] * len(tol))),
+            Claim("statuses", "no fault status in the run (the QP converged and every "
+                              "measurement was read)",
+                  "none" if not faults else "seen: " + ", ".join(faults), not faults),
             Claim("limits", "the commanded inputs stay inside the limits",
                   f"margin {m['limit_margin']:.3g} (<= 0: inside)",
                   bool(m["limit_margin"] <= 1e-9))] + ([

@@ -1,0 +1,149 @@
+"""Defaults and verdicts that do not assume a bearing (issue 27): the disturbance variances in
+the outputs' terms, output disturbances where a plant has too few, the sensor-range notice,
+the certification run's refusal naming the event it was lost after, the generic scenario's
+recovery and status verdicts, and the search's worst at the certified counts."""
+import json
+import os
+
+import numpy as np
+import pytest
+
+from ofmpc_gen.certify.closed_loop import envelope_run
+from ofmpc_gen.certify.search import SearchResult
+from ofmpc_gen.design import build_design
+from ofmpc_gen.design.reference import ReferenceController
+from ofmpc_gen.errors import DesignError
+from ofmpc_gen.sim.scenarios import generic
+
+HERE = os.path.join(os.path.dirname(__file__), "plants")
+CSTR = os.path.join(HERE, "cstr.py")
+CARTPOLE = os.path.join(HERE, "cartpole.py")
+ROTOR = os.path.join(HERE, "flex_rotor.json")
+AFTI = os.path.join(HERE, "afti16.json")
+
+
+def _rotor_in(tmp_path, factor: float) -> str:
+    """The flexible rotor with its disturbance forces in units of ``factor`` newtons."""
+    data = json.load(open(ROTOR))
+    data["Bdf"] = (factor * np.asarray(data["Bdf"], float)).tolist()
+    path = str(tmp_path / f"rotor_{factor:g}.json")
+    json.dump(data, open(path, "w"))
+    return path
+
+
+def test_disturbance_units_do_not_change_the_controller(tmp_path):
+    newton, kilo = build_design(_rotor_in(tmp_path, 1.0)), build_design(_rotor_in(tmp_path, 1e3))
+    nx = newton.model.nx
+    assert np.allclose(kilo.K, newton.K, rtol=1e-9, atol=0.0)
+    # the same estimator: its disturbance rows in kN are the newton ones / 1000
+    assert np.allclose(kilo.est.L[:nx], newton.est.L[:nx], rtol=0.0,
+                       atol=1e-6 * np.abs(newton.est.L[:nx]).max())
+    assert np.allclose(1e3 * kilo.est.L[nx:], newton.est.L[nx:], rtol=0.0,
+                       atol=1e-6 * np.abs(newton.est.L[nx:]).max())
+
+
+def test_too_few_disturbances_get_output_disturbances_and_a_notice():
+    d = build_design(CSTR)                        # measures CA and T, controls T
+    assert d.aug.nd_const == d.model.ny == 2
+    assert d.disturbance_state_names == ("dCAi", "dy_T")
+    assert any(n.startswith("Bd/Cd:") and "added on T" in n for n in d.notices)
+    own = build_design(CSTR, {"Bd": d.model.Bd.tolist()})     # the plant's own model, as given
+    assert own.aug.nd_const == 1 and not any(n.startswith("Bd/Cd:") for n in own.notices)
+    # the cart-pole's controlled p is an integrator (the rank test refuses a bias on it) and
+    # its measured-only angle takes none: the model stays short, and the notice says so
+    cp = build_design(CARTPOLE)
+    assert cp.aug.nd_const == 1 and any("give Bd and Cd with nd = 2" in n for n in cp.notices)
+
+
+def test_a_scalar_var_wd_covers_the_plants_channels_and_the_added_ones_take_the_default():
+    d = build_design(CSTR, {"var_wd": 0.5})
+    wd = np.diag(d.est.W)[d.model.nx:]
+    default = np.diag(build_design(CSTR).est.W)[d.model.nx:]
+    assert wd[0] == 0.5 and wd[1] == default[1] and 0.0 < wd[1] < 0.5
+    assert np.array_equal(np.diag(build_design(CSTR, {"var_wd": [0.5, 0.25]}).est.W)[2:],
+                          [0.5, 0.25])
+
+
+def test_the_generic_scenario_fails_offset_free_without_enough_disturbances():
+    """The reactor measured in CA and T, controlled in T: with its one feed disturbance the
+    load step leaves T off (the estimator cannot explain both measurements); with the
+    default model (an output disturbance added) it is offset-free."""
+    par = dict(generic.GENERIC_PARAMS)
+    d = build_design(CSTR)
+    own = generic.generic_scenario(par, {"Bd": d.model.Bd.tolist()}, None, True, plant=CSTR)
+    full = generic.generic_scenario(par, {}, None, True, plant=CSTR)
+    verdict = lambda r: {c.ref: c.holds for c in r.claims}  # noqa: E731
+    assert not verdict(own)["offset-free"]
+    assert all(verdict(full).values()), [(c.ref, c.ours) for c in full.claims]
+
+
+def test_generic_claims_fail_a_lost_loop_and_a_fault_status():
+    m = {"offset_tol_rel": [1e-3], "ref_error_rel": [1e-5], "load_error_rel": [1e-5],
+         "recovery_error_rel": [float("nan")], "statuses_seen": [0, 8, 9],
+         "limit_margin": -1.0}
+    claims = {c.ref: c for c in generic._claims(None, m)}
+    assert claims["offset-free"].holds and not claims["recovery"].holds
+    assert not claims["statuses"].holds and "OUT_OF_RANGE" in claims["statuses"].ours
+    assert "NOT_CONVERGED" in claims["statuses"].ours
+
+
+def test_sensor_range_from_output_scale_is_a_notice():
+    assert any(n.startswith("y_range:") for n in build_design(CSTR).notices)
+    assert not build_design("amb_cone").notices             # the air gap is declared
+    assert not any(n.startswith("y_range:")
+                   for n in build_design(CSTR, {"y_range": [3.0, 20.0]}).notices)
+
+
+def test_a_plant_file_declares_its_sensor_range(tmp_path):
+    data = json.load(open(ROTOR))
+    data["sensor_range"] = [5e-4] * len(data["output_scale"])
+    path = str(tmp_path / "rotor.json")
+    json.dump(data, open(path, "w"))
+    d = build_design(path)
+    assert np.allclose(d.y_range, 5e-4) and not d.notices
+    data["sensor_range"] = [0.0] * len(data["output_scale"])
+    json.dump(data, open(path, "w"))
+    with pytest.raises(DesignError) as exc:
+        build_design(path)
+    assert exc.value.field == "sensor_range"
+
+
+def test_a_run_lost_after_a_pulse_names_cert_pulse_and_lowering_it_works():
+    """The aircraft with its inputs rate-limited holds its initial offset but not the
+    full-reach pulse: the refusal names the pulse (not the offset, which does not help),
+    and the remedy it names works."""
+    d = build_design(AFTI, {"precision": "double", "du_max": 3})
+    with pytest.raises(DesignError) as exc:
+        envelope_run(d, ReferenceController(d))
+    assert exc.value.field == "cert_pulse" and "after the pulse" in str(exc.value)
+    assert "du_max" in str(exc.value)
+    d = build_design(AFTI, {"precision": "double", "du_max": 3, "cert_pulse": 0.1})
+    assert np.isnan(envelope_run(d, ReferenceController(d)).stopped_at)
+
+
+def test_the_search_worst_is_rescored_at_the_raised_counts():
+    from ofmpc_gen.cli.commands import _worst_text
+    g = np.arange(6.0).reshape(3, 2)
+    s = SearchResult(g=g, worst_g=g[2], worst_theta=np.ones(2), worst_score=3.5, evaluations=9,
+                     score="ipm: first-move error / 1e-06", population_theta=-g)
+    r = s.rescored(lambda gs: np.array([0.2, 0.9, 0.4]))
+    assert r.worst_score == 0.9 and r.before_raise == 3.5
+    assert np.array_equal(r.worst_g, g[1]) and np.array_equal(r.worst_theta, -g[1])
+    text = _worst_text(r.to_dict())
+    assert text.startswith("0.9") and "before they were raised: 3.5" in text
+    assert "worst_before_raise" not in s.to_dict() and _worst_text(s.to_dict()) == "3.5"
+
+
+def test_the_run_reach_says_inside_outside_or_far_wider():
+    from ofmpc_gen.certify.closed_loop import reach_text, run_reach
+    from ofmpc_gen.design.region import Region
+    region = Region(x=np.array([1.0, 10.0]), d=np.array([2.0]), r=np.zeros(1), source={})
+    inside = run_reach(np.array([[0.5, -3.0, 0.1], [-0.2, 1.0, -0.4]]), region)
+    assert inside["xhat"] == [0.5, 0.3] and inside["dhat"] == [0.2]
+    assert reach_text(inside, ("p", "v"), ("f",)).startswith(
+        "the certification run uses at most 0.5 of the declared region")
+    out = run_reach(np.array([[0.5, -30.0, 0.1]]), region)
+    text = reach_text(out, ("p", "v"), ("f",))
+    assert "leaves the declared region (v 3 of its half-widths" in text and "region_x" in text
+    small = run_reach(np.array([[0.01, 0.05, 0.01]]), region)
+    assert "region_x=[0.02,0.1]" in reach_text(small, ("p", "v"), ("f",))
