@@ -147,3 +147,49 @@ def test_the_run_reach_says_inside_outside_or_far_wider():
     assert "leaves the declared region (v 3 of its half-widths" in text and "region_x" in text
     small = run_reach(np.array([[0.01, 0.05, 0.01]]), region)
     assert "region_x=[0.02,0.1]" in reach_text(small, ("p", "v"), ("f",))
+    blind = run_reach(np.array([[0.5, -3.0, 0.1]]), region, blind=32)
+    assert blind["out_of_range_periods"] == 32
+    assert "in 32 periods a measurement was beyond y_range" in reach_text(blind, (), ())
+
+
+def _afti_in_radians(tmp_path) -> str:
+    data = json.load(open(AFTI))
+    c = np.pi / 180.0
+    Tx, Tu, Ty = np.diag([1.0, c, c, c]), np.diag([c, c]), np.diag([c, c])
+    A, B, C = (np.asarray(data[k], float) for k in "ABC")
+    data.update(name="afti16_rad", A=(Tx @ A @ np.linalg.inv(Tx)).tolist(),
+                B=(Tx @ B @ np.linalg.inv(Tu)).tolist(), C=(Ty @ C @ np.linalg.inv(Tx)).tolist(),
+                u_min=(c * np.asarray(data["u_min"])).tolist(),
+                u_max=(c * np.asarray(data["u_max"])).tolist(),
+                input_units="rad", output_units="rad")
+    path = str(tmp_path / "afti16_rad.json")
+    json.dump(data, open(path, "w"))
+    return path
+
+
+def test_a_plant_without_output_scale_is_told_its_size_and_units_then_do_not_matter(tmp_path):
+    """The aircraft in degrees declares no output_scale: the note says 1 deg is taken as the
+    outputs' size; written in radians with that size given (y_scale = 1 deg in rad), the
+    controller is the same in consistent units (the weights, noise, disturbance variances
+    and region all follow the scales)."""
+    deg = build_design(AFTI, {"precision": "double"})
+    assert any(n.startswith("y_scale:") and "taken as 1 deg" in n for n in deg.notices)
+    c = np.pi / 180.0
+    rad = build_design(_afti_in_radians(tmp_path), {"precision": "double", "y_scale": c})
+    assert not any(n.startswith("y_scale:") for n in rad.notices)
+    K = np.linalg.inv(np.diag([c, c])) @ rad.K @ np.diag([1.0, c, c, c])
+    assert np.allclose(K, deg.K, rtol=0.0, atol=1e-9 * np.abs(deg.K).max())
+    assert (rad.N, rad.M) == (deg.N, deg.M)
+
+
+def test_an_active_set_holding_both_sides_of_a_box_is_not_a_solution():
+    """The aircraft in radians met a QP whose DAQP answer (on the equilibrated QP) held both
+    sides of one input's box: the equality QP's least-squares point sat between them, and
+    the multipliers on the two opposite rows made it look stationary, so z = 0 was taken as
+    exact (25 deg off).  One variable, |z| <= 1, g = -5: the optimum is z = 1."""
+    from ofmpc_gen.design.exact_qp import solution_on, solve_exact
+    H, g = np.array([[1.0]]), np.array([-5.0])
+    G, h = np.array([[1.0], [-1.0]]), np.array([1.0, 1.0])
+    assert solution_on(H, g, G, h, np.array([True, True])) is None
+    assert np.allclose(solution_on(H, g, G, h, np.array([True, False])).z, [1.0])
+    assert np.allclose(solve_exact(H, g, G, h).z, [1.0])

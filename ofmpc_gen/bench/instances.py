@@ -2,11 +2,11 @@
 
 Per controller: the linear terms g met in a closed-loop run of the reference
 controller on the nonlinear plant (start off centre, noise, a disturbance pulse
-on every channel: the run of :func:`ofmpc_gen.generate.envelope_run`),
-plus :func:`ofmpc_gen.certify.sample_instances` (operating envelope, saturating
+on every channel: the run of :func:`ofmpc_gen.certify.closed_loop.envelope_run`),
+plus :func:`ofmpc_gen.certify.instances.sample_instances` (operating envelope, saturating
 states, constructed constraint-active and degenerate cases).  The measurements
 y of the closed-loop run drive the whole-``step`` benchmark.  Every g has its
-exact reference solution (:func:`ofmpc_gen.certify.exact_solutions`).
+exact reference solution (:func:`ofmpc_gen.certify.instances.exact_solutions`).
 """
 from __future__ import annotations
 

@@ -63,7 +63,7 @@ def certification_set(record: DesignRecord, problem: QpProblem, n: int, seed: in
                       n_region: int = N_REGION, n_validation: int = N_VALIDATION) -> CertSet:
     """The instances of a certification of ``record`` (module docstring), from ``seed``."""
     region = default_region(record)
-    g_cl, estimates = certification_run(record)
+    g_cl, estimates, blind = certification_run(record)
     n_region = min(n_region, max(0, n - len(g_cl)))
     draws = region_instances(record, n_region, seed, region)
     n_stress = max(0, n - len(g_cl) - n_region)
@@ -74,7 +74,7 @@ def certification_set(record: DesignRecord, problem: QpProblem, n: int, seed: in
                    n_stress=n_stress, region=region, Gt=parameter_map(record),
                    region_theta=draws.theta, validation_g=val.g,
                    validation_refs=refs[len(gs):], seed=seed, unit=record.info.input_unit(),
-                   run_reach=run_reach(estimates, region))
+                   run_reach=run_reach(estimates, region, blind))
 
 
 __all__ = ["CertSet", "N_REGION", "N_VALIDATION", "certification_set"]

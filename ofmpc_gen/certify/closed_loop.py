@@ -185,11 +185,15 @@ def scenario_gradients(design: DesignRecord, steps: int = 1500, seed: int = 1) -
     return certification_run(design, steps, seed)[0]
 
 
+#: The step status bit of a measurement beyond y_range (the C's OUT_OF_RANGE).
+OUT_OF_RANGE_BIT = 8
+
+
 def certification_run(design: DesignRecord, steps: int = 1500, seed: int = 1
-                      ) -> Tuple[np.ndarray, np.ndarray]:
+                      ) -> Tuple[np.ndarray, np.ndarray, int]:
     """(the instances of :func:`scenario_gradients`, the run's estimates [xhat, dhat] as
-    rows): the second says how much of the declared region the loop uses
-    (:func:`run_reach`)."""
+    rows, the periods in which a measurement was beyond y_range and not read): the second
+    says how much of the declared region the loop uses (:func:`run_reach`)."""
     res = envelope_run(design, ReferenceController(design), steps, seed)
     gs, u_prev = run_gradients(design, res)
     parts = [gs]
@@ -197,8 +201,9 @@ def certification_run(design: DesignRecord, steps: int = 1500, seed: int = 1
         parts.append(u_prev)
     if design.qp.y_rows != (0, 0):
         parts.append(run_free_responses(design, res, u_prev))
+    blind = int(np.sum((np.asarray(res.status, int) & OUT_OF_RANGE_BIT) != 0))
     return np.hstack(parts), np.hstack([np.asarray(res.xhat, float),
-                                        np.asarray(res.dhat, float)])
+                                        np.asarray(res.dhat, float)]), blind
 
 
 #: A region whose every part is this many times what the certification run reaches is
@@ -206,10 +211,11 @@ def certification_run(design: DesignRecord, steps: int = 1500, seed: int = 1
 WIDE_REGION = 10.0
 
 
-def run_reach(estimates: np.ndarray, region) -> dict:
+def run_reach(estimates: np.ndarray, region, blind: int = 0) -> dict:
     """How much of ``region`` the certification run's ``estimates`` ([xhat, dhat] rows)
     use: per part, max |.| / half-width (above 1: the run leaves the region there; its own
-    instances are certified all the same, the region's statement is not about them)."""
+    instances are certified all the same, the region's statement is not about them), and
+    ``blind``, the periods whose measurement was beyond y_range (not read)."""
     nx = region.x.size
     peak = np.max(np.abs(estimates), axis=0) if len(estimates) else np.zeros(
         nx + region.d.size)
@@ -218,11 +224,23 @@ def run_reach(estimates: np.ndarray, region) -> dict:
         return np.where(w > 0, v / np.where(w > 0, w, 1.0), 0.0)
     return {"xhat": share(peak[:nx], region.x).tolist(),
             "dhat": share(peak[nx:nx + region.d.size], region.d).tolist(),
-            "xhat_peak": peak[:nx].tolist(), "dhat_peak": peak[nx:nx + region.d.size].tolist()}
+            "xhat_peak": peak[:nx].tolist(), "dhat_peak": peak[nx:nx + region.d.size].tolist(),
+            "out_of_range_periods": int(blind)}
 
 
 def reach_text(reach: dict, state_names, dist_names) -> str:
-    """One line on the run's reach: inside, outside (where), or the region far wider."""
+    """One line on the run's reach: inside, outside (where), or the region far wider; and
+    the periods in which it ran on its prediction alone (a measurement beyond y_range)."""
+    blind = int(reach.get("out_of_range_periods", 0))
+    text = _reach_line(reach, state_names, dist_names)
+    if blind:
+        text += (f"; in {blind} periods a measurement was beyond y_range and the controller "
+                 "ran on its prediction alone (status OUT_OF_RANGE): if the sensors read "
+                 "further, set y_range to their range")
+    return text
+
+
+def _reach_line(reach: dict, state_names, dist_names) -> str:
     x, dd = np.asarray(reach["xhat"]), np.asarray(reach["dhat"])
     top = max(float(np.max(x, initial=0.0)), float(np.max(dd, initial=0.0)))
     names = list(state_names) + list(dist_names)
@@ -245,6 +263,6 @@ def reach_text(reach: dict, state_names, dist_names) -> str:
     return text
 
 
-__all__ = ["DIVERGED_SCALES", "NOISE_SHARE", "SETTLED", "SETTLE_SHARE", "WIDE_REGION",
-           "certification_run", "envelope_run", "lost_limit", "reach_text", "run_free_responses",
+__all__ = ["DIVERGED_SCALES", "NOISE_SHARE", "OUT_OF_RANGE_BIT", "SETTLED", "SETTLE_SHARE",
+           "WIDE_REGION", "certification_run", "envelope_run", "lost_limit", "reach_text", "run_free_responses",
            "run_gradients", "run_reach", "scenario_gradients", "unsettled"]

@@ -1,7 +1,7 @@
 """The one Jinja environment of the code generator, and where templates and static C live.
 
-``templates/`` beside the package in a source checkout, the ``ofmpc_gen.templates``
-package data when installed from a wheel.  ``*.j2`` files are Jinja templates (names and
+``templates/`` beside the package in a source checkout, the package data ``templates`` of
+``ofmpc_gen`` when installed from a wheel.  ``*.j2`` files are Jinja templates (names and
 printed numbers only: every computation happens in Python); ``*.c`` files there are
 static C, copied verbatim into a generated folder (the QP algorithms).
 """

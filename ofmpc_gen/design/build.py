@@ -87,12 +87,18 @@ def _scales(plant: PlantModel, o: DesignOptions, ny: int):
     y_scale = per_channel("y_scale", o.y_scale if o.y_scale is not None
                           else (base if base is not None else 1.0), ny, lower=0.0,
                           lower_open=True)
+    size = () if o.y_scale is not None or base is not None else (
+        f"y_scale: the plant declares no output_scale, so the outputs' size is taken as 1 "
+        f"{_units_text(plant, ny)}: the alpha rule's weights, the certification run's "
+        f"offset (cert_offset of it) and noise (1 %) follow it, so a plant written in other "
+        f"units gets another controller; give output_scale in the plant or --set "
+        f"y_scale=...",)
     if o.y_range == "off":
-        return y_scale, None, ()
+        return y_scale, None, size
     rng = o.y_range if o.y_range is not None else plant.sensor_range
     if rng is not None or base is None:
         return y_scale, None if rng is None else per_channel("y_range", rng, ny, lower=0.0,
-                                                              lower_open=True), ()
+                                                              lower_open=True), size
     rng = per_channel("y_range", base, ny, lower=0.0, lower_open=True)
     units = plant.output_units or ("",) * ny
     text = ", ".join(f"{n} {v:.4g}{(' ' + u) if u else ''}"
@@ -141,6 +147,14 @@ def _disturbance_variances(aug: AugmentedModel, o: DesignOptions, scale: np.ndar
     given = per_channel("var_wd", o.var_wd, plant_nd if nd > plant_nd and o.Bd is None
                         and o.Cd is None else nd, lower=0.0)
     return np.concatenate([given, default[len(given):]])
+
+
+def _units_text(plant: PlantModel, ny: int) -> str:
+    """The outputs' units for a message ("output unit" where the plant names none)."""
+    units = tuple(plant.output_units or ())
+    if len(set(units)) == 1 and units[0]:
+        return units[0]
+    return "output unit" + (f" ({', '.join(units)})" if any(units) else "")
 
 
 def _estimator(aug: AugmentedModel, o: DesignOptions, scale: np.ndarray, pairs=(),

@@ -208,17 +208,23 @@ def solution_on(H, g, G, h, act, *, scale_g: Optional[float] = None,
                 status: str = "") -> Optional[ExactSolution]:
     """The exact solution if ``act`` (bool per row) is an optimal active set, else None.
 
-    The equality QP on ``act`` is solved and accepted when it is primal feasible and a
-    multiplier vector >= 0 makes it stationary (the tolerances of :func:`solve_exact`)."""
+    The equality QP on ``act`` is solved and accepted when its rows hold as equalities (a
+    set that cannot, such as both sides of one input's box, is refused: its least-squares
+    point satisfies neither, and opposite multipliers would make it look stationary), it
+    is primal feasible and a multiplier vector >= 0 makes it stationary (the tolerances of
+    :func:`solve_exact`)."""
     if scale_g is None:
         scale_g = max(1.0, float(np.max(np.abs(g), initial=0.0)))
     if scale_h is None:
         scale_h = max(1.0, float(np.max(np.abs(h), initial=0.0)))
+    act = np.asarray(act, bool)
     z, lamA, rnorm = _equality_qp(H, g, G[act], h[act])
     lam = np.zeros(G.shape[0])
     lam[act] = lamA
     feas = float(np.max(G @ z - h, initial=-np.inf))
-    if feas <= POLISH_FEAS_TOL * scale_h and rnorm <= POLISH_DUAL_TOL * scale_g:
+    tight = float(np.max(np.abs(G[act] @ z - h[act]), initial=0.0))
+    if tight <= POLISH_FEAS_TOL * scale_h and feas <= POLISH_FEAS_TOL * scale_h \
+            and rnorm <= POLISH_DUAL_TOL * scale_g:
         return ExactSolution(z=z, lam=lam, active=np.array(act, bool), polished=True,
                              residuals=kkt_residuals(H, g, G, h, z, lam, m),
                              clarabel_status=status)

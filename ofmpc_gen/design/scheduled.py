@@ -50,7 +50,7 @@ class ScheduleSettings:
     lo, hi : float
         Its range.
     model_tol, peak_max_dB, hysteresis : float
-        The grid's acceptance limits (:func:`~ofmpc_gen.schedule.grid.choose_grid`).
+        The grid's acceptance limits (:func:`~ofmpc_gen.design.speed_grid.choose_grid`).
     default_float : bool
         Float is the headers' default precision (``generate --float``), every cell's too.
     """

@@ -6,7 +6,7 @@ generated ``<name>_qp.c`` / ``<name>_qp.h`` with the problem's data and kernels,
 static algorithm copied verbatim.  Its certification hook lives in :mod:`ofmpc_gen.certify`
 (it needs the compiler: :mod:`~ofmpc_gen.certify.schedules` for the interior point,
 :mod:`~ofmpc_gen.certify.das_schedule` for the dual active set), keyed by
-:attr:`QpMethod.name` in :func:`ofmpc_gen.certify.certificate.certify_method`; its cost
+:attr:`QpMethod.name` in :func:`ofmpc_gen.certify.jobs.certify_counts`; its cost
 model (:meth:`QpMethod.cost`) lets the toolchain pick the cheapest method that certifies.  Every method exports a C entry point ``<name>_qp_<method>_solve`` named by
 :meth:`QpMethod.entry` with the same signature, the same status codes and info struct
 (:mod:`ofmpc_gen.codegen.abi`).

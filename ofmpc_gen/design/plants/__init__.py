@@ -5,7 +5,7 @@ on the cone's bearings).  A user plant is a Python
 module that defines ``SPEC = PlantSpec(...)`` (see ``docs/plants.md``); it is
 used either by registering it::
 
-    from ofmpc_gen.plants import register
+    from ofmpc_gen.design.plants import register
     register(my_module.SPEC)
 
 or, from the command line, by passing its path instead of a name

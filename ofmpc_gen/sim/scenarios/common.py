@@ -17,7 +17,7 @@ class FastExactQP(ExactQP):
 
     H is positive definite, so when the unconstrained minimiser -H^-1 g satisfies
     G z <= h it *is* the unique optimum; otherwise Clarabel + polish
-    (:class:`ofmpc_gen.controller.ExactQP`).  Same answers, much faster near the centre.
+    (:class:`ofmpc_gen.design.reference.ExactQP`).  Same answers, much faster near the centre.
     """
 
     def __init__(self, H, G, soft=None):
