@@ -3,6 +3,7 @@ space and second-order rotor form), plant parameters in their own namespace, def
 from the plant (horizon, moves, weights, noise, region), the PD read-off only where the
 states are [y; dy/dt], and the exact reference on a badly scaled QP."""
 import json
+import re
 import os
 import subprocess
 import sys
@@ -200,8 +201,8 @@ def test_flexible_rotor_from_a_file_generates_certifies_both_precisions_and_veri
     # how much of the declared region the certification run uses, in the file and printed
     reach = cert["region_run_reach"]
     assert len(reach["xhat"]) == len(cert["region"]["xhat"]) and 0 < max(reach["xhat"]) <= 1
-    assert "  the certification run uses at most" in gen.stdout or \
-        "  the certification run leaves the declared region (F_A" in gen.stdout  # dhat 1.01
+    assert re.search(r"\n  the certification run (uses at most|leaves the declared region)",
+                     gen.stdout)
     assert "note: y_range: the plant declares no sensor range" in gen.stderr
     ver = run("verify", str(out_dir), "--held-out", "1000")
     assert ver.returncode == 0, ver.stdout + ver.stderr

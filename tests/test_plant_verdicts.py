@@ -180,6 +180,12 @@ def test_a_plant_without_output_scale_is_told_its_size_and_units_then_do_not_mat
     K = np.linalg.inv(np.diag([c, c])) @ rad.K @ np.diag([1.0, c, c, c])
     assert np.allclose(K, deg.K, rtol=0.0, atol=1e-9 * np.abs(deg.K).max())
     assert (rad.N, rad.M) == (deg.N, deg.M)
+    # the region: airspeed V (not measured) over the nominal loop's reach, in ft/s either way
+    from ofmpc_gen.design.region import default_region
+    rd, rr = default_region(deg), default_region(rad)
+    assert np.allclose(rr.x, np.array([1.0, c, c, c]) * rd.x, rtol=1e-6, atol=0.0)
+    assert np.allclose(rr.d, c * rd.d, rtol=1e-6) and np.allclose(rr.r, c * rd.r, rtol=1e-9)
+    assert "nominal loop's reach" in rd.source["xhat"]
 
 
 def test_an_active_set_holding_both_sides_of_a_box_is_not_a_solution():

@@ -9,8 +9,8 @@ Clarabel is run at tight tolerances; its solution identifies an active set, on
 which the equality-constrained QP is solved exactly (null-space method, then
 multipliers by non-negative least squares, so that linearly dependent active
 rows -- degenerate vertices of the coil polytope -- are handled).  The polished
-point is accepted only if it is primal feasible (1e-12) and a multiplier
-vector >= 0 makes it stationary (NNLS residual 1e-11, relative).  Candidate
+point is accepted only if its active rows hold as equalities and it is primal feasible
+(1e-12), and multipliers >= 0 make it stationary (NNLS residual 1e-11, relative).  Candidate
 sets, in order: {lam > s} and three threshold variants; then primal-dual
 active-set updates from Clarabel's set; then every subset of the rows Clarabel
 cannot resolve (slack and multiplier both small, at most MAX_AMBIGUOUS rows).
@@ -42,8 +42,7 @@ from ..errors import DesignError
 #: Clarabel tolerances used for the reference (absolute and relative).
 CLARABEL_TOL = 1e-12
 #: Acceptance tolerances of the polish, relative to the data scale.
-POLISH_FEAS_TOL = 1e-12
-POLISH_DUAL_TOL = 1e-11
+POLISH_FEAS_TOL, POLISH_DUAL_TOL = 1e-12, 1e-11
 #: DAQP's primal tolerance: its active set then passes the polish's 1e-12 feasibility test.
 DAQP_PRIMAL_TOL = 1e-12
 #: Largest number of unresolved rows whose subsets are enumerated.
@@ -208,11 +207,8 @@ def solution_on(H, g, G, h, act, *, scale_g: Optional[float] = None,
                 status: str = "") -> Optional[ExactSolution]:
     """The exact solution if ``act`` (bool per row) is an optimal active set, else None.
 
-    The equality QP on ``act`` is solved and accepted when its rows hold as equalities (a
-    set that cannot, such as both sides of one input's box, is refused: its least-squares
-    point satisfies neither, and opposite multipliers would make it look stationary), it
-    is primal feasible and a multiplier vector >= 0 makes it stationary (the tolerances of
-    :func:`solve_exact`)."""
+    The equality QP on ``act`` is solved and accepted when its rows hold as equalities (not
+    both sides of one box), it is primal feasible and multipliers >= 0 make it stationary."""
     if scale_g is None:
         scale_g = max(1.0, float(np.max(np.abs(g), initial=0.0)))
     if scale_h is None:
@@ -222,9 +218,8 @@ def solution_on(H, g, G, h, act, *, scale_g: Optional[float] = None,
     lam = np.zeros(G.shape[0])
     lam[act] = lamA
     feas = float(np.max(G @ z - h, initial=-np.inf))
-    tight = float(np.max(np.abs(G[act] @ z - h[act]), initial=0.0))
-    if tight <= POLISH_FEAS_TOL * scale_h and feas <= POLISH_FEAS_TOL * scale_h \
-            and rnorm <= POLISH_DUAL_TOL * scale_g:
+    tight = max(feas, float(np.max(np.abs(G[act] @ z - h[act]), initial=0.0)))
+    if tight <= POLISH_FEAS_TOL * scale_h and rnorm <= POLISH_DUAL_TOL * scale_g:
         return ExactSolution(z=z, lam=lam, active=np.array(act, bool), polished=True,
                              residuals=kkt_residuals(H, g, G, h, z, lam, m),
                              clarabel_status=status)
@@ -324,10 +319,8 @@ def solve_unscaled(H, g, G, h) -> ExactSolution:
     -------
     ExactSolution
     """
-    H = np.asarray(H, float)
-    g = np.asarray(g, float).reshape(-1)
-    G = np.asarray(G, float)
-    h = np.asarray(h, float).reshape(-1)
+    H, G = np.asarray(H, float), np.asarray(G, float)
+    g, h = np.asarray(g, float).reshape(-1), np.asarray(h, float).reshape(-1)
     if not (np.all(np.isfinite(g)) and np.all(np.isfinite(H)) and np.all(np.isfinite(G))
             and np.all(np.isfinite(h))):
         raise DesignError("g", "QP data must be finite")

@@ -10,7 +10,8 @@ u_prev (rate limits ``du_max``: rows centred on it; the delta-u form: g holds it
 holds u_prev, over the input limits' box; with rate rows the QP's instance is
 p = [g; u_prev] = P theta (:func:`parameter_map`).  By default the region follows from the plant
 (:func:`default_region`): measured positions over their physical range, their rates over the
-range times the fastest open-loop rate, the disturbances up to what the actuators can hold,
+range times the fastest open-loop rate (states [y; dy/dt]; other unmeasured states over the
+nominal loop's reach), the disturbances up to what the actuators can hold,
 references over a quarter of the range; the ``region_x``, ``region_d``, ``region_r``
 options override each part.
 """
@@ -93,11 +94,11 @@ class Region:
 
 
 def _state_box(d: DesignRecord, scale: np.ndarray) -> Tuple[np.ndarray, str]:
-    """Measured states over the range; the others over the range times the fastest rate."""
+    """Measured states over the range; the others, where the states are [y; dy/dt], over the
+    range times the fastest rate, else over what the nominal loop reaches
+    (:func:`_loop_reach`)."""
     m = d.model
     C = m.C
-    rate = float(np.max(np.abs(np.log(np.abs(np.linalg.eigvals(m.A)) + 1e-300)))) / m.Ts
-    rate = max(rate, 1.0 / (m.Ts * 1000.0))
     box = np.full(m.nx, np.nan)
     for i in range(C.shape[0]):
         nz = np.nonzero(np.abs(C[i]) > 1e-9 * np.max(np.abs(C[i])))[0]
@@ -107,11 +108,63 @@ def _state_box(d: DesignRecord, scale: np.ndarray) -> Tuple[np.ndarray, str]:
     if np.all(np.isnan(box)):       # no output reads one state alone (modal coordinates)
         box = _seen_states(C, scale)
         how = "the states the outputs see over the least-squares reading of y_range"
+    if d.dfilter is None and np.any(np.isnan(box)):   # not [y; dy/dt]: the loop's own reach
+        reach = _loop_reach(d, scale)
+        fill = np.isnan(box) & (reach > 0)
+        box[fill] = reach[fill]
+        if not np.any(np.isnan(box)):
+            return box, (f"derived: {how}, the others over the nominal loop's reach from "
+                         "offsets of y_range and disturbance steps at the static reach")
+        how += ", others over the nominal loop's reach"
+    rate = float(np.max(np.abs(np.log(np.abs(np.linalg.eigvals(m.A)) + 1e-300)))) / m.Ts
+    rate = max(rate, 1.0 / (m.Ts * 1000.0))
     pos = box[~np.isnan(box)]
     fill = (float(np.max(pos)) if pos.size else float(np.max(scale))) * rate
     box[np.isnan(box)] = fill
     return box, (f"derived: {how}, the others over that x the fastest open-loop rate "
                  f"{rate:.4g} 1/s")
+
+
+#: Periods of the nominal loop's responses :func:`_loop_reach` follows (a stable loop
+#: has settled long before; each response stops once it has decayed to 1e-6 of its peak).
+REACH_PERIODS = 4000
+
+
+def _loop_reach(d: DesignRecord, scale: np.ndarray) -> np.ndarray:
+    """Per state, the largest |xhat_j| of the nominal unconstrained loop on the model (the
+    design's estimator, targets and first-move gain; the estimate starting at zero, as in
+    the certification run) over the box of initial output offsets (each output up to its
+    range, any combination: the sum of the responses' magnitudes to each one's
+    least-squares state) and over the disturbances (each channel's constant step or
+    2-period pulse at its static reach, all channels together): what the closed loop's
+    estimate reaches from the operating envelope, in each state's own units (a plant in
+    other units gets the same region, scaled)."""
+    m, aug = d.model, d.aug
+    nx, nxa = m.nx, aug.Aaug.shape[0]
+    K = d.K[:, :nx]
+    Tx, Tu = d.targets.T[:nx, :aug.nd], d.targets.T[nx:, :aug.nd]
+    Ku = np.hstack([-K, Tu + K @ Tx])       # u = ut - K (xh - xt), [xt; ut] = T [dhat; 0]
+    L = d.est.L
+    # [x; xa]+ = [[A, B Ku], [L C, Aaug + Baug Ku - L Caug]] [x; xa] + [Bd; 0] d
+    Z = np.block([[m.A, m.B @ Ku], [L @ m.C, aug.Aaug + aug.Baug @ Ku - L @ aug.Caug]])
+    n = nx + nxa
+    offsets = np.array([np.concatenate([np.linalg.lstsq(m.C, s * e, rcond=None)[0],
+                                        np.zeros(nxa)]) for s, e in zip(scale, np.eye(m.ny))])
+    reach_d = disturbance_reach(d)          # the plant's channels, as the run's pulses
+    chans = [j for j in range(m.nd) if np.isfinite(reach_d[j]) and reach_d[j] > 0]
+    push = np.zeros((len(chans), n))
+    for row, j in enumerate(chans):
+        push[row, :nx] = m.Bd[:, j] * reach_d[j]
+    steps, pulses = np.zeros_like(push), push @ Z.T + push
+    peak_o, peak_d = np.zeros(nx), np.zeros(nx)
+    for _ in range(REACH_PERIODS):
+        offsets = offsets @ Z.T
+        steps = steps @ Z.T + push
+        pulses = pulses @ Z.T
+        peak_o = np.maximum(peak_o, np.sum(np.abs(offsets[:, nx:2 * nx]), axis=0))
+        peak_d = np.maximum(peak_d, np.sum(np.maximum(np.abs(steps[:, nx:2 * nx]),
+                                                      np.abs(pulses[:, nx:2 * nx])), axis=0))
+    return np.maximum(peak_o, peak_d)
 
 
 def _seen_states(C: np.ndarray, scale: np.ndarray) -> np.ndarray:
