@@ -199,3 +199,11 @@ def test_an_active_set_holding_both_sides_of_a_box_is_not_a_solution():
     assert solution_on(H, g, G, h, np.array([True, True])) is None
     assert np.allclose(solution_on(H, g, G, h, np.array([True, False])).z, [1.0])
     assert np.allclose(solve_exact(H, g, G, h).z, [1.0])
+
+
+def test_a_long_unstable_tail_is_named_as_the_first_remedy():
+    from ofmpc_gen.certify.certificate import _horizon_remedy
+    long = build_design("amb_cone", {"N": 60})          # M = 2: 58 frozen steps
+    text = _horizon_remedy(long)
+    assert text.startswith("a shorter horizon N (default ") and "58 steps" in text
+    assert _horizon_remedy(build_design("amb_cone")) == ""   # N = 30: 28 steps, 5.4-fold

@@ -1,4 +1,4 @@
-"""Benchmark of the generated controller against the QP solvers users would pick (issue 5).
+"""Benchmark of the generated controller against the QP solvers users would pick (docs/benchmark.md).
 
 - :mod:`.instances`  the instance set (closed loop + operating envelope + degenerate)
 - :mod:`.harness`    the C driver, wall-clock and callgrind runs

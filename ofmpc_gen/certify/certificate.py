@@ -265,6 +265,20 @@ def _float_cause(record: DesignRecord, spec, only_float: bool) -> str:
             f"{tol:g} {unit}: precision=double certifies it for a double-precision FPU; ")
 
 
+def _horizon_remedy(record: DesignRecord) -> str:
+    """The horizon as a remedy, first, where an unstable mode grows more than
+    :data:`~ofmpc_gen.design.plant_defaults.TAIL_GROWTH`-fold over the steps after the last
+    move (the inputs frozen there: the QP's conditioning grows with its square); else ""."""
+    from ..design.plant_defaults import TAIL_GROWTH, default_horizon
+    radius = float(np.max(np.abs(np.linalg.eigvals(record.model.A))))
+    tail = record.N - record.M
+    if not radius > 1.0 or tail <= 0 or radius ** tail <= TAIL_GROWTH:
+        return ""
+    return (f"a shorter horizon N (default {default_horizon(radius, record.M)}: the inputs "
+            f"are frozen after move {record.M}, and the unstable mode grows "
+            f"{radius ** tail:.3g}-fold over the last {tail} steps), ")
+
+
 def run_certification(record: DesignRecord, design_json: Optional[str] = None,
                       n: int = CERT_INSTANCES, seed: int = CERT_SEED,
                       only: Optional[List[str]] = None) -> Certification:
@@ -295,7 +309,8 @@ def run_certification(record: DesignRecord, design_json: Optional[str] = None,
             why_not(results[(k, "double")]) is None for k in names)
         raise DesignError("certificate", _float_cause(record, spec, only_float)
                           + "no QP method certifies: " + "; ".join(
-            f"{k}: {e['why']}" for k, e in entries.items()) + f" (remedies: fewer moves M "
+            f"{k}: {e['why']}" for k, e in entries.items()) + " (remedies: "
+            + _horizon_remedy(record) + f"fewer moves M "
             f"(NV = M x nu = {spec.nv}; das applies up to {NV_MAX}), a smaller declared region "
             "(region_x / region_d / region_r), or a better conditioned design (R, alpha)"
             + ("; with output rows a larger give y_soft or fewer constrained steps "

@@ -1,4 +1,4 @@
-"""``simulate`` and ``report`` subcommands (the seed's experiments, issue 4).
+"""``simulate`` and ``report`` subcommands (the seed's experiments and the generic scenario).
 
 Wiring (ofmpc_gen/cli.py)::
 

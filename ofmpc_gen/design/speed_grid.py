@@ -1,4 +1,4 @@
-"""The speed grid of a scheduled controller, chosen from the data (issue 14, part 2).
+"""The speed grid of a scheduled controller, chosen from the data (docs/scheduling.md).
 
 The generated scheduled folder is :mod:`ofmpc_gen.schedule`; its Python statement is
 :mod:`.scheduled`.

@@ -1,4 +1,4 @@
-"""Unbalance rejection: a disturbance that rotates with the rotor (issue 14, part 3).
+"""Unbalance rejection: a disturbance that rotates with the rotor (docs/scheduling.md).
 
 A rotor's unbalance is a force (static unbalance) and a moment (couple unbalance) fixed in
 the rotor, so in the bearing frame they turn at the spin speed omega.  With

@@ -1,4 +1,4 @@
-"""Speed-scheduled OF-MPC (issue 14, part 2): a design per cell of a scheduling variable.
+"""Speed-scheduled OF-MPC (docs/scheduling.md): a design per cell of a scheduling variable.
 
 - :mod:`ofmpc_gen.design.speed_grid`: the cells, chosen from the data (model error and
   closed loop per cell) -- a design-stage module, re-exported here;

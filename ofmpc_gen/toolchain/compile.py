@@ -15,7 +15,7 @@ import subprocess
 from dataclasses import dataclass
 from typing import Optional, Sequence, Tuple
 
-#: Warning set every generated file must pass (DESIGN/issue 3).
+#: Warning set every generated file must pass (docs/generated-c.md).
 STRICT_FLAGS: Tuple[str, ...] = ("-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion",
                                  "-Wshadow", "-Werror")
 

@@ -1,4 +1,4 @@
-"""Faults in the loop (issue 6) on the amb_cone rig: sensor stuck / NaN / out of range, an
+"""Faults in the loop on the amb_cone rig: sensor stuck / NaN / out of range, an
 amplifier saturating below its rating, a coil losing half its force, bias-current drift,
 and (faults_mc.py) a Monte Carlo of plant-model mismatch.
 

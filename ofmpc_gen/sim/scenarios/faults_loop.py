@@ -192,7 +192,7 @@ class Bench:
         m.update(extra)
         m["coils_inside_limits"] = all(inside_limits(r.coils, self.d) for _, r in self.runs)
         m["c_controller_cases"] = self.c_cases
-        claim = Claim("issue 6", "the controller never commands coil currents outside [0, i_max]",
+        claim = Claim("faults: coil limits", "the controller never commands coil currents outside [0, i_max]",
                       f"[{m['coil_cmd_min_A']:.3g}, {m['coil_cmd_max_A']:.4g}] A; {claims_text}",
                       m["coils_inside_limits"])
         return ScenarioResult(self.name, m, [claim], lambda out: _plot(self.name, self.runs, out))

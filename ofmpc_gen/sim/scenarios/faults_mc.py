@@ -1,4 +1,4 @@
-"""Monte Carlo of plant-model mismatch (issue 6; seed section 1.3: a 10 % gap uncertainty
+"""Monte Carlo of plant-model mismatch (seed section 1.3: a 10 % gap uncertainty
 moves k_s within +-30 % and k_i within +-20 %).
 
 Each draw takes ratios ri = k_i'/k_i in 1 +- ki_pct / 100 and rs = k_s'/k_s in
@@ -215,7 +215,7 @@ def mc_scenario(par, ov, c_dir, quick) -> ScenarioResult:
     cases = run_draws(pairs, par, ov, c_dir, quick)
     progress(name, "long runs: the four corners of the box and the first n_long draws")
     m = _summary(cases, _long_runs(b, par, dist, quick, pairs), par, b)
-    claims = [Claim("issue 6", "the controller never commands coil currents outside [0, i_max]",
+    claims = [Claim("mismatch: coil limits", "the controller never commands coil currents outside [0, i_max]",
                     f"[{m['coil_cmd_min_A']:.3g}, {m['coil_cmd_max_A']:.4g}] A over {n} draws",
                     m["coils_inside_limits"]),
               Claim("seed sec. 1.3", "robust to k_s +-30 %, k_i +-20 %",

@@ -1,4 +1,4 @@
-"""Run-up of the gyroscopic flywheel with an unbalance (issue 14, parts 2-4): ``rotor-runup``.
+"""Run-up of the gyroscopic flywheel with an unbalance: ``rotor-runup``.
 
 ``amb_flywheel`` (Jp / Jd = 0.88) is run up from standstill to ``rpm_max`` in ``ramp_s``
 seconds and held for ``dwell_s``, on the nonlinear plant, with an ISO 21940 static
@@ -149,14 +149,14 @@ def _claims(m):
     td = m["standstill_touchdown_rpm"]
     ratio = m["top_orbit_ratio"]
     return [
-        Claim("issue 14 (1)", f"the standstill design does not carry the flywheel to {top:.0f} "
+        Claim("run-up: standstill design", f"the standstill design does not carry the flywheel to {top:.0f} "
               "rpm", f"touchdown at {td:.0f} rpm" if td else "no touchdown", td is not None),
-        Claim("issue 14 (2)", "the scheduled OF-MPC stays stable in ISO zone A over the whole "
+        Claim("run-up: scheduled", "the scheduled OF-MPC stays stable in ISO zone A over the whole "
               "run-up", f"{m['scheduled_cells']} cells, largest probe peak "
               f"{m['scheduled_worst_peak_dB']:.2f} dB, no touchdown, top-speed orbit "
               f"{m['scheduled_top_orbit_um']:.3g} um",
               m["scheduled_touchdown_rpm"] is None and m["scheduled_worst_peak_dB"] < 9.5),
-        Claim("issue 14 (3)", "unbalance rejection cuts the synchronous orbit at the top speed "
+        Claim("run-up: unbalance rejection", "unbalance rejection cuts the synchronous orbit at the top speed "
               "by at least 10x", f"{m['scheduled_top_orbit_um']:.3g} um -> "
               f"{m['scheduled+unbalance_top_orbit_um']:.3g} um ({ratio:.0f}x); on the ramp "
               f"from {m['rpm_from']:.0f} rpm the largest orbit {m['scheduled_ramp_orbit_um']:.3g}"

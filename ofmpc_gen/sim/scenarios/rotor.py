@@ -1,4 +1,4 @@
-"""A strongly gyroscopic rotor against speed (issue 14, part 1): ``rotor-speed``.
+"""A strongly gyroscopic rotor against speed: ``rotor-speed``.
 
 On ``amb_flywheel`` (Jp / Jd = 0.88, module docstring of the plant) the OF-MPC designed at
 standstill is put in the loop with the plant linearised at each speed of a grid (design
@@ -10,7 +10,7 @@ damped modes (a Campbell diagram with the controller in the loop).  The seed's c
 rotor runs the same grid for reference: its standstill design holds.
 
 Not here: the generated C of a scheduled controller, the interpolation between grid
-points and the unbalance rejection (issue 14, parts 2-3).
+points and the unbalance rejection (``rotor-runup``).
 """
 from __future__ import annotations
 
@@ -87,11 +87,11 @@ def _claims(m, par):
     top = float(par["rpm_max"])
     lost = m["rotor_standstill_unstable_rpm"] or m["rotor_standstill_leaves_zone_A_rpm"]
     return [
-        Claim("issue 14 (1)", f"on {m['rotor_plant']} the standstill design loses stability or "
+        Claim("rotor: standstill design", f"on {m['rotor_plant']} the standstill design loses stability or "
               f"leaves ISO zone A below {top:g} rpm",
               f"unstable from {m['rotor_standstill_unstable_rpm']} rpm, out of zone A from "
               f"{m['rotor_standstill_leaves_zone_A_rpm']} rpm (grid)", lost is not None),
-        Claim("issue 14 (2, at the grid points)", "a design at each speed stays stable in "
+        Claim("rotor: a design per grid speed", "a design at each speed stays stable in "
               "zone A (< 9.5 dB) over the range",
               f"largest peak {m['rotor_scheduled_max_peak_dB']:.2f} dB "
               f"({zone(m['rotor_scheduled_max_peak_dB'])}), radius "
