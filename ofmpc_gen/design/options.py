@@ -129,8 +129,8 @@ class DesignOptions:
     u_max: Optional[PerChannel] = _opt(None, "upper limit of each input (absolute; with u_min)",
                                        "input units", group="constraints")
     y_range: Optional[Union[str, PerChannel]] = _opt(
-        None, "physical range of each measurement: |y - y0| beyond it is a sensor fault "
-              "(default the plant's output_scale; 'off': no range check)", "output units",
+        None, "physical range of each measurement: |y - y0| beyond it is a sensor fault (default "
+              "the plant's sensor_range, else output_scale; 'off': no check)", "output units",
         group="constraints")
     cert_offset: float = _opt(0.4, "certification run: initial offset of every output, as a "
                                    "fraction of y_range (or y_scale)", group="certification")
@@ -149,10 +149,10 @@ class DesignOptions:
                                             "or 'double' (for a double-precision FPU, when "
                                             "float cannot be certified; a float build stops "
                                             "with #error)", group="certification")
-    Bd: Optional[Matrix] = _opt(None, "disturbance input matrix of the augmented model "
-                                      "(default: the plant's)", group="estimator")
-    Cd: Optional[Matrix] = _opt(None, "disturbance output matrix of the augmented model "
-                                      "(default: 0)", group="estimator")
+    Bd: Optional[Matrix] = _opt(None, "disturbance input matrix (default: the plant's; where "
+                                      "nd < ny with Cd on the controlled outputs)",
+                                group="estimator")
+    Cd: Optional[Matrix] = _opt(None, "disturbance output matrix (default: 0)", group="estimator")
     check_stability: bool = _opt(True, "refuse a design whose unconstrained loop A - B K is "
                                        "not stable (false: for analysis only; such a design "
                                        "cannot be generated)")
