@@ -133,15 +133,19 @@ def with_exact(record: DesignRecord, design_json: str, cert: Certification,
 
 
 def generate_pid(plant: str, overrides: Mapping[str, object], out_dir: str, *,
-                 default_float: bool = False) -> Tuple[List[str], dict]:
+                 default_float: bool = False,
+                 notice: Optional[Callable[[str], None]] = None) -> Tuple[List[str], dict]:
     """The decentralised PD read off the design (``generate --controller pid``): no QP, so
     nothing to certify; the certification run (lift-up and impacts on the nonlinear plant)
-    with the Python statement of the C must hold the plant, else the design is refused."""
+    with the Python statement of the C must hold the plant, else the design is refused.
+    The design's notices go to ``notice`` first."""
     import numpy as np
     from .certify.closed_loop import envelope_run
     from .design.pid import PidController, require_pd
     check_out_dir(out_dir)
     record = build_design(plant, overrides)
+    for text in record.notices if notice is not None else ():
+        notice(text)
     check_generatable(record)
     require_pd(record)
     if record.options.precision != "both":

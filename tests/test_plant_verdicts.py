@@ -207,3 +207,14 @@ def test_a_long_unstable_tail_is_named_as_the_first_remedy():
     text = _horizon_remedy(long)
     assert text.startswith("a shorter horizon N (default ") and "58 steps" in text
     assert _horizon_remedy(build_design("amb_cone")) == ""   # N = 30: 28 steps, 5.4-fold
+
+
+def test_generate_prints_the_design_notes_for_a_pid_read_off_too(tmp_path):
+    import subprocess
+    import sys
+    root = os.path.dirname(HERE)
+    out = subprocess.run([sys.executable, os.path.join(os.path.dirname(root), "cli.py"),
+                          "generate", os.path.join(HERE, "maglev.py"), "--controller", "pid",
+                          "--out", str(tmp_path / "pid")], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert "note: y_range: the plant declares no sensor range" in out.stderr

@@ -91,7 +91,8 @@ def _cmd_generate(args) -> int:
         return _generate_scheduled(args, values)
     if args.controller == "pid":
         from ..pipeline import generate_pid
-        _, info = generate_pid(args.plant, values, args.out, default_float=args.default_float)
+        _, info = generate_pid(args.plant, values, args.out, default_float=args.default_float,
+                               notice=_notice)
         run = info["certification_run"]
         print(f"{args.out}: PID read-off (no QP); Kp = "
               + ", ".join(f"{v:.5g}" for v in info["Kp"]) + "; Kd = "
