@@ -26,7 +26,7 @@
  *   |dhat| <= f_d 20.5
  *   |r - r0| <= q 0.00015
  * Validation: 0 / 0 (double / float) of 4000 fresh region draws beyond tolerance
- * (1.5e-06 / 0.0015 A); outside the region u is still inside the limits but its accuracy is not
+ * (1e-6 / 1e-3 A); outside the region u is still inside the limits but its accuracy is not
  * certified: the status NOT_CONVERGED says when the solver cannot vouch for it.
  * QP iteration count: PROVEN over the region (exact certification: 12 / 12 working-set
  * changes at most, double / float, 4005 / 14993 pieces; float rounding is covered by the sampled check).

@@ -32,18 +32,13 @@ class QpProblem:
     F : (nx, nv) array
         Linear-term map of the condensed QP.
     x_box : (nx,) array
-        Half-widths of the state box sampled for x - xt [the states' units].
-    scale : float
-        The inputs' size (the largest |u_i| the input limits allow; 1 without limits): the
-        certificate's tolerances are relative to it (:data:`TOL_REL`), so that a plant
-        written in other units is held to the same accuracy.
+        Half-widths of the state box sampled for x - xt [m, m/s, ...].
     """
 
     spec: QpSolverSpec
     F: np.ndarray
     x_box: np.ndarray
     free: Optional[np.ndarray] = None   # (n_out, nx + nu): f = free [x; ut] (output rows)
-    scale: float = 1.0
 
     def g(self, dx: np.ndarray, ut: np.ndarray) -> np.ndarray:
         """g = F'(x - xt) - H ut_stack for one state error and one input target."""
@@ -57,23 +52,25 @@ class QpProblem:
         return self.free @ np.concatenate([x, ut])
 
 
+def _default_box(nx: int, npos: Optional[int] = None) -> np.ndarray:
+    npos = nx // 2 if npos is None else npos
+    box = np.full(nx, 0.05)
+    box[:npos] = 0.3e-3
+    return box
+
+
 def problem_from_design(design, *, name: Optional[str] = None, x_box=None) -> QpProblem:
-    """The QpProblem of a :class:`~ofmpc_gen.design.DesignRecord`: its QP data, F, the state
-    box of the physical draws (default the declared region's xhat box,
-    :func:`ofmpc_gen.design.region.default_region`) and the inputs' size."""
-    from ..design.region import default_region, input_box
+    """The QpProblem of a :class:`~ofmpc_gen.design.DesignRecord` (its QP data, F, a state box)."""
     spec = spec_from_record(design, name=name)
     F = np.asarray(design.qp.F, float)
-    box = np.array(default_region(design).x, float) if x_box is None \
-        else np.asarray(x_box, float)
-    scale = float(np.max(input_box(design))) if design.limits is not None else 1.0
+    ny = int(np.asarray(design.model.C).shape[0])
+    box = _default_box(F.shape[0], ny) if x_box is None else np.asarray(x_box, float)
     free = None
     if spec.has_outputs:
-        Fy = design.qp.free_response_map(design.model.ny)
+        Fy = design.qp.free_response_map(ny)
         nx, nd, nu = F.shape[0], design.aug.nd, spec.nu
         free = np.hstack([Fy[:, :nx], Fy[:, nx + nd:nx + nd + nu]])
-    return QpProblem(spec=spec, F=F, x_box=box, free=free,
-                     scale=scale if np.isfinite(scale) and scale > 0 else 1.0)
+    return QpProblem(spec=spec, F=F, x_box=box, free=free)
 
 
 def reference_problem(plant: str = "amb_cone", *, M: Optional[int] = None,

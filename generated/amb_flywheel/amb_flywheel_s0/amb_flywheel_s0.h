@@ -28,7 +28,7 @@
  *       M_x~ 1.06, M_y~ 1.06
  *   |r - r0| <= z 0.000112, x1 0.000112, y1 0.000112, x2 0.000112, y2 0.000112
  * Validation: 0 / 0 (double / float) of 4000 fresh region draws beyond tolerance
- * (2.5e-06 / 0.0025 A); outside the region u is still inside the limits but its accuracy is not
+ * (1e-6 / 1e-3 A); outside the region u is still inside the limits but its accuracy is not
  * certified: the status NOT_CONVERGED says when the solver cannot vouch for it.
  * QP iteration count: SAMPLED (the worst of the certification's instances and a search),
  * not a proven bound on the worst case.
