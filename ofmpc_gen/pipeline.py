@@ -84,7 +84,8 @@ def generate(plant: str, overrides: Mapping[str, object], out_dir: str, *,
              exact_seconds: float = 0.0, notice: Optional[Callable[[str], None]] = None
              ) -> Tuple[List[str], Certification]:
     """Design, certify every QP method and choose (or reuse a current certificate), render,
-    write; the design's notices (defaults the user should know of) go to ``notice`` first.  ``method`` "das" or "ipm" certifies that method alone, uncapped (a part short of
+    write; the design's notices (defaults the user should know of) go to ``notice`` once it
+    has passed every refusal.  ``method`` "das" or "ipm" certifies that method alone, uncapped (a part short of
     flash takes the interior point); "auto" keeps the certified one of least cost.
     ``exact_seconds`` > 0 adds the das solver's exact certification over the region with
     that budget per precision (:mod:`ofmpc_gen.certify.exact_cert`; kept while current).
@@ -94,8 +95,6 @@ def generate(plant: str, overrides: Mapping[str, object], out_dir: str, *,
     """
     check_out_dir(out_dir)
     record = build_design(plant, overrides)
-    for text in record.notices if notice is not None else ():
-        notice(text)
     check_generatable(record)
     # the same design kept on disk (another CPU's last bits) is rendered from its own text
     record, _, _ = adopt_kept(record, _kept_folders(out_dir, record.name))
@@ -109,6 +108,8 @@ def generate(plant: str, overrides: Mapping[str, object], out_dir: str, *,
         why = applicable_methods(spec_from_record(record)).get(method, "unknown method")
         if why is not None:
             raise DesignError("--method", f"{method} does not apply to this design: {why}")
+    for text in record.notices if notice is not None else ():   # after every refusal
+        notice(text)
     cert = None if recertify else _known_certificate(out_dir, record, design_json)
     if cert is not None and (cert.data.get("method_request") or None) != only:
         cert = None
@@ -138,19 +139,19 @@ def generate_pid(plant: str, overrides: Mapping[str, object], out_dir: str, *,
     """The decentralised PD read off the design (``generate --controller pid``): no QP, so
     nothing to certify; the certification run (lift-up and impacts on the nonlinear plant)
     with the Python statement of the C must hold the plant, else the design is refused.
-    The design's notices go to ``notice`` first."""
+    The design's notices go to ``notice`` once it has passed every refusal."""
     import numpy as np
     from .certify.closed_loop import envelope_run
     from .design.pid import PidController, require_pd
     check_out_dir(out_dir)
     record = build_design(plant, overrides)
-    for text in record.notices if notice is not None else ():
-        notice(text)
     check_generatable(record)
     require_pd(record)
     if record.options.precision != "both":
         raise DesignError("precision", "the PID read-off has no QP to certify: it is built in "
                                        "both precisions; drop precision=double")
+    for text in record.notices if notice is not None else ():   # after every refusal
+        notice(text)
     run = envelope_run(record, PidController(record))
     scale = run_scale(record)
     info = {"controller": record.name, "kind": "pid", "method": "none",
