@@ -89,7 +89,7 @@ def _scales(plant: PlantModel, o: DesignOptions, ny: int):
                           lower_open=True)
     size = () if o.y_scale is not None or base is not None else (
         f"y_scale: the plant declares no output_scale, so the outputs' size is taken as 1 "
-        f"{_units_text(plant, ny)}: the alpha rule's weights, the certification run's "
+        f"{_units_text(plant)}: the alpha rule's weights, the certification run's "
         f"offset (cert_offset of it) and noise (1 %) follow it, so a plant written in other "
         f"units gets another controller; give output_scale in the plant or --set "
         f"y_scale=...",)
@@ -109,14 +109,15 @@ def _scales(plant: PlantModel, o: DesignOptions, ny: int):
         f"measurement; set y_range to the sensors' range (or y_range=off)",)
 
 
-def _disturbance_model(model: DiscreteModel, o: DesignOptions, pm: PlantModel):
+def _disturbance_model(model: DiscreteModel, o: DesignOptions, pm: PlantModel,
+                       hsel: np.ndarray):
     """(augmented model, notices): the given Bd / Cd, else the plant's own disturbances,
-    with output disturbances added on the controlled outputs where it has fewer than
-    measurements (:func:`~.augment.output_disturbances`), and a notice either way."""
+    with output disturbances added on the controlled outputs (rows of ``hsel``) where it has
+    fewer than measurements (:func:`~.augment.output_disturbances`), and a notice either
+    way."""
     if o.Bd is not None or o.Cd is not None or model.nd >= model.ny:
         return augment(model, o.Bd, o.Cd), ()
-    sel = selection(pm.output_names, o.controlled, model.nu, pm.controlled)
-    controlled = [int(np.argmax(row)) for row in sel]
+    controlled = [int(np.argmax(row)) for row in hsel]
     Bd, Cd, added = output_disturbances(model, controlled)
     short = (f"Bd/Cd: the plant has {model.nd} disturbance channel(s) for {model.ny} "
              f"measurements, too few for offset-free tracking in general (the estimator "
@@ -149,7 +150,7 @@ def _disturbance_variances(aug: AugmentedModel, o: DesignOptions, scale: np.ndar
     return np.concatenate([given, default[len(given):]])
 
 
-def _units_text(plant: PlantModel, ny: int) -> str:
+def _units_text(plant: PlantModel) -> str:
     """The outputs' units for a message ("output unit" where the plant names none)."""
     units = tuple(plant.output_units or ())
     if len(set(units)) == 1 and units[0]:
@@ -278,10 +279,11 @@ def build_design(plant: "str | PlantSpec", overrides: Optional[Mapping[str, Any]
     delta_u = o.formulation == "delta_u"
     if pm.state_transform is not None:
         model = transform(model, pm.state_transform, pm.transformed_state_names, pm.dist_transform)
+    hsel = selection(pm.output_names, o.controlled, model.nu, pm.controlled)
     if delta_u:
         aug, dist_notes = _delta_u_model(model, o), ()
     else:
-        aug, dist_notes = _disturbance_model(model, o, pm)
+        aug, dist_notes = _disturbance_model(model, o, pm, hsel)
     rot = _rotating(pm, lin, o) if o.unbalance else None
     if rot is not None:
         aug_c, aug = aug, augment(model, aug.Bd, aug.Cd, rot[1], rot[2])
@@ -291,8 +293,7 @@ def build_design(plant: "str | PlantSpec", overrides: Optional[Mapping[str, Any]
     lo_u, hi_u = _abs_input_limits(pm, o) or (None, None)
     limits = input_limits(np.asarray(pm.u0, float), pm.coil, lo_u, hi_u)
     Q, R, P = _weights(model, pm, o, y_scale, limits)
-    sel = target_selector(model, aug_c if rot else aug,
-                          selection(pm.output_names, o.controlled, model.nu, pm.controlled), R)
+    sel = target_selector(model, aug_c if rot else aug, hsel, R)
     y0 = operating_output(pm)
     qp = condense(model, Q, R, P, o.N, o.M, limits, _minus("y_min", o.y_min, y0),
                   _minus("y_max", o.y_max, y0), o.du_max, Bd=aug.Bd[:, :aug.nd_const],
