@@ -40,7 +40,7 @@ from typing import List, Optional, Tuple
 import numpy as np
 
 from ..codegen.qp.das.model import DasModel
-from .polytope import MIN_RADIUS, bounding_box, nonempty, reduce
+from .polytope import MIN_RADIUS, nonempty, propagated_box, reduce
 
 #: The margin of every decision, in double-precision ulps of the quantity's scale.
 MARGIN = 64.0
@@ -67,9 +67,10 @@ class Piece:
     box: Optional[Tuple[np.ndarray, np.ndarray]] = None
 
     def bounds(self) -> Tuple[np.ndarray, np.ndarray]:
-        """A box holding the piece (LPs, once)."""
+        """A box holding the piece (interval propagation of its rows in [-1, 1]^n)."""
         if self.box is None:
-            self.box = bounding_box(self.A, self.b)
+            n = self.A.shape[1]
+            self.box = propagated_box(self.A, self.b, -np.ones(n), np.ones(n))
         return self.box
 
     def cut(self, rows: List[Tuple[np.ndarray, float]]) -> Optional["Piece"]:
@@ -93,6 +94,9 @@ class Piece:
             return None
         A = np.vstack([self.A, An])
         b = np.concatenate([self.b, cn])
+        box = propagated_box(An, cn, lo, hi, sweeps=1)
+        if np.any(box[0] > box[1]):
+            return None
         slack = float(np.min(cn - An @ self.centre)) if cn.size else np.inf
         if min(self.radius, slack) > MIN_RADIUS:
             centre, radius = self.centre, min(self.radius, slack)
@@ -102,9 +106,9 @@ class Piece:
                 return None
             radius = float(np.min(b - A @ centre) / 1.0)
         if A.shape[0] > MAX_ROWS:
-            A, b = reduce(A, b, self.bounds())
+            A, b = reduce(A, b, box)
         return Piece(A, b, self.W, self.lam, self.lams, self.work, self.trail, centre,
-                     min(radius, 1.0), None)
+                     min(radius, 1.0), box)
 
 
 def _le(f: np.ndarray, c: float) -> Tuple[np.ndarray, float]:
@@ -196,50 +200,60 @@ class DasCertifier:
         violation beyond tolp, no multiplier below -told; None where there is none)."""
         W, lams = pc.W, pc.lams
         out = self._removals(pc) if W else []
-        gate = [_le(-lams[i], self.told + self.dd) for i in range(len(W))]
+        add = pc.cut([_le(-lams[i], self.told + self.dd) for i in range(len(W))])
+        if add is None:                     # remove-mode on the whole piece
+            return out, None
         cands, V = self.violations(W, lams)
-        stop = pc.cut(gate + [_le(V[i], self.tolp + self.dp) for i in range(len(cands))])
+        stop = add.cut([_le(V[i], self.tolp + self.dp) for i in range(len(cands))])
         for i, j in enumerate(cands):
-            rows = gate + [_le(-V[i], -self.tolp0 + self.dp)]
+            rows = [_le(-V[i], -self.tolp0 + self.dp)]
             rows += [_le(V[k] - V[i], self.dp) for k in range(len(cands)) if k != i]
-            child = pc.cut(rows)
+            child = add.cut(rows)
             if child is not None:
                 out += self._add(child, j)
         return out, stop
 
     def _removals(self, pc: Piece) -> List[Piece]:
-        """Remove-mode (some multiplier below -told, told >= TOLD0): slot k leaves where it
+        """Remove-mode (some multiplier below -told, told >= TOLD0), split without overlap
+        by the first slot i whose multiplier is below -TOLD0; then slot k leaves where it
         wins the ratio test lam_i / (lam_i - lams_i) over the slots with a positive
-        denominator.  Its own multiplier is then negative (its ratio is below 1); where it
-        is below -TOLD0 it witnesses remove-mode itself, elsewhere another slot i must."""
+        denominator.  Its own multiplier is then negative (its ratio is below 1)."""
         W, lam, lams = pc.W, pc.lam, pc.lams
         p, phi = _rank_one(lam - lams, float(max(np.abs(lam).max(), np.abs(lams).max())))
         tiny = 1e-12 * max(1.0, float(np.max(np.abs(p), initial=0.0)))
         neg = -self.told0 + self.dd
         out = []
-        for k in range(len(W)):
-            if abs(p[k]) <= tiny:
+        for i in range(len(W)):
+            first = [_le(lams[i], neg)] + [_le(-lams[h], -neg + self.dd) for h in range(i)]
+            rem = pc.cut(first)
+            if rem is None:
                 continue
-            sk = np.sign(p[k])
-            rows = [_le(-sk * phi, 0.0), _le(lams[k], self.dd)]
-            for i in range(len(W)):
-                if i != k and abs(p[i]) > tiny and np.sign(p[i]) == sk:
-                    # lam_k / |p_k| <= lam_i / |p_i|: the common |phi| cancels
-                    rows.append(_le(abs(p[i]) * lam[k] - abs(p[k]) * lam[i],
-                                    self.dd * (abs(p[i]) + abs(p[k]))))
-            wit = [[_le(lams[k], neg)]] + [[_le(-lams[k], -neg), _le(lams[i], neg)]
-                                           for i in range(len(W)) if i != k]
-            for extra in wit:
-                child = pc.cut(rows + extra)
-                if child is None:
-                    continue
-                lam_new = lam - np.outer(p / p[k], lam[k])
-                keep = [i for i in range(len(W)) if i != k]
-                child.W = tuple(W[i] for i in keep)
-                child.lam, child.lams = lam_new[keep], self.multipliers(child.W)
-                child.work, child.trail = pc.work + 1, pc.trail + (f"r{W[k][0]}",)
-                out.append(child)
+            for k in range(len(W)):
+                if abs(p[k]) > tiny:
+                    out += self._leave(rem, k, p, phi, tiny)
         return out
+
+    def _leave(self, pc: Piece, k: int, p: np.ndarray, phi: np.ndarray, tiny: float
+               ) -> List[Piece]:
+        """The part of remove-mode piece ``pc`` where slot k wins the ratio test, with k
+        removed (an empty list where there is none)."""
+        W, lam = pc.W, pc.lam
+        sk = np.sign(p[k])
+        rows = [_le(-sk * phi, 0.0), _le(pc.lams[k], self.dd)]
+        for i in range(len(W)):
+            if i != k and abs(p[i]) > tiny and np.sign(p[i]) == sk:
+                # lam_k / |p_k| <= lam_i / |p_i|: the common |phi| cancels
+                rows.append(_le(abs(p[i]) * lam[k] - abs(p[k]) * lam[i],
+                                self.dd * (abs(p[i]) + abs(p[k]))))
+        child = pc.cut(rows)
+        if child is None:
+            return []
+        lam_new = lam - np.outer(p / p[k], lam[k])
+        keep = [i for i in range(len(W)) if i != k]
+        child.W = tuple(W[i] for i in keep)
+        child.lam, child.lams = lam_new[keep], self.multipliers(child.W)
+        child.work, child.trail = pc.work + 1, pc.trail + (f"r{W[k][0]}",)
+        return [child]
 
     def _add(self, pc: Piece, j: Tuple[int, int]) -> List[Piece]:
         """Row j enters: into a free slot when independent of W, else by an exchange."""

@@ -32,6 +32,8 @@ EXACT_SCHEME = ("exact v2: the das decisions on affine maps of the normalised re
 N_SAMPLES = 48
 #: Working-set changes after which a piece is taken as cycling (the certification stops).
 MAX_WORK_FACTOR = 6
+#: Uniform parameters whose histories an unfinished certificate counts (its ``why``).
+N_HISTORY_SAMPLES = 20000
 
 
 def applies(record: DesignRecord) -> Optional[str]:
@@ -65,8 +67,32 @@ def _job(precision: str, design_json: str, seconds: float) -> dict:
         out["iterations"] = int(res.iterations)
         out["worst_sequence"] = " ".join(res.worst_trail)
     else:
-        out.update(why=res.why, iterations_reached=int(res.iterations))
+        out.update(why=res.why, iterations_reached=int(res.iterations),
+                   histories=sampled_histories(record, precision, MAX_WORK_FACTOR * model.nv))
     return out
+
+
+def sampled_histories(record: DesignRecord, precision: str, iterations: int,
+                      samples: int = N_HISTORY_SAMPLES) -> dict:
+    """How many distinct working-set histories (the sequence of changes the solver
+    makes) uniform parameters of the region take: a lower bound on the partition's
+    pieces (each history is one piece or more), for an unfinished certificate's ``why``.
+    Only a lower bound: most pieces are thin (amb_1dof's proven partition has about 4,000
+    pieces, of which 20,000 uniform draws meet 35)."""
+    from .das_reference import DasReference
+    spec = spec_from_record(record)
+    Gt, _ = gradient_map(record)
+    half = default_region(record).half_widths
+    rng = np.random.default_rng(0)
+    ref = DasReference(spec, precision, iterations)
+    counts: Dict[tuple, int] = {}
+    for start in range(0, samples, 5000):
+        t = rng.uniform(-1.0, 1.0, (min(5000, samples - start), half.size)) * half
+        res = ref.solve(t @ Gt.T)
+        for m, r, w in zip(res.modes, res.rows, res.work):
+            key = (tuple(m[:w]), tuple(r[:w]))
+            counts[key] = counts.get(key, 0) + 1
+    return {"samples": int(samples), "distinct": len(counts)}
 
 
 def exact_certificate(record: DesignRecord, design_json: str, input_digest: str,
@@ -130,6 +156,11 @@ def exact_text(data: dict) -> list:
             out.append(f"exact ({p}): not finished ({x['why']}; {x['pieces']} pieces "
                        f"closed, worst so far {x['iterations_reached']}); the count "
                        f"{sampled} is sampled, not a bound")
+            h = x.get("histories")
+            if h:
+                out.append(f"  the partition has at least {h['distinct']} pieces: the "
+                           f"distinct working-set histories of {h['samples']} uniform "
+                           f"draws of the region")
     return out
 
 
@@ -162,5 +193,6 @@ def check_samples(record: DesignRecord, data: dict) -> Dict[str, dict]:
     return out
 
 
-__all__ = ["EXACT_SCHEME", "N_SAMPLES", "applies", "apply_exact", "check_samples",
-           "exact_certificate", "exact_current", "exact_text"]
+__all__ = ["EXACT_SCHEME", "N_HISTORY_SAMPLES", "N_SAMPLES", "applies", "apply_exact",
+           "check_samples", "exact_certificate", "exact_current", "exact_text",
+           "sampled_histories"]
