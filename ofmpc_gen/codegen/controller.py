@@ -16,6 +16,7 @@ from .. import fixedla
 from ..design.record import DesignRecord
 from ..errors import DesignError
 from .abi import STEP_FLAGS
+from .env import render
 from .fallback import fallback_code
 from .literals import CArray, c_array, c_literal
 from .qp.das.model import check_spec
@@ -197,42 +198,14 @@ def speed_context(design: DesignRecord) -> dict:
     from ..design.synchronous import THETA_MAX
     rot = design.sync.Rs          # [[cos, -sin], [sin, cos]](omega Ts), from the design
     name = design.name
-    fn = SPEED_FUNCTION.format(name=name, NAME=name.upper(), Ts=c_literal(design.Ts),
-                               theta_max=c_literal(THETA_MAX))
+    fn = render("set_speed.c.j2", {"name": name, "Ts": c_literal(design.Ts),
+                                   "theta_max": c_literal(THETA_MAX)})
     return {"update_call": call.format("ws->rot, "), "sync": 1, "speed_function": fn,
             "init_rotation": f"ws->rot[0] = LIT({c_literal(rot[0, 0])});   /* the design "
                              f"speed, {design.sync.omega:.6g} rad/s */\n    ws->rot[1] = "
                              f"LIT({c_literal(rot[1, 0])});"}
 
 
-#: ``<name>_set_speed``: cos and sin of omega Ts by Horner polynomials of theta / 2 (to
-#: x^15 and x^16, error below 1e-17 for |x| <= pi / 4) and the double angle; no libm.
-SPEED_FUNCTION = """
-int {name}_set_speed({name}_workspace *ws, real_t omega)
-{{
-    real_t x, x2, c, s;
-    int status = 0;
-    if (!(omega == omega) || omega - omega != LIT(0)) {{
-        return -1;                 /* not finite: keep the last rotation */
-    }}
-    x = omega * LIT({Ts});         /* theta = omega Ts, clamped to +-theta_max */
-    if (x > LIT({theta_max}) || x < -LIT({theta_max})) {{
-        x = x > LIT(0) ? LIT({theta_max}) : -LIT({theta_max});
-        status = 1;
-    }}
-    x = LIT(0.5) * x;
-    x2 = x * x;
-    s = x * (LIT(1) - x2 / LIT(6) * (LIT(1) - x2 / LIT(20) * (LIT(1) - x2 / LIT(42)
-            * (LIT(1) - x2 / LIT(72) * (LIT(1) - x2 / LIT(110) * (LIT(1) - x2 / LIT(156)
-            * (LIT(1) - x2 / LIT(210))))))));
-    c = LIT(1) - x2 / LIT(2) * (LIT(1) - x2 / LIT(12) * (LIT(1) - x2 / LIT(30)
-            * (LIT(1) - x2 / LIT(56) * (LIT(1) - x2 / LIT(90) * (LIT(1) - x2 / LIT(132)
-            * (LIT(1) - x2 / LIT(182) * (LIT(1) - x2 / LIT(240))))))));
-    ws->rot[0] = c * c - s * s;    /* cos(2x), sin(2x) */
-    ws->rot[1] = LIT(2) * s * c;
-    return status;
-}}
-"""
 
 
 def y_limit(design: DesignRecord) -> np.ndarray:
