@@ -22,6 +22,7 @@ from typing import Optional, Tuple
 
 import numpy as np
 
+from ..codegen.env import render, static_source
 from .harness import compile_program
 
 OSQP_SETTINGS = dict(eps_abs=1e-6, eps_rel=1e-6, max_iter=10000, warm_starting=False,
@@ -41,32 +42,6 @@ def _c_array(ctype: str, name: str, values) -> str:
     return f"static {ctype} {name}[] = {{{vals}}};\n"
 
 
-DAQP_ADAPTER = r"""
-#include <string.h>
-#include "api.h"
-#include "bench_data.h"
-static DAQPWorkspace work;
-static DAQPProblem qp;
-static double f[NV], x[NV], lam[NC];
-static int sense[NC];
-static DAQPResult res;
-int bench_init(void) {
-    double t = 0.0;
-    memset(&work, 0, sizeof work); memset(&qp, 0, sizeof qp);
-    qp.n = NV; qp.m = NC; qp.ms = 0; qp.H = H; qp.f = f; qp.A = A;
-    qp.bupper = BU; qp.blower = BL; qp.sense = sense;
-    return setup_daqp(&qp, &work, &t) < 0 ? 1 : 0;
-}
-void bench_prepare(int i, const double *in) { (void)i; memcpy(f, in, sizeof f); }
-int bench_solve(void) {
-    memset(sense, 0, sizeof sense);
-    daqp_update_ldp(DAQP_UPDATE_v | DAQP_UPDATE_sense, &work, &qp);
-    res.x = x; res.lam = lam;
-    daqp_solve(&res, &work);
-    return res.exitflag > 0 ? res.iter : -res.iter;
-}
-void bench_result(int i, double *out) { (void)i; memcpy(out, x, sizeof x); }
-"""
 
 
 def cache_dir() -> str:
@@ -113,35 +88,13 @@ def build_daqp(spec, work: str, cc: Optional[str] = None):
         fh.write(_c_array("double", "BU", up) + _c_array("double", "BL", lo))
     adapter = os.path.join(work, "adapter_daqp.c")
     with open(adapter, "w", encoding="utf-8") as fh:
-        fh.write(DAQP_ADAPTER)
+        fh.write(static_source("harness/daqp_adapter.c"))
     srcs = sorted(glob.glob(os.path.join(csrc, "src", "*.c")))
     prog = compile_program("daqp_c", work, [adapter, *srcs], spec.nv,
                            includes=[work, os.path.join(csrc, "include")], cc=cc)
     return prog, ""
 
 
-OSQP_ADAPTER = r"""
-#include <string.h>
-#include "osqp.h"
-#include "bench_workspace.h"
-#define NV @NV@
-static OSQPFloat q[NV];
-int bench_init(void) { return 0; }
-void bench_prepare(int i, const double *in) {
-    int k; (void)i;
-    for (k = 0; k < NV; k++) q[k] = (OSQPFloat)in[k];
-}
-int bench_solve(void) {
-    osqp_update_data_vec(&bench_solver, q, OSQP_NULL, OSQP_NULL);
-    osqp_solve(&bench_solver);
-    return bench_solver.info->status_val == OSQP_SOLVED ? (int)bench_solver.info->iter
-                                                        : -(int)bench_solver.info->iter;
-}
-void bench_result(int i, double *out) {
-    int k; (void)i;
-    for (k = 0; k < NV; k++) out[k] = (double)bench_solver.solution->x[k];
-}
-"""
 
 
 def build_osqp_codegen(spec, work: str, cc: Optional[str] = None):
@@ -164,7 +117,7 @@ def build_osqp_codegen(spec, work: str, cc: Optional[str] = None):
         return None, f"osqp codegen failed: {exc}"
     adapter = os.path.join(work, "adapter_osqp.c")
     with open(adapter, "w", encoding="utf-8") as fh:
-        fh.write(OSQP_ADAPTER.replace("@NV@", str(spec.nv)))
+        fh.write(render("harness/osqp_adapter.c.j2", {"NV": str(spec.nv)}))
     srcs = sorted(glob.glob(os.path.join(cg, "src", "*.c"))) + \
         [os.path.join(cg, "bench_workspace.c")]
     incs = [cg, os.path.join(cg, "inc", "public"), os.path.join(cg, "inc", "private")]

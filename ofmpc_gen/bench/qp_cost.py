@@ -24,6 +24,7 @@ from typing import Dict, List, Sequence, Tuple
 import numpy as np
 from scipy.optimize import nnls
 
+from ..codegen.env import render, static_source
 from ..codegen.qp import QpSolverSpec, get_method
 from ..codegen.qp.das.model import build_model
 from ..codegen.qp.ipm.context import UNROLL_LIMIT
@@ -37,91 +38,7 @@ TICK = 40
 #: The designs of the fit: (plant, M).
 CASES = [("amb_cone", m) for m in (1, 2, 3, 4, 5, 6)] + [("amb_1dof", m) for m in (3, 6, 12)]
 
-#: Bare-metal start-up (after toolchain.qemu's) with word-wise memcpy / memset, as a C
-#: library has them (the interior point calls them, das does not), and the .data copy.
-START = r"""
-#include <stddef.h>
-extern unsigned int __bss_start__, __bss_end__, __stack_top, __data_start__, __data_end__,
-    __data_load__;
-int main(void);
-void *memcpy(void *d, const void *s, size_t n) {
-    if ((((unsigned int)d | (unsigned int)s | n) & 3u) == 0) {
-        volatile unsigned int *a = d; const unsigned int *b = s; n >>= 2; while (n--) *a++ = *b++;
-    } else {
-        volatile unsigned char *a = d; const unsigned char *b = s; while (n--) *a++ = *b++;
-    }
-    return d; }
-void *memset(void *d, int c, size_t n) {
-    if (((((unsigned int)d) | n) & 3u) == 0) {
-        volatile unsigned int *a = d; unsigned int w = (unsigned char)c * 0x01010101u; n >>= 2;
-        while (n--) *a++ = w;
-    } else {
-        volatile unsigned char *a = d; while (n--) *a++ = (unsigned char)c;
-    }
-    return d; }
-static int semi(int op, const void *arg) {
-    register int r0 __asm__("r0") = op; register const void *r1 __asm__("r1") = arg;
-    __asm__ volatile("bkpt 0xAB" : "+r"(r0) : "r"(r1) : "memory");
-    return r0;
-}
-void emit(const char *s) { semi(0x04, s); }
-static void stop(int code) {
-    static unsigned int blk[2]; blk[0] = 0x20026u; blk[1] = (unsigned int)code;
-    semi(0x20, blk); for (;;) {} }
-void reset_handler(void) {
-    volatile unsigned int *p; unsigned int *s;
-    *(volatile unsigned int *)0xE000ED88u |= (0xFu << 20);   /* enable the FPU */
-    __asm__ volatile("dsb\n isb");
-    for (p = &__data_start__, s = &__data_load__; p < &__data_end__; p++, s++) *p = *s;
-    for (p = &__bss_start__; p < &__bss_end__; p++) *p = 0;
-    stop(main());
-}
-static void fault(void) { emit("fault\n"); stop(99); }
-__attribute__((section(".vectors"), used)) static const void *vectors[16] = {
-    &__stack_top, (void *)reset_handler, (void *)fault, (void *)fault, (void *)fault,
-    (void *)fault, (void *)fault};
-"""
-LINK = """MEMORY { ROM (rx) : ORIGIN = 0x00000000, LENGTH = 4M
-         RAM (rwx) : ORIGIN = 0x20000000, LENGTH = 4M }
-SECTIONS {
-  .text : { KEEP(*(.vectors)) *(.text*) *(.rodata*) . = ALIGN(4); } > ROM
-  .data : { __data_start__ = .; *(.data*) . = ALIGN(4); __data_end__ = .; } > RAM AT > ROM
-  __data_load__ = LOADADDR(.data);
-  .bss (NOLOAD) : { __bss_start__ = .; *(.bss*) *(COMMON) . = ALIGN(4); __bss_end__ = .; } > RAM
-  __stack_top = ORIGIN(RAM) + LENGTH(RAM);
-}
-"""
 
-MAIN = r"""
-#include "@name@_qp.h"
-void emit(const char *s);
-#define SYST_CSR (*(volatile unsigned int *)0xE000E010u)
-#define SYST_RVR (*(volatile unsigned int *)0xE000E014u)
-#define SYST_CVR (*(volatile unsigned int *)0xE000E018u)
-extern const @name@_real bench_g[][@NAME@_QP_NV];
-extern const int bench_n, bench_nc, bench_cfg[][2];
-static char *putu(char *b, unsigned int v) { char t[12]; int k = 0;
-  do { t[k++] = (char)('0' + v % 10u); v /= 10u; } while (v); while (k) *b++ = t[--k]; return b; }
-static @name@_qp_work ws; static @name@_qp_info info; static @name@_real z[@NAME@_QP_NV];
-int main(void) {
-  static char line[64]; int c, k;
-  SYST_RVR = 0xFFFFFFu; SYST_CVR = 0; SYST_CSR = 5u;
-  for (c = 0; c < bench_nc; c++) {
-    @name@_qp_tune_iterations = bench_cfg[c][0];
-    @tune2@
-    for (k = 0; k < bench_n; k++) {
-      unsigned int t0, t1; char *p = line;
-      t0 = SYST_CVR;
-      (void)@entry@(&ws, bench_g[k], z, &info);
-      t1 = SYST_CVR;
-      p = putu(p, (unsigned int)c); *p++ = ' '; p = putu(p, (unsigned int)k); *p++ = ' ';
-      p = putu(p, (t0 - t1) & 0xFFFFFFu); *p++ = '\n'; *p = 0;
-      emit(line);
-    }
-  }
-  return 0;
-}
-"""
 
 
 def measure(spec: QpSolverSpec, method: str, configs: Sequence[Tuple[int, int]],
@@ -136,9 +53,11 @@ def measure(spec: QpSolverSpec, method: str, configs: Sequence[Tuple[int, int]],
     os.makedirs(work, exist_ok=True)
     paths = write_tree(os.path.join(work, "src"), render_solver(spec, m))
     tune2 = f"{name}_qp_tune_polish_steps = bench_cfg[c][1];" if "polish_steps" in m.counts else ""
-    files = {"main.c": MAIN.replace("@name@", name).replace("@NAME@", up)
-             .replace("@entry@", m.entry(name)).replace("@tune2@", tune2),
-             "start.c": START, "link.ld": LINK}
+    files = {"main.c": render("harness/qemu_main.c.j2", {"name": name, "NAME": up,
+                                                         "entry": m.entry(name),
+                                                         "tune2": tune2}),
+             "start.c": static_source("harness/qemu_start.c"),
+             "link.ld": static_source("harness/qemu_link.ld")}
     rows = ",\n".join("{" + ", ".join(repr(float(v)) + "f" for v in row) + "}"
                       for row in np.asarray(gs, np.float32))
     files["data.c"] = (f'#include "{name}_qp.h"\nconst {name}_real bench_g[][{up}_QP_NV] = {{\n'

@@ -18,6 +18,7 @@ from typing import Dict, Mapping, Optional, Sequence, Tuple
 import numpy as np
 
 from ..codegen.abi import QP_INFO_FIELDS, precision_macro, symbol
+from ..codegen.env import render
 from ..codegen.qp import QpMethod, QpSolverSpec, Schedule, get_method
 from ..codegen.render import render_solver
 from ..codegen.writer import write_tree
@@ -28,31 +29,6 @@ from .compile import compile_library, load_library
 
 PRECISIONS = {"double": (ctypes.c_double, np.float64), "float": (ctypes.c_float, np.float32)}
 
-#: A loop over many instances p = [g; u_prev; yfree] (u_prev with rate rows, yfree with
-#: output rows) in C, compiled
-#: beside the solver by :func:`build_solver` (not part of a generated folder):
-#: certification runs each count on 10,000 instances, and one ctypes call per instance
-#: cost about a quarter of the time.
-BATCH = """/* many solves in one call (certification builds; not part of the controller) */
-#include "@name@_qp.h"
-
-#define NPAR (@NAME@_QP_NV + @NSHIFT@)   /* entries of an instance [g; u_prev; yfree] */
-
-int @name@_qp_batch(int n, const @name@_real *p, @name@_real *z, int *status, int *polished);
-
-int @name@_qp_batch(int n, const @name@_real *p, @name@_real *z, int *status, int *polished)
-{
-    static @name@_qp_work ws;
-    @name@_qp_info info;
-    int i;
-    for (i = 0; i < n; ++i) {
-        const @name@_real *pi = p + (size_t)i * NPAR;
-        status[i] = @entry@(&ws, pi, @uprev@z + (size_t)i * @NAME@_QP_NV, &info);
-        polished[i] = info.polished;
-    }
-    return n;
-}
-"""
 
 
 def _real(precision: str):
@@ -265,10 +241,9 @@ def build_solver(spec: QpSolverSpec, out_dir: str, precision: str = "double", *,
     _real(precision)
     src_dir = os.path.join(out_dir, "src")
     files = render_solver(spec, method, schedule)
-    files[f"{spec.name}_qp_batch.c"] = BATCH.replace("@name@", spec.name).replace(
-        "@NAME@", spec.name.upper()).replace("@entry@", method.entry(spec.name)).replace(
-        "@NSHIFT@", str(spec.n_shift)).replace(
-        "@uprev@", _batch_shift_args(spec))
+    files[f"{spec.name}_qp_batch.c"] = render("harness/qp_batch.c.j2", {
+        "name": spec.name, "NAME": spec.name.upper(), "entry": method.entry(spec.name),
+        "NSHIFT": str(spec.n_shift), "uprev": _batch_shift_args(spec)})
     paths = write_tree(src_dir, files)
     up = spec.name.upper()
     defs = [precision_macro(up, precision)]
@@ -293,4 +268,4 @@ def _batch_shift_args(spec: QpSolverSpec) -> str:
     return out
 
 
-__all__ = ["BATCH", "CController", "CompiledQp", "build_solver", "info_struct"]
+__all__ = ["CController", "CompiledQp", "build_solver", "info_struct"]
