@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import List
+from typing import Iterable, List, Tuple
 
 import numpy as np
 
@@ -24,6 +24,29 @@ def c_literal(x: float) -> str:
     if "e" not in s and "." not in s:
         s += ".0"
     return s
+
+
+def signed_sum(terms: Iterable[Tuple[float, str]], start: str = "") -> str:
+    """The C of ``start`` followed by the signed sum of ``c * a`` for each (coefficient,
+    operand) pair: ``a``, ``-a`` and ``LIT(c) * a`` first, then `` + a``, `` - a``,
+    `` - LIT(|c|) * a`` and `` + LIT(c) * a`` (an empty string for no term and no start).
+    The one emitter of every constant linear combination the generator writes (the
+    controller's products, the das and interior-point kernels); terms are summed left to
+    right in the order given, so dropping a zero term changes no rounding."""
+    out = start
+    for c, a in terms:
+        c = float(c)
+        if not out:
+            out = a if c == 1.0 else f"-{a}" if c == -1.0 else f"LIT({c_literal(c)}) * {a}"
+        elif c == 1.0:
+            out += f" + {a}"
+        elif c == -1.0:
+            out += f" - {a}"
+        elif c < 0.0:
+            out += f" - LIT({c_literal(-c)}) * {a}"
+        else:
+            out += f" + LIT({c_literal(c)}) * {a}"
+    return out
 
 
 def literals(values) -> List[str]:
@@ -56,4 +79,4 @@ def c_array(name: str, doc: str, m) -> CArray:
                   lines=[[c_literal(v) for v in row] for row in m])
 
 
-__all__ = ["CArray", "c_array", "c_literal", "literals"]
+__all__ = ["CArray", "c_array", "c_literal", "literals", "signed_sum"]

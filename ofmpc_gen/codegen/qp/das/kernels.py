@@ -11,31 +11,16 @@ from __future__ import annotations
 
 from typing import List, Sequence, Tuple
 
-from ...literals import c_literal
+from ...literals import c_literal, signed_sum
 from .model import DasModel
 
 Terms = Sequence[Tuple[float, int]]
 
 
-def _term(c: float, operand: str, first: bool) -> str:
-    if c == 1.0:
-        return operand if first else f" + {operand}"
-    if c == -1.0:
-        return f"-{operand}" if first else f" - {operand}"
-    if first:
-        return f"LIT({c_literal(c)}) * {operand}"
-    if c < 0.0:
-        return f" - LIT({c_literal(-c)}) * {operand}"
-    return f" + LIT({c_literal(c)}) * {operand}"
-
-
 def expression(terms: Terms, operand, start: str = "") -> str:
     """``start`` followed by the signed sum of ``c * operand(k)`` for (c, k) in ``terms``
     (``LIT(0)`` for no term and no start)."""
-    out = start
-    for c, k in terms:
-        out += _term(c, operand(k), not out)
-    return out or "LIT(0)"
+    return signed_sum(((c, operand(k)) for c, k in terms), start) or "LIT(0)"
 
 
 def _fn(sig: str, body: List[str]) -> str:

@@ -19,7 +19,7 @@ from typing import Callable, Dict, List, Tuple
 
 import numpy as np
 
-from ...literals import c_literal
+from ...literals import c_literal, signed_sum
 
 
 def packed(i: int, j: int) -> int:
@@ -36,26 +36,9 @@ def _lit(x: float) -> str:
     return f"LIT({c_literal(x)})"
 
 
-def _signed(terms: List[Tuple[float, str]]) -> str:
-    """' + a' / ' - a' / ' + LIT(c) * a' for each (coefficient, operand)."""
-    out = []
-    for c, a in terms:
-        if c == 1.0:
-            out.append(f" + {a}")
-        elif c == -1.0:
-            out.append(f" - {a}")
-        elif c < 0.0:
-            out.append(f" - {_lit(-c)} * {a}")
-        else:
-            out.append(f" + {_lit(c)} * {a}")
-    return "".join(out)
-
-
 def _sum(terms: List[Tuple[float, str]]) -> str:
     """'a + b - LIT(c) * d': the signed sum of (coefficient, operand) pairs, terms non-empty."""
-    (c, a), rest = terms[0], terms[1:]
-    head = a if c == 1.0 else (f"-{a}" if c == -1.0 else f"{_lit(c)} * {a}")
-    return head + _signed(rest)
+    return signed_sum(terms)
 
 
 def _cholesky(n: int, at: Callable[[int, int], str], start: Callable[[int, int], str]) -> List[str]:
@@ -107,12 +90,11 @@ def factor_body(H: np.ndarray, Ku: np.ndarray, M: int, indent: str = "    ") -> 
     blocks = block_terms(Ku)
 
     def start(i: int, j: int) -> str:
-        expr = _lit(H[i, j])
-        if i // nu == j // nu:  # inside a diagonal block: + Ku' diag(wc) Ku of move i // nu
-            k = i // nu
-            expr += _signed([(c, f"wc[{k * n_coil + cj}]")
-                             for c, cj in blocks.get((i % nu, j % nu), [])])
-        return expr
+        if i // nu != j // nu:
+            return _lit(H[i, j])
+        k = i // nu               # inside a diagonal block: + Ku' diag(wc) Ku of move k
+        return signed_sum([(c, f"wc[{k * n_coil + cj}]")
+                           for c, cj in blocks.get((i % nu, j % nu), [])], _lit(H[i, j]))
 
     lines = _cholesky(nu * M, lambda i, j: f"L[{packed(i, j)}]", start)
     return "\n".join(indent + s for s in _unused(["wc"], lines) + lines)
@@ -182,8 +164,9 @@ def block_kernels(Ku: np.ndarray, nv: int) -> str:
     at = lambda a, p, q: f"{a}[{p * nv + q}]"  # noqa: E731
     out = []
     # C (diagonal block, lower) += Ku' diag(wc) Ku
-    lines = [f"{at('C', p, q)} = {at('C', p, q)}" + _signed([(c, f"wc[{j}]") for c, j in terms])
-             + ";" for (p, q), terms in block_terms(Ku).items()]
+    lines = [f"{at('C', p, q)} = " + signed_sum([(c, f"wc[{j}]") for c, j in terms],
+                                                 at('C', p, q)) + ";"
+             for (p, q), terms in block_terms(Ku).items()]
     if not lines:
         lines = ["(void)C;", "(void)wc;"]
     out.append(_fn("static void blk_addw(real_t *restrict C, const real_t *restrict wc)", lines))
