@@ -218,3 +218,27 @@ def test_generate_prints_the_design_notes_for_a_pid_read_off_too(tmp_path):
                           "--out", str(tmp_path / "pid")], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert "note: y_range: the plant declares no sensor range" in out.stderr
+
+
+def test_the_certificate_tolerances_and_stress_draws_follow_the_plants_own_sizes(tmp_path):
+    """The aircraft in degrees and in radians: the tolerances are 1e-6 / 1e-3 of the inputs'
+    size (25 deg, or 25 deg in rad), and the stress sampler's physical draws use the
+    declared region's xhat box (not a bearing's constants) and the constructed cases'
+    multipliers the inputs' size times H, so both give the same instances up to the
+    units."""
+    from ofmpc_gen.certify.instances import problem_from_design, sample_instances
+    from ofmpc_gen.certify.schedules import _tolerance, _violation_tolerance
+    from ofmpc_gen.design.region import default_region
+    c = np.pi / 180.0
+    deg = build_design(AFTI, {"precision": "double"})
+    rad = build_design(_afti_in_radians(tmp_path), {"precision": "double", "y_scale": c})
+    pd, pr = problem_from_design(deg), problem_from_design(rad)
+    assert pd.scale == 25.0 and np.isclose(pr.scale, 25.0 * c, rtol=1e-12)
+    assert _tolerance("double", None, pd.scale) == 25.0 * 1e-6
+    assert np.isclose(_tolerance("float", None, pr.scale), 25.0 * c * 1e-3, rtol=1e-12)
+    assert np.isclose(_violation_tolerance(None, pr.scale), 25.0 * c * 1e-9, rtol=1e-12)
+    assert np.array_equal(pd.x_box, default_region(deg).x)
+    gd, gr = sample_instances(pd, 200, 3), sample_instances(pr, 200, 3)
+    # g: in radians every entry is the degree one / c (the cost's units): the physical draws,
+    # the vertices and the multipliers (drawn at the inputs' size times H) scale alike
+    assert np.allclose(gr * c, gd, rtol=0.0, atol=1e-9 * np.abs(gd).max())

@@ -4,7 +4,7 @@
  * Call amb_1dof_step() once per control period, every AMB_1DOF_TS = 0.0002 s
  * (5000 Hz), with the fresh measurement; apply the returned u at once:
  *   1. innovation e = (y - y0) - Caug xa, xa = [xhat; dhat] (predictor form);
- *   2. targets [xt; ut] = T [dhat; r - r0]                    (seed eq. 2.11 / 4.21);
+ *   2. targets [xt; ut] = T [dhat; r - r0]                    (design.json T);
  *   3. QP  min 1/2 z'Hz + g'z, g = F'(xhat - xt) - H [ut; ...; ut], G z <= h
  *      (fixed-work dual active set (DAQP-like, branch-free iterations), fixed work: certificate.json);
  *   4. u = u0 + z[0 .. NU-1]; time update of xa with the input returned in u[].
@@ -26,10 +26,10 @@
  *   |dhat| <= f_d 20.5
  *   |r - r0| <= q 0.00015
  * Validation: 0 / 0 (double / float) of 4000 fresh region draws beyond tolerance
- * (1e-6 / 1e-3 A); outside the region u is still inside the limits but its accuracy is not
+ * (1.5e-06 / 0.0015 A); outside the region u is still inside the limits but its accuracy is not
  * certified: the status NOT_CONVERGED says when the solver cannot vouch for it.
  * QP iteration count: PROVEN over the region (exact certification: 12 / 12 working-set
- * changes at most, double / float, 4005 / 14993 pieces; float rounding is covered by the sampled check).
+ * changes at most, double / float, 4023 / 14995 pieces; float rounding is covered by the sampled check).
  */
 #ifndef AMB_1DOF_H
 #define AMB_1DOF_H

@@ -44,12 +44,13 @@ CERT_SEED = 2020
 #: The target QP's draws (target=constrained) use CERT_SEED plus this.
 TARGET_SEED_OFFSET = 100
 #: Bump when the certification instances or criteria change (it is part of the digest).
-CERT_SCHEME = ("region v1: envelope_run v2 + region_instances v1 + sample_instances v3 + "
+CERT_SCHEME = ("region v1: envelope_run v2 + region_instances v1 + sample_instances v4 "
+               "(physical draws in the region's xhat box) + "
                "adversarial climb v1, each precision cross-checked on the other's search, "
-               "validation on fresh region draws; tolerances 1e-6 / "
-               "1e-9 / 1e-3 A; ipm: schedule (k, s) of least work, k <= 20, s <= 10; das: "
-               "smallest K with every larger count passing; the certified method of least "
-               "cost (float counts)")
+               "validation on fresh region draws; tolerances 1e-6 / 1e-9 / 1e-3 of the "
+               "inputs' size (the largest |u_i| the limits allow); ipm: schedule (k, s) of "
+               "least work, k <= 20, s <= 10; das: smallest K with every larger count "
+               "passing; the certified method of least cost (float counts)")
 #: What the exact reference is (recorded in certificate.json).
 REFERENCE = ("DAQP active set (else Clarabel), equality QP on it, KKT-checked "
              "(ofmpc_gen.design.exact_qp)")
@@ -255,7 +256,7 @@ def _float_cause(record: DesignRecord, spec, only_float: bool) -> str:
     ev = np.linalg.eigvalsh(H * D[:, None] * D[None, :])
     cond = float(ev[-1] / ev[0])
     reach = float(np.max(input_box(record)))
-    est, tol = FLOAT_EPS * cond * reach, _tolerance("float", None)
+    est, tol = FLOAT_EPS * cond * reach, _tolerance("float", None, reach)
     if est <= tol:
         return ""
     unit = record.info.input_unit()

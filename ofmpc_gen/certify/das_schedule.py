@@ -36,7 +36,7 @@ from ..errors import DesignError
 from ..toolchain.binding import CompiledQp, build_solver
 from .compare import Comparison, InstanceErrors, run_instances
 from .instances import QpProblem
-from .schedules import Certificate, _tolerance, _workdir
+from .schedules import Certificate, _tolerance, _violation_tolerance, _workdir
 
 
 def _subset(errors: InstanceErrors, idx: np.ndarray, part: InstanceErrors) -> InstanceErrors:
@@ -85,7 +85,8 @@ def _caps(slots: int, k_max: Optional[int], k_cap: Optional[int]) -> Tuple[int, 
 
 def certify_das(problem: QpProblem, gs: np.ndarray, refs: Sequence[ExactSolution], *,
                 precision: str = "double", tol_du0: Optional[float] = None,
-                tol_violation: float = 1e-9, confirm: int = 2, k_max: Optional[int] = None,
+                tol_violation: Optional[float] = None, confirm: int = 2,
+                k_max: Optional[int] = None,
                 k_cap: Optional[int] = None, workdir: Optional[str] = None,
                 refs_rounded: Optional[Sequence[ExactSolution]] = None,
                 solver: Optional[CompiledQp] = None) -> Certificate:
@@ -100,7 +101,8 @@ def certify_das(problem: QpProblem, gs: np.ndarray, refs: Sequence[ExactSolution
     ``max_work`` is the most working-set changes of an instance (beyond it every count
     passes, for the settled instances).
     """
-    tol_du0 = _tolerance(precision, tol_du0)
+    tol_du0 = _tolerance(precision, tol_du0, problem.scale)
+    tol_violation = _violation_tolerance(tol_violation, problem.scale)
     spec = problem.spec
     k_max, k_cap = _caps(spec.nv + spec.n_out, k_max, k_cap)
     refs = list(refs)

@@ -32,13 +32,18 @@ class QpProblem:
     F : (nx, nv) array
         Linear-term map of the condensed QP.
     x_box : (nx,) array
-        Half-widths of the state box sampled for x - xt [m, m/s, ...].
+        Half-widths of the state box sampled for x - xt [the states' units].
+    scale : float
+        The inputs' size (the largest |u_i| the input limits allow; 1 without limits): the
+        certificate's tolerances are relative to it (:data:`TOL_REL`), so that a plant
+        written in other units is held to the same accuracy.
     """
 
     spec: QpSolverSpec
     F: np.ndarray
     x_box: np.ndarray
     free: Optional[np.ndarray] = None   # (n_out, nx + nu): f = free [x; ut] (output rows)
+    scale: float = 1.0
 
     def g(self, dx: np.ndarray, ut: np.ndarray) -> np.ndarray:
         """g = F'(x - xt) - H ut_stack for one state error and one input target."""
@@ -52,25 +57,23 @@ class QpProblem:
         return self.free @ np.concatenate([x, ut])
 
 
-def _default_box(nx: int, npos: Optional[int] = None) -> np.ndarray:
-    npos = nx // 2 if npos is None else npos
-    box = np.full(nx, 0.05)
-    box[:npos] = 0.3e-3
-    return box
-
-
 def problem_from_design(design, *, name: Optional[str] = None, x_box=None) -> QpProblem:
-    """The QpProblem of a :class:`~ofmpc_gen.design.DesignRecord` (its QP data, F, a state box)."""
+    """The QpProblem of a :class:`~ofmpc_gen.design.DesignRecord`: its QP data, F, the state
+    box of the physical draws (default the declared region's xhat box,
+    :func:`ofmpc_gen.design.region.default_region`) and the inputs' size."""
+    from ..design.region import default_region, input_box
     spec = spec_from_record(design, name=name)
     F = np.asarray(design.qp.F, float)
-    ny = int(np.asarray(design.model.C).shape[0])
-    box = _default_box(F.shape[0], ny) if x_box is None else np.asarray(x_box, float)
+    box = np.array(default_region(design).x, float) if x_box is None \
+        else np.asarray(x_box, float)
+    scale = float(np.max(input_box(design))) if design.limits is not None else 1.0
     free = None
     if spec.has_outputs:
-        Fy = design.qp.free_response_map(ny)
+        Fy = design.qp.free_response_map(design.model.ny)
         nx, nd, nu = F.shape[0], design.aug.nd, spec.nu
         free = np.hstack([Fy[:, :nx], Fy[:, nx + nd:nx + nd + nu]])
-    return QpProblem(spec=spec, F=F, x_box=box, free=free)
+    return QpProblem(spec=spec, F=F, x_box=box, free=free,
+                     scale=scale if np.isfinite(scale) and scale > 0 else 1.0)
 
 
 def reference_problem(plant: str = "amb_cone", *, M: Optional[int] = None,
@@ -125,14 +128,16 @@ def sample_instances(problem: QpProblem, n: int, seed: int = 0) -> np.ndarray:
     """Draw ``n`` instances (rows: g, and u_prev with rate rows), mixing physical and
     constructed cases.
 
-    - 50 %: physical, x - xt uniform in the state box (25 % of them in a box three
-      times larger, which saturates), input target ut in a random direction at
-      0-105 % of the actuator reach (disturbance up to the reach);
+    - 50 %: physical, x - xt uniform in the state box (the declared region's xhat box,
+      what the certificate covers; the limits saturate towards its edges), input
+      target ut in a random direction at 0-105 % of the actuator reach (disturbance up
+      to the reach);
     - 15 %: weakly active (degenerate) -- g = -H zb with zb on the boundary of
       the polytope, so active constraints carry zero multipliers;
     - 15 %: degenerate vertices -- zb a vertex of the polytope from a random LP
       (the coil polytope has vertices with more active rows than inputs),
-      g = -H zb - G_A' lam with lam >= 0 and some lam = 0;
+      g = -H zb - G_A' lam with lam >= 0 and some lam = 0 (lam exponential, of mean
+      the inputs' size times H's mean diagonal: the units of g);
     - 10 %: strictly active, g = -H zb - G_A' lam, lam > 0;
     - 10 %: near-degenerate, the above with relative noise 1e-9 .. 1e-5.
 
@@ -149,6 +154,7 @@ def sample_instances(problem: QpProblem, n: int, seed: int = 0) -> np.ndarray:
     nv, nc = spec.nv, G.shape[0]
     out = np.empty((n, nv))
     kinds = rng.choice(5, size=n, p=[0.5, 0.15, 0.15, 0.1, 0.1])
+    lam_size = problem.scale * float(np.mean(np.diag(H)))   # a multiplier's size: H u
     ups = sample_u_prev(spec, np.random.default_rng(seed + 1), n)
     fs = _sample_free(problem, np.random.default_rng(seed + 2), n)
     lp_jobs = []  # (row, kind, c, lam candidates, zero mask, noise): random draws first
@@ -165,7 +171,7 @@ def sample_instances(problem: QpProblem, n: int, seed: int = 0) -> np.ndarray:
                     zb[k * spec.nu:(k + 1) * spec.nu] *= rng.uniform(0.0, 0.99)
             out[i] = -H @ zb
             continue
-        lp_jobs.append((i, kind, rng.standard_normal(nv), rng.exponential(1.0, nc),
+        lp_jobs.append((i, kind, rng.standard_normal(nv), rng.exponential(lam_size, nc),
                         rng.random(nc) < 0.4,
                         10.0 ** rng.uniform(-9, -5) * rng.standard_normal(nv)))
     hs = [spec.h(np.concatenate([ups[job[0]], fs[job[0]]]))[hard] for job in lp_jobs]
@@ -181,11 +187,10 @@ def sample_instances(problem: QpProblem, n: int, seed: int = 0) -> np.ndarray:
 
 
 def _physical(problem: QpProblem, rng):
-    """(g, f) of a physical draw: x - xt in the state box (25 % in a box three times
-    larger), u_t in a random direction at 0-105 % of the reach (20 %: none)."""
+    """(g, f) of a physical draw: x - xt in the state box, u_t in a random direction at
+    0-105 % of the reach (20 %: none)."""
     spec = problem.spec
-    box = problem.x_box * (3.0 if rng.random() < 0.25 else 1.0)
-    dx = rng.uniform(-1.0, 1.0, box.size) * box
+    dx = rng.uniform(-1.0, 1.0, problem.x_box.size) * problem.x_box
     ut = _reach_direction(spec, rng, rng.uniform(0.0, 1.05)) if rng.random() < 0.8 \
         else np.zeros(spec.nu)
     return problem.g(dx, ut), problem.f(dx, ut)
@@ -193,13 +198,13 @@ def _physical(problem: QpProblem, rng):
 
 def _sample_free(problem: QpProblem, rng, n: int) -> np.ndarray:
     """Free responses of the output rows for ``n`` instances: those of states drawn in the
-    state box (25 % in a box three times larger); (n, 0) without output rows."""
+    state box; (n, 0) without output rows."""
     if problem.free is None:
         return np.zeros((n, 0))
     out = np.empty((n, problem.free.shape[0]))
     for i in range(n):
-        box = problem.x_box * (3.0 if rng.random() < 0.25 else 1.0)
-        out[i] = problem.f(rng.uniform(-1.0, 1.0, box.size) * box, np.zeros(problem.spec.nu))
+        out[i] = problem.f(rng.uniform(-1.0, 1.0, problem.x_box.size) * problem.x_box,
+                           np.zeros(problem.spec.nu))
     return out
 
 

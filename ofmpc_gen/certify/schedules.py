@@ -107,15 +107,29 @@ def _first_certified(scan: Sequence[Comparison], tol_du0: float, tol_violation: 
     return None
 
 
-def _tolerance(precision: str, tol_du0: Optional[float]) -> float:
+#: The certificate's first-move tolerance per precision and its violation tolerance,
+#: relative to the inputs' size (:attr:`~.instances.QpProblem.scale`: 1e-6 A of a bearing
+#: whose coils reach 1 A).
+TOL_REL = {"double": 1e-6, "float": 1e-3}
+VIOLATION_REL = 1e-9
+
+
+def _tolerance(precision: str, tol_du0: Optional[float], scale: float = 1.0) -> float:
+    """``tol_du0`` if given, else :data:`TOL_REL` of the precision times ``scale``."""
     if precision not in ("double", "float"):
         raise DesignError("precision", f"must be 'double' or 'float', got {precision!r}")
-    return tol_du0 if tol_du0 is not None else (1e-6 if precision == "double" else 1e-3)
+    return tol_du0 if tol_du0 is not None else TOL_REL[precision] * float(scale)
+
+
+def _violation_tolerance(tol_violation: Optional[float], scale: float = 1.0) -> float:
+    """``tol_violation`` if given, else :data:`VIOLATION_REL` times ``scale``."""
+    return tol_violation if tol_violation is not None else VIOLATION_REL * float(scale)
 
 
 def certify(problem: QpProblem, *, n: int = 10000, seed: int = 0,
             iterations: Sequence[int] = tuple(range(1, 31)), precision: str = "double",
-            polish: bool = True, tol_du0: Optional[float] = None, tol_violation: float = 1e-9,
+            polish: bool = True, tol_du0: Optional[float] = None,
+            tol_violation: Optional[float] = None,
             workdir: Optional[str] = None, gs: Optional[np.ndarray] = None,
             refs: Optional[Sequence[ExactSolution]] = None, confirm: int = 2,
             stop: bool = True, polish_steps: Optional[int] = None,
@@ -124,11 +138,13 @@ def certify(problem: QpProblem, *, n: int = 10000, seed: int = 0,
 
     The count k is certified when k and the next ``confirm`` counts all pass
     (the error is not monotone in k near convergence, so a lone pass is not
-    trusted).  ``tol_du0`` defaults to 1e-6 A (double) / 1e-3 A (float).
+    trusted).  ``tol_du0`` defaults to :data:`TOL_REL` of the inputs' size (double 1e-6,
+    float 1e-3), ``tol_violation`` to :data:`VIOLATION_REL` of it.
     ``polish_steps`` defaults to :data:`DEFAULT_POLISH_STEPS` of the precision;
     ``refs_rounded`` (float only, optional) are the references for the float-rounded g.
     """
-    tol_du0 = _tolerance(precision, tol_du0)
+    tol_du0 = _tolerance(precision, tol_du0, problem.scale)
+    tol_violation = _violation_tolerance(tol_violation, problem.scale)
     if gs is None:
         gs = sample_instances(problem, n, seed)
     if refs is None:
@@ -170,7 +186,7 @@ def certify_schedule(problem: QpProblem, *, steps: Sequence[int] = tuple(range(1
                      precision: str = "double", gs: Optional[np.ndarray] = None,
                      refs: Optional[Sequence[ExactSolution]] = None, n: int = 10000,
                      seed: int = 0, tol_du0: Optional[float] = None,
-                     tol_violation: float = 1e-9, confirm: int = 2,
+                     tol_violation: Optional[float] = None, confirm: int = 2,
                      workdir: Optional[str] = None, step_cost: float = POLISH_STEP_COST,
                      refs_rounded: Optional[Sequence[ExactSolution]] = None,
                      solver: Optional[CompiledQp] = None,
@@ -185,7 +201,8 @@ def certify_schedule(problem: QpProblem, *, steps: Sequence[int] = tuple(range(1
     matter (another method is cheaper); the scan stops at the first k whose cheapest pair
     is, and pairs that are are not certified.
     """
-    tol_du0 = _tolerance(precision, tol_du0)
+    tol_du0 = _tolerance(precision, tol_du0, problem.scale)
+    tol_violation = _violation_tolerance(tol_violation, problem.scale)
     if gs is None:
         gs = sample_instances(problem, n, seed)
     if refs is None:

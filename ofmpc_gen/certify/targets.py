@@ -32,9 +32,13 @@ N_TARGET_VALIDATION = 2000
 
 
 def target_problem(record: DesignRecord) -> QpProblem:
-    """The target QP as a certification problem (no state box: g comes from Gt theta)."""
+    """The target QP as a certification problem (no state box: g comes from Gt theta; the
+    tolerances relative to the inputs' size, as the controller QP's)."""
     spec = target_spec(record)
-    return QpProblem(spec=spec, F=np.zeros((0, spec.nv)), x_box=np.zeros(0))
+    from ..design.region import input_box
+    return QpProblem(spec=spec, F=np.zeros((0, spec.nv)), x_box=np.zeros(0),
+                     scale=float(np.max(input_box(record))) if record.limits is not None
+                     else 1.0)
 
 
 def target_region(record: DesignRecord) -> tuple:

@@ -5,8 +5,9 @@
    region draws, stress cases, validation draws and the worst instances its search
    found) with the folder's own ``<name>_qp.c`` as it ships (the certified schedule is
    its header default):
-   max |du0| and constraint violation against the exact reference (double: 1e-6 /
-   1e-9, float: 1e-3 / 1e-9, in the inputs' units);
+   max |du0| and constraint violation against the exact reference, within the
+   certificate's own tolerances (double 1e-6 / 1e-9, float 1e-3 / 1e-9 of the inputs'
+   size: the largest |u_i| the limits allow);
 3. closed loop on the nonlinear plant, the compiled controller against the
    Python reference controller (lift-up from 40 % of the clearance, noise and
    impacts): max input difference and max state difference.

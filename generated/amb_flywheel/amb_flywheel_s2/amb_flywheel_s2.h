@@ -4,7 +4,7 @@
  * Call amb_flywheel_s2_step() once per control period, every AMB_FLYWHEEL_S2_TS = 0.00025 s
  * (4000 Hz), with the fresh measurement; apply the returned u at once:
  *   1. innovation e = (y - y0) - Caug xa, xa = [xhat; dhat] (predictor form);
- *   2. targets [xt; ut] = T [dhat; r - r0]                    (seed eq. 2.11 / 4.21);
+ *   2. targets [xt; ut] = T [dhat; r - r0]                    (design.json T);
  *   3. QP  min 1/2 z'Hz + g'z, g = F'(xhat - xt) - H [ut; ...; ut], G z <= h
  *      (fixed-work dual active set (DAQP-like, branch-free iterations), fixed work: certificate.json);
  *   4. u = u0 + z[0 .. NU-1]; time update of xa with the input returned in u[].
@@ -28,7 +28,7 @@
  *       M_x~ 1.06, M_y~ 1.06
  *   |r - r0| <= z 0.000112, x1 0.000112, y1 0.000112, x2 0.000112, y2 0.000112
  * Validation: 0 / 0 (double / float) of 4000 fresh region draws beyond tolerance
- * (1e-6 / 1e-3 A); outside the region u is still inside the limits but its accuracy is not
+ * (2.5e-06 / 0.0025 A); outside the region u is still inside the limits but its accuracy is not
  * certified: the status NOT_CONVERGED says when the solver cannot vouch for it.
  * QP iteration count: SAMPLED (the worst of the certification's instances and a search),
  * not a proven bound on the worst case.
