@@ -224,8 +224,8 @@ def test_the_certificate_tolerances_and_stress_draws_follow_the_plants_own_sizes
     """The aircraft in degrees and in radians: the tolerances are 1e-6 / 1e-3 of the inputs'
     size (25 deg, or 25 deg in rad), and the stress sampler's physical draws use the
     declared region's xhat box (not a bearing's constants) and the constructed cases'
-    multipliers the inputs' size times H, so both give the same instances up to the
-    units."""
+    multipliers the size that moves the minimiser by the inputs' size, so both give the
+    same instances up to the units."""
     from ofmpc_gen.certify.instances import problem_from_design, sample_instances
     from ofmpc_gen.certify.schedules import _tolerance, _violation_tolerance
     from ofmpc_gen.design.region import default_region
@@ -240,5 +240,5 @@ def test_the_certificate_tolerances_and_stress_draws_follow_the_plants_own_sizes
     assert np.array_equal(pd.x_box, default_region(deg).x)
     gd, gr = sample_instances(pd, 200, 3), sample_instances(pr, 200, 3)
     # g: in radians every entry is the degree one / c (the cost's units): the physical draws,
-    # the vertices and the multipliers (drawn at the inputs' size times H) scale alike
+    # the vertices and the multipliers (scale / diag(G H^-1 G')) scale alike
     assert np.allclose(gr * c, gd, rtol=0.0, atol=1e-9 * np.abs(gd).max())

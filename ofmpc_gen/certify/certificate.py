@@ -45,7 +45,8 @@ CERT_SEED = 2020
 TARGET_SEED_OFFSET = 100
 #: Bump when the certification instances or criteria change (it is part of the digest).
 CERT_SCHEME = ("region v1: envelope_run v2 + region_instances v1 + sample_instances v4 "
-               "(physical draws in the region's xhat box) + "
+               "(physical draws in the region's xhat box, constructed multipliers that move the "
+               "minimiser by the inputs' size) + "
                "adversarial climb v1, each precision cross-checked on the other's search, "
                "validation on fresh region draws; tolerances 1e-6 / 1e-9 / 1e-3 of the "
                "inputs' size (the largest |u_i| the limits allow); ipm: schedule (k, s) of "

@@ -136,8 +136,9 @@ def sample_instances(problem: QpProblem, n: int, seed: int = 0) -> np.ndarray:
       the polytope, so active constraints carry zero multipliers;
     - 15 %: degenerate vertices -- zb a vertex of the polytope from a random LP
       (the coil polytope has vertices with more active rows than inputs),
-      g = -H zb - G_A' lam with lam >= 0 and some lam = 0 (lam exponential, of mean
-      the inputs' size times H's mean diagonal: the units of g);
+      g = -H zb - G_A' lam with lam >= 0 and some lam = 0 (lam exponential, of the mean
+      that moves the unconstrained minimiser about the inputs' size off the vertex:
+      scale / mean(diag(G H^-1 G')), free of units and of H's conditioning);
     - 10 %: strictly active, g = -H zb - G_A' lam, lam > 0;
     - 10 %: near-degenerate, the above with relative noise 1e-9 .. 1e-5.
 
@@ -154,7 +155,9 @@ def sample_instances(problem: QpProblem, n: int, seed: int = 0) -> np.ndarray:
     nv, nc = spec.nv, G.shape[0]
     out = np.empty((n, nv))
     kinds = rng.choice(5, size=n, p=[0.5, 0.15, 0.15, 0.1, 0.1])
-    lam_size = problem.scale * float(np.mean(np.diag(H)))   # a multiplier's size: H u
+    # a multiplier's size: the one whose row moves the unconstrained minimiser by about the
+    # inputs' size (lam s_jj with s_jj = G_j H^-1 G_j'), whatever the units and conditioning
+    lam_size = problem.scale / float(np.mean(np.einsum("ij,ji->i", G, np.linalg.solve(H, G.T))))
     ups = sample_u_prev(spec, np.random.default_rng(seed + 1), n)
     fs = _sample_free(problem, np.random.default_rng(seed + 2), n)
     lp_jobs = []  # (row, kind, c, lam candidates, zero mask, noise): random draws first

@@ -46,8 +46,9 @@ class DesignOptions:
     name: Optional[str] = _opt(None, "controller name used as C prefix (default: the plant name)")
     Ts: Optional[float] = _opt(None, "sampling time", "s")
     N: Optional[int] = _opt(None, "prediction horizon (steps; default 30 for a stable "
-                                  "plant; an unstable one: M plus the steps in which its "
-                                  "fastest unstable mode grows 10-fold, at most 30)")
+                                  "plant; an unstable one: M plus the most steps in which "
+                                  "its fastest unstable mode grows at most 10-fold, at most "
+                                  "30)")
     M: Optional[int] = _opt(None, "control moves, 1 <= M <= N; inputs frozen at u_t after move "
                                   "M-1 (default about 10 decision variables: "
                                   "round(10 / inputs), at most N)")

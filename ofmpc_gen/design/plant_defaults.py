@@ -27,13 +27,14 @@ TAIL_GROWTH = 10.0
 
 def default_horizon(radius: float, M: int) -> int:
     """The default horizon: :data:`DEFAULT_HORIZON` for a stable plant (spectral radius
-    ``radius`` <= 1 per period); for an unstable one the M moves plus the steps in which its
-    fastest unstable mode grows :data:`TAIL_GROWTH`-fold, at most DEFAULT_HORIZON (and at
-    least M + 1)."""
+    ``radius`` <= 1 per period); for an unstable one the M moves plus the most steps in
+    which its fastest unstable mode grows at most :data:`TAIL_GROWTH`-fold (at least one),
+    at most DEFAULT_HORIZON (and at least M + 1): the tail the certificate's remedies
+    accept (a refusal of the certificate names N only beyond it)."""
     if not radius > 1.0:
         return max(DEFAULT_HORIZON, int(M))
-    tail = int(math.ceil(math.log(TAIL_GROWTH) / math.log(radius))) if math.isfinite(radius) \
-        else 1
+    tail = int(math.floor(math.log(TAIL_GROWTH) / math.log(radius) + 1e-12)) \
+        if math.isfinite(radius) else 1
     return max(int(M) + 1, min(DEFAULT_HORIZON, int(M) + max(1, tail)))
 
 
