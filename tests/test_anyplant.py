@@ -64,7 +64,7 @@ def test_the_c_commands_u0_plus_du_for_a_nonzero_operating_point(tmp_path):
     from ofmpc_gen.toolchain.binding import CController
     d = build_design(MAGLEV)
     out = str(tmp_path / "maglev")
-    write_tree(out, render_all(d, fixed_schedule(d, 8)))
+    write_tree(out, render_all(d, fixed_schedule(d, 8, method="ipm")))
     build_controller(out, "double", example=False)
     c, ref = CController(out), ReferenceController(d)
     rng = np.random.default_rng(2)
@@ -80,7 +80,7 @@ def test_the_c_commands_u0_plus_du_for_a_nonzero_operating_point(tmp_path):
 def test_single_input_compiles_strictly_at_every_number_of_moves(M, tmp_path):
     d = build_design("amb_1dof", {"M": M})
     out = str(tmp_path / f"m{M}")
-    write_tree(out, render_all(d, fixed_schedule(d, 4)))
+    write_tree(out, render_all(d, fixed_schedule(d, 4, method="ipm")))
     for prec in ("double", "float"):
         build_controller(out, prec, example=False)
     shutil.rmtree(os.path.join(out, "build"))

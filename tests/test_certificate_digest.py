@@ -1,5 +1,7 @@
 """The certificate covers what it certifies: its digest is computed from the rendered solver,
 so changing any solver constant, template or static source invalidates it."""
+import os
+
 import numpy as np
 import pytest
 
@@ -146,3 +148,30 @@ def test_the_choice_is_current_only_while_nothing_it_rests_on_changed(record, mo
     from ofmpc_gen.codegen.qp import cost
     monkeypatch.setattr(cost, "DAS_ITERATION", tuple(10 * c for c in cost.DAS_ITERATION))
     assert not certificate_current(record, text, data)
+
+
+def test_a_certificate_or_folder_that_names_no_method_is_refused_not_taken_as_ipm(tmp_path):
+    """No silent default method: a certificate.json without "method" (an older generator's)
+    is not current and is refused with a remedy, as is a folder without certificate.json."""
+    import json
+    import shutil
+    from ofmpc_gen.certify.certificate import Certification, certificate_current
+    from ofmpc_gen.codegen.manifest import folder_manifest
+    from ofmpc_gen.errors import DesignError
+    from ofmpc_gen.pipeline import checked_in_root
+    src = os.path.join(checked_in_root(), "amb_1dof")
+    with open(os.path.join(src, "certificate.json"), encoding="utf-8") as fh:
+        data = json.load(fh)
+    del data["method"]
+    with pytest.raises(DesignError, match="names no QP method.*regenerate"):
+        Certification(data).method
+    rec = build_design("amb_1dof")
+    assert not certificate_current(rec, rec.to_json(), data)
+    folder = tmp_path / "amb_1dof"
+    shutil.copytree(src, folder)
+    (folder / "certificate.json").write_text(json.dumps(data))
+    with pytest.raises(DesignError, match="names no QP method"):
+        folder_manifest(str(folder))
+    os.remove(folder / "certificate.json")
+    with pytest.raises(DesignError, match="not a whole generated folder"):
+        folder_manifest(str(folder))

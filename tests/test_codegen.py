@@ -31,7 +31,7 @@ def built(request, tmp_path_factory):
     plant, sets = VARIANTS[request.param]
     d = build_design(plant, sets)
     out = str(tmp_path_factory.mktemp(request.param) / "ctrl")
-    write_tree(out, render_all(d, fixed_schedule(d, 14)))
+    write_tree(out, render_all(d, fixed_schedule(d, 14, method="ipm")))
     builds = {p: build_controller(out, p) for p in ("double", "float")}
     return d, out, builds
 
@@ -39,7 +39,7 @@ def built(request, tmp_path_factory):
 def test_float_default_header(tmp_path):
     d = build_design("amb_1dof", {})
     out = str(tmp_path / "f")
-    write_tree(out, render_all(d, fixed_schedule(d, 14), default_float=True))
+    write_tree(out, render_all(d, fixed_schedule(d, 14, method="ipm"), default_float=True))
     probe = tmp_path / "probe.c"
     probe.write_text('#include "amb_1dof.h"\n'
                      'typedef char is_float[sizeof(amb_1dof_real) == sizeof(float) ? 1 : -1];\n')
@@ -56,7 +56,7 @@ def test_float_default_header(tmp_path):
 def test_render_is_deterministic():
     d = build_design("amb_cone", {"M": 3})
     d3 = build_design("amb_cone", {"M": 3})
-    a, b = render_all(d, fixed_schedule(d, 14)), render_all(d3, fixed_schedule(d3, 14))
+    a, b = render_all(d, fixed_schedule(d, 14, method="ipm")), render_all(d3, fixed_schedule(d3, 14, method="ipm"))
     assert a == b
     assert {"amb_cone.h", "amb_cone.c", "amb_cone_data.c", "amb_cone_qp.c", "amb_cone_plant.c",
             "amb_cone_config.h",
@@ -172,7 +172,7 @@ def test_writer_refuses_foreign_files_and_keeps_them(tmp_path):
     out.mkdir()
     (out / "notes.txt").write_text("mine")
     with pytest.raises(DesignError) as exc:
-        write_tree(str(out), render_all(d, fixed_schedule(d, 14)))
+        write_tree(str(out), render_all(d, fixed_schedule(d, 14, method="ipm")))
     assert exc.value.field == "--out"
     assert os.listdir(out) == ["notes.txt"]
 
@@ -180,11 +180,11 @@ def test_writer_refuses_foreign_files_and_keeps_them(tmp_path):
 def test_writer_replaces_its_own_output_atomically(tmp_path):
     d = build_design("amb_1dof", {})
     out = tmp_path / "ctrl"
-    write_tree(str(out), render_all(d, fixed_schedule(d, 14)))
+    write_tree(str(out), render_all(d, fixed_schedule(d, 14, method="ipm")))
     (out / "build").mkdir()
     (out / "build" / "keep.o").write_text("x")
     d1 = build_design("amb_1dof", {"N": 10, "M": 10})
-    files = render_all(d1, fixed_schedule(d1, 14))
+    files = render_all(d1, fixed_schedule(d1, 14, method="ipm"))
     write_tree(str(out), files)
     assert (out / "build" / "keep.o").exists()
     assert (out / "design.json").read_text() == files["design.json"]
@@ -195,7 +195,7 @@ def test_current_estimate_form_in_c_matches_python(tmp_path):
     from ofmpc_gen.certify.closed_loop import envelope_run
     d = build_design("amb_cone", {"estimator": "current"})
     out = str(tmp_path / "cur")
-    write_tree(out, render_all(d, fixed_schedule(d, 14)))
+    write_tree(out, render_all(d, fixed_schedule(d, 14, method="ipm")))
     build_controller(out, "double", example=False)
     rc = envelope_run(d, CController(out), 400, 3)
     rp = envelope_run(d, ReferenceController(d), 400, 3)

@@ -183,6 +183,6 @@ def test_delta_u_compiles_strictly_at_any_number_of_moves(M, tmp_path):
     from ofmpc_gen.toolchain.build import build_controller
     d = build_design("amb_1dof", {**DU, "M": M})
     out = str(tmp_path / f"m{M}")
-    write_tree(out, render_all(d, fixed_schedule(d, 4)))
+    write_tree(out, render_all(d, fixed_schedule(d, 4, method="ipm")))
     for prec in ("double", "float"):
         build_controller(out, prec, example=False)

@@ -33,12 +33,12 @@ def workdir(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def cone_double(cone, workdir):
-    return build_solver(cone.spec, os.path.join(workdir, "cone"), "double")
+    return build_solver(cone.spec, os.path.join(workdir, "cone"), "double", method=IPM)
 
 
 @pytest.fixture(scope="module")
 def cone_float(cone, workdir):
-    return build_solver(cone.spec, os.path.join(workdir, "cone"), "float")
+    return build_solver(cone.spec, os.path.join(workdir, "cone"), "float", method=IPM)
 
 
 @pytest.fixture(scope="module")
@@ -96,7 +96,8 @@ def test_exported_symbols_prefixed_and_no_libcalls(cone_double):
 def test_strict_compile(onedof, workdir, cc, precision):
     if shutil.which(cc) is None:
         pytest.skip(f"{cc} not installed")
-    s = build_solver(onedof.spec, os.path.join(workdir, "strict_" + cc), precision, cc=cc)
+    s = build_solver(onedof.spec, os.path.join(workdir, "strict_" + cc), precision,
+                     method=IPM, cc=cc)
     z, st, _ = s.solve(np.zeros(onedof.spec.nv))
     assert st == OK and np.all(z == 0.0)
     assert "-Werror" in STRICT_FLAGS and "-Wconversion" in STRICT_FLAGS
@@ -116,7 +117,7 @@ def test_single_axis_double_and_float(onedof, workdir):
     gs = sample_instances(onedof, 200, seed=5)
     refs = exact_solutions(onedof, gs)
     for prec, tol in (("double", 1e-6), ("float", 1e-3)):
-        s = build_solver(onedof.spec, os.path.join(workdir, "onedof"), prec)
+        s = build_solver(onedof.spec, os.path.join(workdir, "onedof"), prec, method=IPM)
         c = compare(s, onedof, gs, refs)
         assert c.max_du0 <= tol and c.max_violation <= 1e-9, c
 
@@ -148,7 +149,7 @@ def test_output_feasible_even_when_not_converged(cone, workdir):
     gs = np.vstack([sample_instances(cone, 100, seed=4), 1e3 * rng.standard_normal((20, 10))])
     G, h = cone.spec.G(), cone.spec.h()
     for prec in ("double", "float"):
-        s = build_solver(cone.spec, os.path.join(workdir, "short"), prec, counts={"iterations": 1},
+        s = build_solver(cone.spec, os.path.join(workdir, "short"), prec, method=IPM, counts={"iterations": 1},
                          polish=False)
         statuses = []
         for g in gs:
@@ -186,7 +187,7 @@ def test_solver_is_deterministic(cone, cone_double, cone_instances):
 def test_polish_off_still_converges_in_double(cone, workdir, cone_instances):
     """Without the polish the interior point alone needs many more iterations."""
     gs, refs = cone_instances
-    s = build_solver(cone.spec, os.path.join(workdir, "nopolish"), "double", counts={"iterations": 30},
+    s = build_solver(cone.spec, os.path.join(workdir, "nopolish"), "double", method=IPM, counts={"iterations": 30},
                      polish=False)
     c = compare(s, cone, gs, refs, polish=False)
     assert c.n_polished == 0 and c.max_violation <= 1e-9
@@ -261,7 +262,7 @@ def test_polish_does_not_cycle_at_a_degenerate_vertex(workdir):
     G, h = m5.spec.G(), m5.spec.h()
     act = np.abs(G @ ref.z - h) < 1e-9
     assert act.sum() > np.linalg.matrix_rank(G[act])  # degenerate: dependent active rows
-    fixed = build_solver(m5.spec, os.path.join(workdir, "m5"), "double", tunable=True)
+    fixed = build_solver(m5.spec, os.path.join(workdir, "m5"), "double", method=IPM, tunable=True)
     for k in (5, 9):
         fixed.set_schedule(k, 10)
         z, st, info = fixed.solve(g)
@@ -275,8 +276,8 @@ def test_unrolled_and_block_kernels_agree(M, workdir, tmp_path):
     p = reference_problem("amb_cone", M=M)
     gs = sample_instances(p, 200, seed=4)
     up = p.spec.name.upper()
-    a = build_solver(p.spec, str(tmp_path), "double", defines=[f"{up}_QP_UNROLL=1"])
-    b = build_solver(p.spec, str(tmp_path), "double", defines=[f"{up}_QP_UNROLL=0"])
+    a = build_solver(p.spec, str(tmp_path), "double", method=IPM, defines=[f"{up}_QP_UNROLL=1"])
+    b = build_solver(p.spec, str(tmp_path), "double", method=IPM, defines=[f"{up}_QP_UNROLL=0"])
     for g in gs:
         za, sa, _ = a.solve(g)
         zb, sb, _ = b.solve(g)

@@ -320,7 +320,7 @@ def test_cost_models_match_the_cortex_m4f(cone, tmp_path):
 def test_batch_loop_equals_one_call_per_instance(cone, cone_solvers, cone_instances, workdir):
     """solve_many (the C loop certification uses) gives what solve gives, for both methods."""
     gs = np.vstack([cone_instances[0][:60], np.full(cone.spec.nv, np.nan)])
-    ipm = build_solver(cone.spec, os.path.join(workdir, "batch_ipm"), "float")
+    ipm = build_solver(cone.spec, os.path.join(workdir, "batch_ipm"), "float", method=get_method("ipm"))
     for s in (cone_solvers["double"], cone_solvers["float"], ipm):
         assert s._batch is not None
         z, st, pol = s.solve_many(gs)

@@ -36,7 +36,7 @@ def c_dir(tmp_path_factory):
         with open(cert_path, encoding="utf-8") as fh:
             cert = Certification(json.load(fh))
     else:
-        cert = fixed_schedule(build_design("amb_cone", {}), 14)
+        cert = fixed_schedule(build_design("amb_cone", {}), 14, method="ipm")
     write_tree(folder, render_all(build_design("amb_cone", {}), cert))
     build_controller(folder, "double", example=False)
     return folder

@@ -15,53 +15,11 @@ from ..certify.certificate import Certification, certificate_current, fixed_sche
 from ..pipeline import checked_in_root, render_all
 from ..codegen.writer import write_tree
 from .harness import CProgram, compile_program
+from ..codegen.env import render
 from ..toolchain.build import library_sources
 
 #: Iteration counts used when no matching certificate exists.
 DEFAULT_ITERATIONS = 14
-
-QP_ADAPTER = r"""
-#include <string.h>
-#include "@name@.h"
-#include "@name@_qp.h"
-static @name@_workspace ws;
-static @name@_real g[@NAME@_NV], z[@NAME@_NV];
-int bench_init(void) { @name@_init(&ws); return 0; }
-void bench_prepare(int i, const double *in) {
-    int k; (void)i;
-    for (k = 0; k < @NAME@_NV; k++) g[k] = (@name@_real)in[k];
-}
-int bench_solve(void) {
-    @name@_qp_solve(&ws, g, z);
-    return ws.qp_info.iterations;
-}
-void bench_result(int i, double *out) {
-    int k; (void)i;
-    for (k = 0; k < @NAME@_NV; k++) out[k] = (double)z[k];
-}
-"""
-
-STEP_ADAPTER = r"""
-#include <string.h>
-#include "@name@.h"
-static @name@_workspace ws, base;
-static @name@_real y[@NAME@_NY], u[@NAME@_NU];
-int bench_init(void) { @name@_init(&base); return 0; }
-void bench_prepare(int i, const double *in) {
-    int k; (void)i;
-    for (k = 0; k < @NAME@_NY; k++) y[k] = (@name@_real)in[k];
-    memcpy(&ws, &base, sizeof ws);
-}
-int bench_solve(void) {
-    @name@_step(&ws, y, 0, u);
-    return ws.qp_info.iterations;
-}
-void bench_result(int i, double *out) {
-    int k; (void)i;
-    for (k = 0; k < @NAME@_NU; k++) out[k] = (double)u[k];
-    memcpy(&base, &ws, sizeof ws);
-}
-"""
 
 
 def certified_iterations(design, fallback: int = DEFAULT_ITERATIONS, stale_ok: bool = False
@@ -81,7 +39,8 @@ def certified_iterations(design, fallback: int = DEFAULT_ITERATIONS, stale_ok: b
                 return stale
         except (OSError, ValueError):
             pass
-    return fixed_schedule(design, fallback), f"fixed {fallback} (no matching certificate)"
+    return (fixed_schedule(design, fallback, method="ipm"),
+            f"fixed {fallback} (no matching certificate)")
 
 
 def write_controller(design, out_dir: str, cert: Optional[Certification] = None) -> str:
@@ -92,8 +51,9 @@ def write_controller(design, out_dir: str, cert: Optional[Certification] = None)
 
 
 def _adapter(template: str, name: str, path: str) -> str:
+    """Write ``templates/harness/<template>`` for controller ``name`` to ``path``."""
     with open(path, "w", encoding="utf-8") as fh:
-        fh.write(template.replace("@name@", name).replace("@NAME@", name.upper()))
+        fh.write(render(f"harness/{template}", {"name": name, "NAME": name.upper()}))
     return path
 
 
@@ -103,7 +63,8 @@ def build_ours(ctrl_dir: str, name: str, work: str, nv: int, nu: int,
     os.makedirs(work, exist_ok=True)
     srcs = library_sources(ctrl_dir)
     progs = {}
-    for kind, tpl, nout in (("qp", QP_ADAPTER, nv), ("step", STEP_ADAPTER, nu)):
+    for kind, tpl, nout in (("qp", "ours_qp_adapter.c.j2", nv),
+                            ("step", "ours_step_adapter.c.j2", nu)):
         adapter = _adapter(tpl, name, os.path.join(work, f"adapter_{kind}.c"))
         for prec in ("double", "float"):
             defs = [f"{name.upper()}_USE_FLOAT"] if prec == "float" else []

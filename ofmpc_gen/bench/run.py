@@ -70,7 +70,7 @@ def choose_iterations(inst: InstanceSet, do_certify: bool, work: str,
     without ``do_certify`` a stale certificate of the same name is used before 14."""
     if forced is not None:
         k = int(forced)
-        return fixed_schedule(inst.design, k), f"fixed {k} (--iterations)"
+        return fixed_schedule(inst.design, k, method="ipm"), f"fixed {k} (--iterations)"
     cert, src = certified_iterations(inst.design, stale_ok=not do_certify)
     if not src.startswith("fixed") or not do_certify:
         return cert, src

@@ -67,8 +67,12 @@ class Certification:
 
     @property
     def method(self) -> QpMethod:
-        """The certified QP method (the interior point for certificates that do not say)."""
-        return get_method(self.data.get("method", "ipm"))
+        """The certified QP method (a certificate that names none is refused: regenerate)."""
+        if "method" not in self.data:
+            raise DesignError("certificate.json", "names no QP method (\"method\"): it is "
+                                                  "from an older generator; regenerate the "
+                                                  "folder")
+        return get_method(self.data["method"])
 
     @property
     def precisions(self) -> Tuple[str, ...]:
@@ -104,11 +108,11 @@ class Certification:
 
 
 def fixed_schedule(record: DesignRecord, iterations: int,
-                   polish_steps: Optional[Mapping[str, int]] = None,
-                   method: str = "ipm") -> Certification:
+                   polish_steps: Optional[Mapping[str, int]] = None, *,
+                   method: str) -> Certification:
     """An uncertified certificate with ``iterations`` in both precisions (benchmarks with
-    forced counts, tests): of the interior point with the default polish steps, or of the
-    dual active set (``method="das"``)."""
+    forced counts, tests) of ``method``: the interior point ("ipm", with the default
+    polish steps unless given) or the dual active set ("das")."""
     if method == "ipm":
         steps = polish_steps or DEFAULT_POLISH_STEPS
         sched = Schedule("ipm", *({"iterations": int(iterations), "polish_steps": int(steps[p])}
@@ -163,7 +167,7 @@ def certificate_current(record: DesignRecord, design_json: str, data: dict) -> b
     method, the solvers of the alternatives (and which methods apply) and the recorded
     costs are unchanged, and its method is still the cheapest certified one."""
     try:
-        method = get_method(data.get("method", "ipm"))
+        method = get_method(data["method"])
         if data.get("input_digest") != certificate_digest(record, design_json, method):
             return False
         if not targets_current(record, data):

@@ -31,6 +31,7 @@ from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from ..codegen.qp import get_method
 from ..codegen.qp.ipm import POLISH_STEP_COST
 from ..codegen.qp.ipm.context import DEFAULT_POLISH_STEPS
 from ..design.exact_qp import ExactSolution
@@ -79,7 +80,8 @@ class ScheduleGrid:
                  solver: Optional[CompiledQp] = None):
         self.problem, self.gs, self.refs, self.refs_r = problem, gs, refs, refs_rounded
         self.precision, self.s_max, self.polish = precision, int(s_max), polish
-        self.solver = solver or build_solver(problem.spec, workdir, precision, tunable=True)
+        self.solver = solver or build_solver(problem.spec, workdir, precision,
+                                             method=get_method("ipm"), tunable=True)
         self._runs: Dict[Tuple[int, int], InstanceErrors] = {}
 
     def _run(self, k: int, s: int) -> InstanceErrors:

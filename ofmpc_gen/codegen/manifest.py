@@ -18,6 +18,8 @@ import os
 from dataclasses import dataclass
 from typing import List, Tuple
 
+from ..errors import DesignError
+
 
 ROLES = ("library", "plant", "example", "build", "record")
 
@@ -81,11 +83,15 @@ def folder_manifest(folder: str) -> Tuple[str, List[GeneratedFile]]:
     from ..design.record import load_record
     record = load_record(folder)
     name = record.name
-    method = "ipm"
     cert = os.path.join(folder, "certificate.json")
-    if os.path.isfile(cert):
-        with open(cert, encoding="utf-8") as fh:
-            method = json.load(fh).get("method", method)
+    if not os.path.isfile(cert):
+        raise DesignError("certificate.json", f"{folder} has none: not a whole generated "
+                                              "folder; regenerate it")
+    with open(cert, encoding="utf-8") as fh:
+        method = json.load(fh).get("method")
+    if method is None:
+        raise DesignError("certificate.json", f"{cert} names no QP method (\"method\"): it "
+                                              "is from an older generator; regenerate it")
     if method == "none":                 # the PID read-off: no QP files
         return name, manifest(name, ())
     return name, manifest(name, qp_files(record, method))

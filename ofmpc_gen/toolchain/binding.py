@@ -19,7 +19,7 @@ import numpy as np
 
 from ..codegen.abi import QP_INFO_FIELDS, precision_macro, symbol
 from ..codegen.env import render
-from ..codegen.qp import QpMethod, QpSolverSpec, Schedule, get_method
+from ..codegen.qp import QpMethod, QpSolverSpec, Schedule
 from ..codegen.render import render_solver
 from ..codegen.writer import write_tree
 from ..design.record import load_record
@@ -152,14 +152,13 @@ class CompiledQp:
         The data it was generated from (sizes, name).
     precision : {"double", "float"}
         How it was compiled.
-    method : QpMethod, optional
-        Its method (default: the interior point).
+    method : QpMethod
+        Its method.
     """
 
-    def __init__(self, path: str, spec: QpSolverSpec, precision: str = "double",
-                 method: Optional[QpMethod] = None):
+    def __init__(self, path: str, spec: QpSolverSpec, precision: str, method: QpMethod):
         self.spec, self.precision = spec, precision
-        self.method = method or get_method("ipm")
+        self.method = method
         self.lib = load_library(path)
         self.ctype, self.dtype = _real(precision)
         self.Info = info_struct(precision)
@@ -227,7 +226,7 @@ class CompiledQp:
 
 
 def build_solver(spec: QpSolverSpec, out_dir: str, precision: str = "double", *,
-                 method: Optional[QpMethod] = None, schedule: Optional[Schedule] = None,
+                 method: QpMethod, schedule: Optional[Schedule] = None,
                  counts: Optional[Mapping[str, int]] = None, polish: Optional[bool] = None,
                  cc: Optional[str] = None, defines: Sequence[str] = (),
                  tunable: bool = False) -> CompiledQp:
@@ -237,7 +236,6 @@ def build_solver(spec: QpSolverSpec, out_dir: str, precision: str = "double", *,
     ``polish`` switches the interior point's polish, ``tunable`` builds with the
     method's tunable macro (counts then set at run time: :meth:`CompiledQp.set_counts`).
     """
-    method = method or get_method("ipm")
     _real(precision)
     src_dir = os.path.join(out_dir, "src")
     files = render_solver(spec, method, schedule)
