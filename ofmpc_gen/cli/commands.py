@@ -122,6 +122,9 @@ def _generate_scheduled(args, values) -> int:
                           peak_max_dB=args.schedule_peak, default_float=args.default_float)
     _, data = generate_scheduled(st, args.out, recertify=args.recertify,
                                  progress=lambda m: line("generate", m, sys.stderr))
+    from ..design.build import build_design
+    for note in build_design(args.plant, values).notices:   # the cells share the plant's
+        _notice(note)
     print(schedule_summary(args.out, data))
     return 0
 
