@@ -21,7 +21,7 @@ from .fallback import fallback_code
 from .literals import CArray, c_array, c_literal
 from .qp.das.model import check_spec
 from .qp.spec import spec_from_record
-from .sparse import nonzeros, product_body
+from .sparse import c_function, nonzeros, product_body
 from .targets import has_target_qp, target_kernels, target_prefix
 
 #: Generated dimensions are bounded so that the stack use of step() stays small.
@@ -78,17 +78,13 @@ def has_offsets(design: DesignRecord) -> bool:
     return bool(np.any(design.info.y0 != 0.0) or np.any(design.info.u0 != 0.0))
 
 
-def _function(doc: str, sig: str, body) -> str:
-    return f"/* {doc} */\nstatic void {sig}\n{{\n" + "\n".join(body) + "\n}\n"
-
-
 def kernels(design: DesignRecord, pid: bool = False) -> dict:
     """The straight-line products of the step as C functions, and their multiply-adds
     (``pid``: the PD read-off's command instead of the QP's linear term)."""
     aug, est, qp = design.aug, design.est, design.qp
     nu, M = design.model.nu, design.M
     Hu = fixedla.matmul(qp.H, np.kron(np.ones((M, 1)), np.eye(nu)))
-    fns = [_function("e = Caug xa: the predicted measurement (design.json C, Cd)",
+    fns = [c_function("e = Caug xa: the predicted measurement (design.json C, Cd)",
                      "predicted_output(const real_t *xa, real_t *e)",
                      product_body("e", [(aug.Caug, "xa")]))]
     mats = [aug.Caug, design.targets.T, aug.Aaug, aug.Baug]
@@ -99,7 +95,7 @@ def kernels(design: DesignRecord, pid: bool = False) -> dict:
         A0[n - ns:, n - ns:] = 0.0
         rot_arg, rot_doc = "const real_t *rot, ", "; the unbalance states turn by rot"
     if est.form == "current":
-        fns.append(_function("out = xa + Lc e: the current estimate (design.json Lc)",
+        fns.append(c_function("out = xa + Lc e: the current estimate (design.json Lc)",
                              "correct(const real_t *xa, const real_t *e, real_t *out)",
                              product_body("out", [(np.eye(aug.Aaug.shape[0]), "xa"),
                                                   (est.Lc, "e")])))
@@ -115,13 +111,13 @@ def kernels(design: DesignRecord, pid: bool = False) -> dict:
         mats.append(est.L)
     if design.sync is not None:
         body += rotation_lines(A0.shape[0] - design.sync.ns, design.sync.ns)
-    update = _function(*update, body)
-    fns.append(_function("tu = [xt; ut] = T [dhat; r] (design.json target)",
+    update = c_function(*update, body)
+    fns.append(c_function("tu = [xt; ut] = T [dhat; r] (design.json target)",
                          "targets(const real_t *dr, real_t *tu)",
                          product_body("tu", [(design.targets.T, "dr")])))
     if pid:
         Kpd = np.hstack([np.diag(design.pd.Kp), np.diag(design.pd.Kd)])
-        fns.append(_function("du = ut - [diag(Kp) diag(Kd)] (xq - xt): the decentralised PD "
+        fns.append(c_function("du = ut - [diag(Kp) diag(Kd)] (xq - xt): the decentralised PD "
                              "read off K (design.json pd.Kp, pd.Kd)",
                              "pd_command(const real_t *dx, const real_t *ut, real_t *du)",
                              product_body("du", [(-Kpd, "dx"), (np.eye(nu), "ut")])))
@@ -145,17 +141,17 @@ def _gradient_kernel(design: DesignRecord, Hu: np.ndarray):
     qp = design.qp
     base = [(qp.F.T, "dx"), (-Hu, "ut")]
     if qp.Gp is not None:
-        return _function("g = F'(x - xt) - H [I; ...; I] ut + Gp (u_prev - ut): the delta-u "
+        return c_function("g = F'(x - xt) - H [I; ...; I] ut + Gp (u_prev - ut): the delta-u "
                          "form's move 0 (design.json F, H, Gp)",
                          "gradient(const real_t *dx, const real_t *ut, const real_t *dp, "
                          "real_t *g)", product_body("g", base + [(qp.Gp, "dp")])), [qp.Gp]
     if design.sync is not None:
         Gs = design.sync.Gs
-        return _function("g = F'(x - xt) - H [I; ...; I] ut + Gs s, s the rotating unbalance "
+        return c_function("g = F'(x - xt) - H [I; ...; I] ut + Gs s, s the rotating unbalance "
                          "states (design.json F, H, sync.Gs)",
                          "gradient(const real_t *dx, const real_t *ut, const real_t *s, "
                          "real_t *g)", product_body("g", base + [(Gs, "s")])), [Gs]
-    return _function("g = F'(x - xt) - H [I; ...; I] ut (design.json F, H)",
+    return c_function("g = F'(x - xt) - H [I; ...; I] ut (design.json F, H)",
                      "gradient(const real_t *dx, const real_t *ut, real_t *g)",
                      product_body("g", base)), []
 
@@ -171,7 +167,7 @@ def _free_response_kernel(design: DesignRecord):
         raise DesignError("qp", "the output rows' free response depends on u_prev")
     terms = [(Fx, "xq"), (Fd, "dh"), (Fu, "ut")]
     unused = [f"    (void){v};   /* no term in {v} here */" for Fm, v in terms if not np.any(Fm)]
-    return _function("yfree = Fx xq + Fd dhat + Fu ut: the constrained outputs' free response "
+    return c_function("yfree = Fx xq + Fd dhat + Fu ut: the constrained outputs' free response "
                      "(deviations; design.json E of the output rows)",
                      "free_response(const real_t *xq, const real_t *dh, const real_t *ut, "
                      "real_t *yf)", unused + product_body("yf", terms)), [Fx, Fd, Fu]

@@ -57,9 +57,16 @@ def product_body(out: str, blocks: Sequence[Block], *, accumulate: bool = False,
     return lines
 
 
+def c_function(doc: str, signature: str, body: Sequence[str], returns: str = "void") -> str:
+    """A file-local C function ``static <returns> <signature>`` of the statements ``body``
+    under the comment ``doc`` (the one wrapper of the controller's and the targets'
+    straight-line kernels)."""
+    return f"/* {doc} */\nstatic {returns} {signature}\n{{\n" + "\n".join(body) + "\n}\n"
+
+
 def nonzeros(*matrices: np.ndarray) -> int:
     """Number of nonzero coefficients (multiply-adds of the products)."""
     return int(sum(np.count_nonzero(significant(m)) for m in matrices))
 
 
-__all__ = ["NOISE", "nonzeros", "product_body", "row_expression", "significant"]
+__all__ = ["NOISE", "c_function", "nonzeros", "product_body", "row_expression", "significant"]
