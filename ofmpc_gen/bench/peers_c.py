@@ -18,7 +18,7 @@ import os
 import subprocess
 import sys
 import tarfile
-from typing import Optional, Tuple
+from typing import List, Optional, Tuple
 
 import numpy as np
 
@@ -37,9 +37,9 @@ def qp_rows(spec):
     return A, lo, up
 
 
-def _c_array(ctype: str, name: str, values) -> str:
-    vals = ", ".join(repr(float(v)) for v in np.asarray(values, float).reshape(-1))
-    return f"static {ctype} {name}[] = {{{vals}}};\n"
+def _values(values) -> List[str]:
+    """The entries of ``values`` (row-major) as round-trip C double literals."""
+    return [repr(float(v)) for v in np.asarray(values, float).reshape(-1)]
 
 
 
@@ -83,9 +83,9 @@ def build_daqp(spec, work: str, cc: Optional[str] = None):
     os.makedirs(work, exist_ok=True)
     A, lo, up = qp_rows(spec)
     with open(os.path.join(work, "bench_data.h"), "w", encoding="utf-8") as fh:
-        fh.write(f"#define NV {spec.nv}\n#define NC {A.shape[0]}\n")
-        fh.write(_c_array("double", "H", spec.H) + _c_array("double", "A", A))
-        fh.write(_c_array("double", "BU", up) + _c_array("double", "BL", lo))
+        fh.write(render("harness/daqp_data.h.j2", {
+            "nv": spec.nv, "nc": A.shape[0], "arrays": [
+                (n, _values(v)) for n, v in (("H", spec.H), ("A", A), ("BU", up), ("BL", lo))]}))
     adapter = os.path.join(work, "adapter_daqp.c")
     with open(adapter, "w", encoding="utf-8") as fh:
         fh.write(static_source("harness/daqp_adapter.c"))

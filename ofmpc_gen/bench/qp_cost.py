@@ -52,18 +52,14 @@ def measure(spec: QpSolverSpec, method: str, configs: Sequence[Tuple[int, int]],
     name, up = spec.name, spec.name.upper()
     os.makedirs(work, exist_ok=True)
     paths = write_tree(os.path.join(work, "src"), render_solver(spec, m))
-    tune2 = f"{name}_qp_tune_polish_steps = bench_cfg[c][1];" if "polish_steps" in m.counts else ""
-    files = {"main.c": render("harness/qemu_main.c.j2", {"name": name, "NAME": up,
-                                                         "entry": m.entry(name),
-                                                         "tune2": tune2}),
+    files = {"main.c": render("harness/qemu_main.c.j2", {
+                 "name": name, "NAME": up, "entry": m.entry(name),
+                 "polish_steps": "polish_steps" in m.counts}),
              "start.c": static_source("harness/qemu_start.c"),
              "link.ld": static_source("harness/qemu_link.ld")}
-    rows = ",\n".join("{" + ", ".join(repr(float(v)) + "f" for v in row) + "}"
-                      for row in np.asarray(gs, np.float32))
-    files["data.c"] = (f'#include "{name}_qp.h"\nconst {name}_real bench_g[][{up}_QP_NV] = {{\n'
-                       f"{rows}}};\nconst int bench_n = {len(gs)};\n"
-                       f"const int bench_nc = {len(configs)};\nconst int bench_cfg[][2] = {{"
-                       + ", ".join("{%d, %d}" % tuple(c) for c in configs) + "};\n")
+    files["data.c"] = render("harness/qemu_data.c.j2", {
+        "name": name, "NAME": up, "configs": [tuple(int(v) for v in c) for c in configs],
+        "rows": [[repr(float(v)) + "f" for v in row] for row in np.asarray(gs, np.float32)]})
     for f, text in files.items():
         with open(os.path.join(work, f), "w", encoding="utf-8") as fh:
             fh.write(text)

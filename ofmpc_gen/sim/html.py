@@ -15,34 +15,12 @@ import os
 from dataclasses import dataclass, field
 from typing import List, Optional, Sequence, Tuple
 
-STYLE = """
-body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,sans-serif;margin:0;color:#1d232a;
-background:#f6f7f9;line-height:1.45}
-header{background:#1f3b57;color:#fff;padding:1.2em 2em}header h1{margin:0;font-size:1.5em}
-header p{margin:.3em 0 0;opacity:.85}main{max-width:1200px;margin:0 auto;padding:1em 2em 3em}
-nav{background:#fff;border:1px solid #dde1e6;border-radius:6px;padding:.6em 1em;margin:1em 0}
-nav a{margin-right:1em;white-space:nowrap}section{background:#fff;border:1px solid #dde1e6;
-border-radius:6px;padding:.4em 1.4em 1em;margin:1.2em 0}h2{border-bottom:2px solid #e4e8ec;
-padding-bottom:.2em}table{border-collapse:collapse;margin:.6em 0;font-size:.9em}
-th,td{border:1px solid #d5dae0;padding:.25em .6em;text-align:left;vertical-align:top}
-th{background:#eef1f4}tr.holds td:last-child{color:#116329;font-weight:600}
-tr.fails td:last-child{color:#a40e26;font-weight:600}.scroll{overflow-x:auto}tr.best td{background:#fff5cc}
-tr.pareto td:first-child{font-weight:600}figure{margin:.8em 0}
-figure img{max-width:100%;height:auto;border:1px solid #e4e8ec}
-figcaption{font-size:.85em;color:#57606a}.note{background:#f3f6fa;border-left:4px solid #7c9cc0;
-padding:.4em .8em}.small{font-size:.85em;color:#57606a}code{background:#eef1f4;padding:0 .25em}
-"""
+from ..codegen.env import static_source
 
-SCRIPT = """
-window.addEventListener("load", function () {
-  var imgs = document.images, ok = 0;
-  for (var i = 0; i < imgs.length; i++) {
-    if (imgs[i].complete && imgs[i].naturalWidth > 0) { ok++; }
-  }
-  document.body.setAttribute("data-figures", String(imgs.length));
-  document.body.setAttribute("data-figures-loaded", String(ok));
-});
-"""
+#: The page's style sheet and its script counting the figures that decoded (static files of
+#: ``templates/report/``).
+STYLE = static_source("report/style.css")
+SCRIPT = static_source("report/figures.js")
 
 
 @dataclass

@@ -14,6 +14,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from ..codegen.env import render
 from .emulate import (DEFAULT_SHIFT, EMPTY_COUNT, OVERHEAD, call_insns, elapsed_ticks,
                       parse_records, run_qemu, ticks_per_insn, work_dir)
 from .firmware import firmware_dir, link_image
@@ -46,11 +47,9 @@ def calibration_cases(iters: Sequence[int] = CAL_ITERS):
 
 def _cal_image(work: str, target: str, cases, vernier: bool) -> str:
     """Write ``cal_cases.h`` and link the calibration image."""
-    kern, its = (", ".join(str(c[i]) for c in cases) for i in (0, 1))
     with open(os.path.join(work, "cal_cases.h"), "w", encoding="utf-8") as fh:
-        fh.write(f"#define CAL_N {len(cases)}\n"
-                 f"static const unsigned char cal_kernel[CAL_N] = {{{kern}}};\n"
-                 f"static const unsigned cal_iters[CAL_N] = {{{its}}};\n")
+        fh.write(render("firmware/cal_cases.h.j2", {"kernels": [c[0] for c in cases],
+                                                    "iters": [c[1] for c in cases]}))
     return link_image(work, target, [os.path.join(firmware_dir(), "cal_main.c")],
                       defines=["-DBENCH_VERNIER"] if vernier else [], stem="calibrate")
 

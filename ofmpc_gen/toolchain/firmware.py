@@ -25,7 +25,7 @@ from typing import List, Optional, Sequence, Tuple
 import numpy as np
 
 from ..codegen.abi import symbol
-from ..codegen.env import templates_dir
+from ..codegen.env import render, templates_dir
 from ..errors import DesignError
 from .compile import find_compiler
 from .folders import call_shape, folder_defines, folder_name, folder_sources
@@ -130,10 +130,9 @@ def write_inputs(path: str, name: str, rows: np.ndarray, precision: str) -> str:
     str
         ``path``.
     """
-    body = ",\n".join("{" + ", ".join(hex_literal(v, precision) for v in r) + "}" for r in rows)
-    return _write(path, f'#include "{name}.h"\n'
-                        f"const {name}_real bench_in[{rows.shape[0]}][{rows.shape[1]}] = {{\n"
-                        f"{body}}};\nconst int bench_n = {rows.shape[0]};\n")
+    return _write(path, render("firmware/bench_inputs.c.j2", {
+        "name": name, "ncol": rows.shape[1],
+        "rows": [[hex_literal(v, precision) for v in r] for r in rows]}))
 
 
 def write_config(path: str, name: str, function: str, nin: int, nout: int,
@@ -159,17 +158,8 @@ def write_config(path: str, name: str, function: str, nin: int, nout: int,
     str
         ``path``.
     """
-    args = "(ws), (in), NULL, (out)" if function == "step" else "(ws), (in), (out)"
-    extra = ""
-    if fp_arg:
-        args = "(ws), (in), NULL, (in)[BENCH_NIN - 1], (out)"
-        extra = ("#define BENCH_REG_ARGS(ws, in, out) (ws), (in), NULL, (out)\n"
-                 "#define BENCH_FP(in) ((in)[BENCH_NIN - 1])\n")
-    return _write(path, f'#define BENCH_HDR "{name}.h"\n#define BENCH_WS {name}_workspace\n'
-                        f"#define BENCH_REAL {name}_real\n#define BENCH_INIT {name}_init\n"
-                        f"#define BENCH_NIN {nin}\n#define BENCH_NOUT {nout}\n"
-                        f"#define BENCH_FN {name}_{function}\n"
-                        f"#define BENCH_ARGS(ws, in, out) {args}\n{extra}")
+    return _write(path, render("firmware/bench_cfg.h.j2", {
+        "name": name, "function": function, "nin": nin, "nout": nout, "fp_arg": fp_arg}))
 
 
 def link_image(work: str, target: str, sources: Sequence[str], objs: Sequence[str] = (),

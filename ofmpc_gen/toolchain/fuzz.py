@@ -86,10 +86,7 @@ def fuzzer_available(cc: Optional[str] = None) -> bool:
     with tempfile.TemporaryDirectory() as tmp:
         src = os.path.join(tmp, "t.c")
         with open(src, "w", encoding="utf-8") as fh:
-            fh.write("#include <stddef.h>\n#include <stdint.h>\n"
-                     "int LLVMFuzzerTestOneInput(const uint8_t *d, size_t n);\n"
-                     "int LLVMFuzzerTestOneInput(const uint8_t *d, size_t n)"
-                     " { (void)d; (void)n; return 0; }\n")
+            fh.write(static_source("harness/fuzz_probe.c"))
         proc = subprocess.run([compiler, *FUZZ_FLAGS, src, "-o", os.path.join(tmp, "t")],
                               capture_output=True, text=True)
         return proc.returncode == 0

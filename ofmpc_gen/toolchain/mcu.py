@@ -22,6 +22,7 @@ import shutil
 from typing import Dict, List, Sequence
 
 from ..codegen.abi import symbol
+from ..codegen.env import render
 from ..errors import DesignError
 from .build import controller_name
 from .compile import BuildError
@@ -137,7 +138,7 @@ def mcu_build(out_dir: str, target: str) -> dict:
     os.makedirs(bdir, exist_ok=True)
     wsrc = os.path.join(bdir, "mcu_workspace.c")
     with open(wsrc, "w", encoding="utf-8") as fh:
-        fh.write(f'#include "{name}.h"\n{name}_workspace {name}_mcu_ws;\n')
+        fh.write(render("firmware/mcu_workspace.c.j2", {"name": name}))
     objs = compile_objects(out_dir, target, prec, bdir, [wsrc])
     lib, ws = section_sizes(objs[:-1]), section_sizes(objs[-1:])
     stack, _ = worst_stack(glob.glob(os.path.join(bdir, "*.ci")), symbol(name, "step", prec))

@@ -24,6 +24,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 from .build import folder_precisions
 from .compile import STRICT_FLAGS
 from ..codegen.abi import precision_macro
+from ..codegen.env import templates_dir
 from ..codegen.manifest import files_of, folder_manifest
 
 #: gcc: the project's strict set plus the analyzer, no VLAs, stack reports.
@@ -221,9 +222,7 @@ def clang_check(out_dir: str, precision: str, work: str, cc: str = "clang") -> d
 def misra_available(cppcheck: str) -> bool:
     """True if cppcheck's MISRA addon runs (it needs python3 and the addon file)."""
     with tempfile.TemporaryDirectory() as tmp:
-        src = os.path.join(tmp, "t.c")
-        with open(src, "w", encoding="utf-8") as fh:
-            fh.write("int f(void);\nint f(void) { return 0; }\n")
+        src = shutil.copy(templates_dir() / "harness" / "misra_probe.c", os.path.join(tmp, "t.c"))
         rc, out = _run([cppcheck, "--addon=misra", "-q", src])
         return rc == 0 and "Bailing out" not in out and "Failed to execute" not in out
 

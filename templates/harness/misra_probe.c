@@ -1,0 +1,2 @@
+int f(void);
+int f(void) { return 0; }

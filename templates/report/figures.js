@@ -1,0 +1,9 @@
+
+window.addEventListener("load", function () {
+  var imgs = document.images, ok = 0;
+  for (var i = 0; i < imgs.length; i++) {
+    if (imgs[i].complete && imgs[i].naturalWidth > 0) { ok++; }
+  }
+  document.body.setAttribute("data-figures", String(imgs.length));
+  document.body.setAttribute("data-figures-loaded", String(ok));
+});
