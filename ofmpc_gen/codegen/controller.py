@@ -8,7 +8,7 @@ folder together.
 from __future__ import annotations
 
 import hashlib
-from typing import List
+from typing import Dict, List
 
 import numpy as np
 
@@ -21,7 +21,7 @@ from .fallback import fallback_code
 from .literals import CArray, c_array, c_literal
 from .qp.das.model import check_spec
 from .qp.spec import spec_from_record
-from .sparse import c_function, nonzeros, product_body
+from .sparse import nonzeros, product_body
 from .targets import has_target_qp, target_kernels, target_prefix
 
 #: Generated dimensions are bounded so that the stack use of step() stays small.
@@ -79,129 +79,92 @@ def has_offsets(design: DesignRecord) -> bool:
 
 
 def kernels(design: DesignRecord, pid: bool = False) -> dict:
-    """The straight-line products of the step as C functions, and their multiply-adds
-    (``pid``: the PD read-off's command instead of the QP's linear term)."""
+    """The straight-line products of the step (``kern``: the statements of each function
+    of ``templates/controller_kernels.c.j2``) and their multiply-adds (``pid``: the PD
+    read-off's command instead of the QP's linear term)."""
     aug, est, qp = design.aug, design.est, design.qp
     nu, M = design.model.nu, design.M
     Hu = fixedla.matmul(qp.H, np.kron(np.ones((M, 1)), np.eye(nu)))
-    fns = [c_function("e = Caug xa: the predicted measurement (design.json C, Cd)",
-                     "predicted_output(const real_t *xa, real_t *e)",
-                     product_body("e", [(aug.Caug, "xa")]))]
+    kern: Dict[str, object] = {"predicted": product_body("e", [(aug.Caug, "xa")]),
+                               "targets": product_body("tu", [(design.targets.T, "dr")]),
+                               "free_response": None, "free_unused": []}
     mats = [aug.Caug, design.targets.T, aug.Aaug, aug.Baug]
-    A0, rot_arg, rot_doc = aug.Aaug, "", ""
+    A0 = aug.Aaug
     if design.sync is not None:      # the rotating block turns at ws->rot (set_speed)
         n, ns = A0.shape[0], design.sync.ns
         A0 = A0.copy()
         A0[n - ns:, n - ns:] = 0.0
-        rot_arg, rot_doc = "const real_t *rot, ", "; the unbalance states turn by rot"
     if est.form == "current":
-        fns.append(c_function("out = xa + Lc e: the current estimate (design.json Lc)",
-                             "correct(const real_t *xa, const real_t *e, real_t *out)",
-                             product_body("out", [(np.eye(aug.Aaug.shape[0]), "xa"),
-                                                  (est.Lc, "e")])))
-        body = product_body("next", [(A0, "xa"), (aug.Baug, "u")])
-        update = (f"next = Aaug xa_now + Baug u (design.json A, Bd, B{rot_doc})",
-                  f"time_update(const real_t *xa, const real_t *u, {rot_arg}real_t *next)")
+        kern["correct"] = product_body("out", [(np.eye(aug.Aaug.shape[0]), "xa"), (est.Lc, "e")])
+        kern["time_update"] = product_body("next", [(A0, "xa"), (aug.Baug, "u")])
         mats.append(est.Lc)
     else:
-        body = product_body("next", [(A0, "xa"), (est.L, "e"), (aug.Baug, "u")])
-        update = (f"next = Aaug xa + L e + Baug u (design.json A, Bd, L, B{rot_doc})",
-                  f"time_update(const real_t *xa, const real_t *e, const real_t *u, "
-                  f"{rot_arg}real_t *next)")
+        kern["time_update"] = product_body("next", [(A0, "xa"), (est.L, "e"), (aug.Baug, "u")])
         mats.append(est.L)
     if design.sync is not None:
-        body += rotation_lines(A0.shape[0] - design.sync.ns, design.sync.ns)
-    update = c_function(*update, body)
-    fns.append(c_function("tu = [xt; ut] = T [dhat; r] (design.json target)",
-                         "targets(const real_t *dr, real_t *tu)",
-                         product_body("tu", [(design.targets.T, "dr")])))
+        kern["time_update"] += rotation(A0.shape[0] - design.sync.ns, design.sync.ns)
     if pid:
         Kpd = np.hstack([np.diag(design.pd.Kp), np.diag(design.pd.Kd)])
-        fns.append(c_function("du = ut - [diag(Kp) diag(Kd)] (xq - xt): the decentralised PD "
-                             "read off K (design.json pd.Kp, pd.Kd)",
-                             "pd_command(const real_t *dx, const real_t *ut, real_t *du)",
-                             product_body("du", [(-Kpd, "dx"), (np.eye(nu), "ut")])))
+        kern["pd"] = product_body("du", [(-Kpd, "dx"), (np.eye(nu), "ut")])
         mats.append(Kpd)
     else:
-        fn, extra = _gradient_kernel(design, Hu)
-        fns.append(fn)
-        mats += extra
-        mats += [qp.F.T, Hu]
+        kern["gradient"], extra = _gradient_kernel(design, Hu)
+        mats += extra + [qp.F.T, Hu]
         if qp.y_rows != (0, 0):
-            fn, extra = _free_response_kernel(design)
-            fns.append(fn)
+            kern["free_response"], kern["free_unused"], extra = _free_response_kernel(design)
             mats += extra
-    fns.append(update)
-    return {"kernels": "\n".join(fns), "macs": nonzeros(*mats)}
+    return {"kern": kern, "macs": nonzeros(*mats)}
 
 
 def _gradient_kernel(design: DesignRecord, Hu: np.ndarray):
-    """(C function, its matrices beyond F' and Hu) of the QP term g = F'(x - xt) - Hu ut,
+    """(statements, their matrices beyond F' and Hu) of the QP term g = F'(x - xt) - Hu ut,
     plus Gp (u_prev - ut) in the delta-u form or Gs s with the rotating unbalance states."""
     qp = design.qp
     base = [(qp.F.T, "dx"), (-Hu, "ut")]
     if qp.Gp is not None:
-        return c_function("g = F'(x - xt) - H [I; ...; I] ut + Gp (u_prev - ut): the delta-u "
-                         "form's move 0 (design.json F, H, Gp)",
-                         "gradient(const real_t *dx, const real_t *ut, const real_t *dp, "
-                         "real_t *g)", product_body("g", base + [(qp.Gp, "dp")])), [qp.Gp]
+        return product_body("g", base + [(qp.Gp, "dp")]), [qp.Gp]
     if design.sync is not None:
-        Gs = design.sync.Gs
-        return c_function("g = F'(x - xt) - H [I; ...; I] ut + Gs s, s the rotating unbalance "
-                         "states (design.json F, H, sync.Gs)",
-                         "gradient(const real_t *dx, const real_t *ut, const real_t *s, "
-                         "real_t *g)", product_body("g", base + [(Gs, "s")])), [Gs]
-    return c_function("g = F'(x - xt) - H [I; ...; I] ut (design.json F, H)",
-                     "gradient(const real_t *dx, const real_t *ut, real_t *g)",
-                     product_body("g", base)), []
+        return product_body("g", base + [(design.sync.Gs, "s")]), [design.sync.Gs]
+    return product_body("g", base), []
 
 
 def _free_response_kernel(design: DesignRecord):
-    """(C function, its matrices) of the output rows' free responses yfree = Fx xq + Fd dhat
-    + Fu ut: the constrained predictions y_k with every move at the operating point (the
-    part of the prediction z does not move; design.json E of the output rows)."""
+    """(statements, the operands without a term, matrices) of the output rows' free
+    responses yfree = Fx xq + Fd dhat + Fu ut: the constrained predictions y_k with every
+    move at the operating point (the part of the prediction z does not move; design.json
+    E of the output rows)."""
     F = design.qp.free_response_map(design.model.ny)
     nx, nu = design.model.nx, design.model.nu
     Fx, Fd, Fu, Fp = F[:, :nx], F[:, nx:-2 * nu], F[:, -2 * nu:-nu], F[:, -nu:]
     if np.any(Fp):
         raise DesignError("qp", "the output rows' free response depends on u_prev")
     terms = [(Fx, "xq"), (Fd, "dh"), (Fu, "ut")]
-    unused = [f"    (void){v};   /* no term in {v} here */" for Fm, v in terms if not np.any(Fm)]
-    return c_function("yfree = Fx xq + Fd dhat + Fu ut: the constrained outputs' free response "
-                     "(deviations; design.json E of the output rows)",
-                     "free_response(const real_t *xq, const real_t *dh, const real_t *ut, "
-                     "real_t *yf)", unused + product_body("yf", terms)), [Fx, Fd, Fu]
+    unused = [v for Fm, v in terms if not np.any(Fm)]
+    return product_body("yf", terms), unused, [Fx, Fd, Fu]
 
 
-def rotation_lines(first: int, ns: int) -> List[str]:
+def rotation(first: int, ns: int) -> List[Dict[str, str]]:
     """next[s] += R(rot) s for each rotating pair, s = xa[first ...]: rot = (cos, sin)."""
     out = []
     for j in range(first, first + ns, 2):
-        out += [f"    next[{j}] += rot[0] * xa[{j}] - rot[1] * xa[{j + 1}];",
-                f"    next[{j + 1}] += rot[1] * xa[{j}] + rot[0] * xa[{j + 1}];"]
+        out += [{"at": f"next[{j}]", "op": "+=", "expr": f"rot[0] * xa[{j}] - rot[1] * xa[{j + 1}]"},
+                {"at": f"next[{j + 1}]", "op": "+=",
+                 "expr": f"rot[1] * xa[{j}] + rot[0] * xa[{j + 1}]"}]
     return out
 
 
 def speed_context(design: DesignRecord) -> dict:
-    """The run-time rotation of unbalance rejection: the step's time-update call, the
-    workspace's rotation at init and ``<name>_set_speed`` (empty without it)."""
-    cur = design.est.form == "current"
-    call = "time_update(xa_now, ws->z, {}next);" if cur else \
-        "time_update(ws->xa, e, ws->z, {}next);"
+    """The run-time rotation of unbalance rejection: the rotating states, the workspace's
+    rotation at init and ``<name>_set_speed`` (``sync`` 0 without it)."""
     if design.sync is None:
-        return {"update_call": call.format(""), "init_rotation": "", "speed_function": "",
-                "sync": 0}
+        return {"speed_function": "", "sync": 0}
     from ..design.synchronous import THETA_MAX
     rot = design.sync.Rs          # [[cos, -sin], [sin, cos]](omega Ts), from the design
-    name = design.name
-    fn = render("set_speed.c.j2", {"name": name, "Ts": c_literal(design.Ts),
+    fn = render("set_speed.c.j2", {"name": design.name, "Ts": c_literal(design.Ts),
                                    "theta_max": c_literal(THETA_MAX)})
-    return {"update_call": call.format("ws->rot, "), "sync": 1, "speed_function": fn,
-            "init_rotation": f"ws->rot[0] = LIT({c_literal(rot[0, 0])});   /* the design "
-                             f"speed, {design.sync.omega:.6g} rad/s */\n    ws->rot[1] = "
-                             f"LIT({c_literal(rot[1, 0])});"}
-
-
+    return {"sync": 1, "sync_ns": design.sync.ns, "speed_function": fn,
+            "rot_cos": c_literal(rot[0, 0]), "rot_sin": c_literal(rot[1, 0]),
+            "omega": f"{design.sync.omega:.6g}"}
 
 
 def y_limit(design: DesignRecord) -> np.ndarray:
@@ -232,7 +195,6 @@ def controller_context(design: DesignRecord, design_json: str, pid: bool = False
         "estimator": design.est.form, "current_form": 1 if design.est.form == "current" else 0,
         "nx": m.nx, "nu": m.nu, "ny": m.ny, "nd": design.aug.nd,
         "nr": design.targets.Hsel.shape[0],
-        "gradient_call": _gradient_call(design),
         "nxa": design.aug.Aaug.shape[0], "nm": design.M, "nv": design.qp.nv,
         "nc": design.qp.nc, "ncoil": design.limits.A.shape[0],
         "state_names": _names(m.state_names), "input_names": _names(design.info.input_names),
@@ -268,20 +230,6 @@ def _qp_args(spec) -> str:
     return ("ws->u_prev, " if spec.has_rate else "") + ("ws->yfree, " if spec.has_outputs else "")
 
 
-def _gradient_call(design: DesignRecord) -> str:
-    """The step's call of ``gradient`` (its extra argument: the rotating states, or the
-    delta-u form's u_prev - ut)."""
-    if design.qp.Gp is not None:
-        return ("{\n        real_t dp[NU];   /* u_prev - ut (delta-u form) */\n"
-                "        for (i = 0; i < NU; ++i) {\n"
-                "            dp[i] = ws->u_prev[i] - ws->ut[i];\n        }\n"
-                "        gradient(dx, ws->ut, dp, ws->g);\n    }")
-    if design.sync is not None:
-        return (f"gradient(dx, ws->ut, &xa_now[NX + ND - {design.sync.ns}], ws->g);"
-                "   /* the last states of dhat: the rotating ones */")
-    return "gradient(dx, ws->ut, ws->g);"
-
-
 def _target_context(design: DesignRecord, pid: bool) -> dict:
     """The constrained targets' kernels and solver names (``ctarget`` 0 without them)."""
     if pid or not has_target_qp(design):
@@ -304,28 +252,30 @@ def _init_list(m) -> str:
     return "{ " + ", ".join(_init_list(row) for row in m) + " }"
 
 
-def limit_macros(design: DesignRecord) -> List[str]:
-    """Macros of the header: coil map and limits, input limits, operating point."""
-    N, out = design.name.upper(), []
+def limit_macros(design: DesignRecord) -> List[Dict[str, str]]:
+    """The header's limit macros (``controller.h.j2`` writes ``#define <NAME>_<name>
+    <value>  /* <comment> */``): coil map and limits, input limits, operating point."""
     coil, unit = design.coil, design.info.input_unit()
+
+    def macro(name: str, value, comment: str = "") -> Dict[str, str]:
+        text = value if isinstance(value, str) else _init_list(value)
+        return {"name": name, "value": text, "comment": comment}
+    out = []
     if coil is not None:
-        out += [f"#define {N}_KU {_init_list(coil.Ku)}  /* coil j current = I0[j] + KU[j] . u */",
-                f"#define {N}_I0 {_init_list(coil.i0)}  /* bias current per coil [A] */",
-                f"#define {N}_I_MAX {c_literal(coil.i_max)}  /* coil current limit [A] */"]
+        out += [macro("KU", coil.Ku, "coil j current = I0[j] + KU[j] . u"),
+                macro("I0", coil.i0, "bias current per coil [A]"),
+                macro("I_MAX", c_literal(coil.i_max), "coil current limit [A]")]
         if coil.i_min is not None:
-            out.append(f"#define {N}_I_MIN {c_literal(coil.i_min)}  /* lower coil current "
-                       "limit [A] */")
+            out.append(macro("I_MIN", c_literal(coil.i_min), "lower coil current limit [A]"))
     lim = design.limits
     if lim is not None and lim.u_min is not None:
-        out += [f"#define {N}_U_MIN {_init_list(lim.u_min)}  /* input limits [{unit}] */",
-                f"#define {N}_U_MAX {_init_list(lim.u_max)}"]
+        out += [macro("U_MIN", lim.u_min, f"input limits [{unit}]"), macro("U_MAX", lim.u_max)]
     if design.options.du_max is not None:
         du = np.broadcast_to(np.asarray(design.options.du_max, float), (design.model.nu,))
-        out.append(f"#define {N}_DU_MAX {_init_list(du)}  /* rate limit: |u_k - u_(k-1)| "
-                   f"per period [{unit}] */")
+        out.append(macro("DU_MAX", du, f"rate limit: |u_k - u_(k-1)| per period [{unit}]"))
     if has_offsets(design):
-        out += [f"#define {N}_U0 {_init_list(design.info.u0)}  /* operating input [{unit}] */",
-                f"#define {N}_Y0 {_init_list(design.info.y0)}  /* operating output h(x0) */"]
+        out += [macro("U0", design.info.u0, f"operating input [{unit}]"),
+                macro("Y0", design.info.y0, "operating output h(x0)")]
     return out
 
 __all__ = ["MAX_DIM", "check_generatable", "controller_context", "data_arrays", "y_limit"]

@@ -14,7 +14,7 @@ dropped matters only where its operand's unit is 1e14 times smaller than the oth
 """
 from __future__ import annotations
 
-from typing import List, Sequence, Tuple
+from typing import Dict, List, Sequence, Tuple
 
 import numpy as np
 
@@ -42,26 +42,21 @@ def row_expression(blocks: Sequence[Block], i: int, start: str = "") -> str:
                        for j in np.nonzero(m[i])[0]], start)
 
 
-def product_body(out: str, blocks: Sequence[Block], *, accumulate: bool = False,
-                 indent: str = "    ") -> List[str]:
-    """Statements ``out[i] = sum_b M_b[i, :] v_b`` (``accumulate``: ``out[i] += ...``)."""
+def product_body(out: str, blocks: Sequence[Block], *,
+                 accumulate: bool = False) -> List[Dict[str, str]]:
+    """Statements ``out[i] = sum_b M_b[i, :] v_b`` (``accumulate``: ``out[i] = out[i] +
+    ...``, rows without a term left out) as ``{"at", "op", "expr"}`` for the templates'
+    ``body`` macro (``templates/kernel_macros.j2``)."""
     rows = blocks[0][0].shape[0]
     blocks = [(significant(m), vec) for m, vec in blocks]
-    lines = []
+    out_stmts = []
     for i in range(rows):
         start = f"{out}[{i}]" if accumulate else ""
         expr = row_expression(blocks, i, start)
         if accumulate and expr == f"{out}[{i}]":
             continue
-        lines.append(f"{indent}{out}[{i}] = {expr or 'LIT(0)'};")
-    return lines
-
-
-def c_function(doc: str, signature: str, body: Sequence[str], returns: str = "void") -> str:
-    """A file-local C function ``static <returns> <signature>`` of the statements ``body``
-    under the comment ``doc`` (the one wrapper of the controller's and the targets'
-    straight-line kernels)."""
-    return f"/* {doc} */\nstatic {returns} {signature}\n{{\n" + "\n".join(body) + "\n}\n"
+        out_stmts.append({"at": f"{out}[{i}]", "op": "=", "expr": expr or "LIT(0)"})
+    return out_stmts
 
 
 def nonzeros(*matrices: np.ndarray) -> int:
@@ -69,4 +64,4 @@ def nonzeros(*matrices: np.ndarray) -> int:
     return int(sum(np.count_nonzero(significant(m)) for m in matrices))
 
 
-__all__ = ["NOISE", "c_function", "nonzeros", "product_body", "row_expression", "significant"]
+__all__ = ["NOISE", "nonzeros", "product_body", "row_expression", "significant"]

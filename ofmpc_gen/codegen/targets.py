@@ -19,7 +19,7 @@ from ..design.targets import INSIDE_TOL
 from .env import render
 from .literals import c_literal
 from .qp import QpSolverSpec, Schedule, get_method
-from .sparse import c_function, product_body
+from .sparse import product_body
 
 #: The target solver's prefix after the controller's name.
 SUFFIX = "tq"
@@ -76,28 +76,17 @@ def render_target_solver(record: DesignRecord, schedule: Schedule, digest: str
 def target_kernels(record: DesignRecord) -> str:
     """The C of the constrained targets: the QP's linear term, the move of xt along Xu, the
     test whether the exact ut is inside the limits, and the selection
-    (``templates/target_select.c.j2``)."""
+    (``templates/target_kernels.c.j2``, ``templates/target_select.c.j2``)."""
     tq = record.target_qp
     Gu, hu = tq.limits.rows
-    tests = []
-    for row, bound in zip(Gu, hu):
-        terms = [f"LIT({c_literal(a)}) * ut[{k}]" for k, a in enumerate(row) if a != 0.0]
-        tests.append(f"    if ({' + '.join(terms)} > LIT({c_literal(bound + INSIDE_TOL)})) {{\n"
-                     "        return 0;\n    }")
-    return "\n".join([
-        c_function("gt = -Hg ut: the target QP's linear term for the exact input target "
-                   "(Hg = Gm' W^2 Gm, Gm = Hsel C Xu)",
-                   "target_gradient(const real_t *ut, real_t *gt)",
-                   product_body("gt", [(-tq.Hg, "ut")])),
-        c_function("xt += Xu du: the steady state moved with the input target, "
-                   "Xu = -(A - I)^-1 B", "target_shift(const real_t *du, real_t *xt)",
-                   product_body("xt", [(tq.Xu, "du")], accumulate=True)),
-        c_function(f"1 when the input target ut meets every input limit ({INSIDE_TOL:g} "
-                   "slack, as the Python statement)", "target_inside(const real_t *ut)",
-                   tests + ["    return 1;"], returns="int"),
-        render("target_select.c.j2", {"name": record.name, "pre": target_prefix(record.name),
-                                      "PRE": target_prefix(record.name).upper()}),
-    ]).rstrip("\n")
+    tests = [{"terms": [{"lit": c_literal(a), "k": k} for k, a in enumerate(row) if a != 0.0],
+              "bound": c_literal(bound + INSIDE_TOL)} for row, bound in zip(Gu, hu)]
+    return render("target_kernels.c.j2", {
+        "gradient": product_body("gt", [(-tq.Hg, "ut")]),
+        "shift": product_body("xt", [(tq.Xu, "du")], accumulate=True),
+        "tol": f"{INSIDE_TOL:g}", "tests": tests, "name": record.name,
+        "pre": target_prefix(record.name), "PRE": target_prefix(record.name).upper(),
+    }).rstrip("\n")
 
 
 

@@ -119,11 +119,7 @@ def scheduler_files(settings: ScheduleSettings, grid: ScheduleGrid,
            "at_neg": ", ".join("1" if c.at < 0 else "0" for c in grid.cells),
            "exports": ("workspace_size", "init", "step", "active_cell", "get_estimate",
                        "get_targets"),
-           "pad": " " * (len(name) + 9), "lib_sources": lib_sources,
-           "save_reduced": ("copy(h.y_prev, (w).y_prev, NY); copy(h.v_filt, (w).v_filt, NY); "
-                            "h.have_prev = (w).have_prev; " if reduced else ""),
-           "load_reduced": ("copy((w).y_prev, h.y_prev, NY); copy((w).v_filt, h.v_filt, NY); "
-                            "(w).have_prev = h.have_prev; " if reduced else "")}
+           "pad": " " * (len(name) + 9), "lib_sources": lib_sources}
     return {f"{name}.h": render("schedule/sched.h.j2", ctx),
             f"{name}_config.h": render("schedule/sched_config.h.j2", ctx),
             f"{name}.c": render("schedule/sched.c.j2", ctx),

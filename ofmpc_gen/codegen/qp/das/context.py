@@ -2,7 +2,7 @@
 
 All arithmetic on the constants happens in :mod:`.model` (double precision, the float
 build's values rounded there); here they are only printed (round-trip exact) and split
-into lines, and the straight-line kernels of :mod:`.kernels` are added.  The templates
+into lines, and the straight-line kernels' sums of :mod:`.kernels` are added.  The templates
 ``qp_das.h.j2`` / ``qp_das.c.j2`` substitute, and the algorithm is the static
 ``templates/qp_das.c``.
 """
@@ -14,7 +14,7 @@ import numpy as np
 
 from ...abi import QP_STATUS, info_fields
 from ...literals import literals
-from .kernels import k_atl, k_az, k_az_abs, k_bounds, k_hiw, k_hz, k_primal
+from .kernels import kernel_context
 from .model import DasModel, HUGE
 
 #: Entries per line of the printed tables.
@@ -55,7 +55,6 @@ def _precision(model: DasModel, p: str) -> Dict[str, object]:
         "tols": literals([c.tols])[0], "tolv": literals([c.tolv])[0],
         "eps": literals([c.eps])[0],
         "tolpc": literals([c.tolpc])[0], "toldc": literals([c.toldc])[0],
-        "k_primal": k_primal(model, p),
     }
 
 
@@ -80,9 +79,7 @@ def solver_context(model: DasModel, counts: Mapping[str, Mapping[str, object]],
         "acol": _ints(model.acol), "idx": _ints(packed_index(model.nsl)), "nsl": model.nsl,
         "unscale": _reals(1.0 / model.scale),
         "huge": literals([HUGE])[0], "m_h": literals([model.m_h])[0],
-        "k_hiw": k_hiw(model), "k_atl": k_atl(model), "k_az": k_az(model),
-        "k_az_abs": k_az_abs(model), "k_hz": k_hz(model),
-        "nshift": model.n_shift, "k_bounds": k_bounds(model) if model.n_shift else "",
+        "k": kernel_context(model), "nshift": model.n_shift,
         "shifted": _ints(model.shifted.astype(int)) if model.n_shift else [],
         "nuprev": spec.n_uprev, "nout": spec.n_out, "nsoft": model.n_soft,
         "du_max": literals(spec.du_max) if spec.has_rate else [],
