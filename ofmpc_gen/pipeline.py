@@ -39,9 +39,10 @@ CHECKED_IN: Dict[str, Tuple[str, Dict[str, object]]] = {
     "amb_cone_m5": ("amb_cone", {"M": 5, "name": "amb_cone_m5"}),
 }
 #: name -> time budget [s per precision] of the exact certification of the checked-in
-#: controllers (generate --exact): amb_1dof finishes (about 4 min); the cone's partition is
-#: far larger than the budget, and its certificate says how far it got.
-CHECKED_IN_EXACT: Dict[str, float] = {"amb_1dof": 900.0, "amb_cone": 300.0, "amb_cone_m5": 60.0}
+#: controllers (run by ``generate --all`` only when the entry is not current): amb_1dof
+#: finishes (about 1 min); the cone's partition is far larger than its 70 min, and its
+#: certificate says how far it got.
+CHECKED_IN_EXACT: Dict[str, float] = {"amb_1dof": 900.0, "amb_cone": 4200.0, "amb_cone_m5": 60.0}
 
 
 def checked_in_root() -> str:

@@ -27,7 +27,10 @@ both outcomes are followed in between.
 
 Arithmetic: the affine maps are float64 (the method's decisions in exact arithmetic up
 to a margin of :data:`MARGIN` double-precision ulps of each quantity's scale: a
-parameter within it of a decision is followed both ways).  That covers the double
+parameter within it of a decision is followed both ways).  Row values share one margin;
+a multiplier's is that over its own row's S_kk, the size that moves the row's value by
+the row values' margin (one margin for all, over the smallest S_kk, let a slot whose
+multiplier sat below it leave and re-enter without end).  That covers the double
 build, whose rounding is of that size; the float build's rounding (float ulps, 2^29 times
 more) is not bounded by the proof, and the sampled certificate is its check.
 """
@@ -153,8 +156,16 @@ class DasCertifier:
                          float(np.max(np.abs(self.A @ zu).sum(axis=1))))
         eps = float(np.finfo(np.float64).eps)
         self.dp = MARGIN * eps * self.scale                        # row values
-        self.dd = self.dp / float(np.min(np.diag(self.S)))          # multipliers
+        # a multiplier's margin: the row values' over its own row's S_kk (lams_k moves its
+        # row's value by about S_kk lams_k).  One margin for every row (dp over the
+        # smallest S_kk) let a slot whose multiplier is positive but below it leave and
+        # re-enter without end, its row's violation (about S_kk times it) passing tolp0
+        self.dd_row = self.dp / np.diag(self.S)
         self.nsl = model.nv
+
+    def margins(self, W) -> np.ndarray:
+        """The multipliers' margins of the slots of W, (|W|,)."""
+        return self.dd_row[[r for r, _ in W]] if W else np.zeros(0)
 
     # -- affine quantities of a working set --------------------------------------------
     def _signed(self, W) -> Tuple[np.ndarray, np.ndarray]:
@@ -200,7 +211,8 @@ class DasCertifier:
         violation beyond tolp, no multiplier below -told; None where there is none)."""
         W, lams = pc.W, pc.lams
         out = self._removals(pc) if W else []
-        add = pc.cut([_le(-lams[i], self.told + self.dd) for i in range(len(W))])
+        dd = self.margins(W)
+        add = pc.cut([_le(-lams[i], self.told + dd[i]) for i in range(len(W))])
         if add is None:                     # remove-mode on the whole piece
             return out, None
         cands, V = self.violations(W, lams)
@@ -221,10 +233,11 @@ class DasCertifier:
         W, lam, lams = pc.W, pc.lam, pc.lams
         p, phi = _rank_one(lam - lams, float(max(np.abs(lam).max(), np.abs(lams).max())))
         tiny = 1e-12 * max(1.0, float(np.max(np.abs(p), initial=0.0)))
-        neg = -self.told0 + self.dd
+        dd = self.margins(W)
         out = []
         for i in range(len(W)):
-            first = [_le(lams[i], neg)] + [_le(-lams[h], -neg + self.dd) for h in range(i)]
+            first = [_le(lams[i], -self.told0 + dd[i])]
+            first += [_le(-lams[h], self.told0) for h in range(i)]
             rem = pc.cut(first)
             if rem is None:
                 continue
@@ -239,12 +252,13 @@ class DasCertifier:
         removed (an empty list where there is none)."""
         W, lam = pc.W, pc.lam
         sk = np.sign(p[k])
-        rows = [_le(-sk * phi, 0.0), _le(pc.lams[k], self.dd)]
+        dd = self.margins(W)
+        rows = [_le(-sk * phi, 0.0), _le(pc.lams[k], dd[k])]
         for i in range(len(W)):
             if i != k and abs(p[i]) > tiny and np.sign(p[i]) == sk:
                 # lam_k / |p_k| <= lam_i / |p_i|: the common |phi| cancels
                 rows.append(_le(abs(p[i]) * lam[k] - abs(p[k]) * lam[i],
-                                self.dd * (abs(p[i]) + abs(p[k]))))
+                                dd[k] * abs(p[i]) + dd[i] * abs(p[k])))
         child = pc.cut(rows)
         if child is None:
             return []
@@ -281,8 +295,9 @@ class DasCertifier:
             raise ArithmeticError(f"row {j[0]} depends on the working set and no slot can "
                                   "leave: the QP is infeasible on part of the region")
         out = []
+        dd = self.margins(W)
         for k in cand:
-            rows = [_le(v[i] * lams[k] - v[k] * lams[i], self.dd * (v[i] + v[k]))
+            rows = [_le(v[i] * lams[k] - v[k] * lams[i], dd[k] * v[i] + dd[i] * v[k])
                     for i in cand if i != k]
             child = pc.cut(rows)
             if child is None:

@@ -24,8 +24,9 @@ from ..design.record import DesignRecord
 from ..design.region import default_region, gradient_map
 
 #: Bump when the exact certification's rules change (recorded with the entry).
-EXACT_SCHEME = ("exact v2: the das decisions on affine maps of the normalised region, margin "
-                "64 double ulps of each quantity's scale, tolp / told between their smallest "
+EXACT_SCHEME = ("exact v3: the das decisions on affine maps of the normalised region, margin "
+                "64 double ulps of the row values' scale (a multiplier's: that over its "
+                "row's S_kk), tolp / told between their smallest "
                 "and largest values followed both ways, pieces holding no ball of radius "
                 "1e-9 of the normalised box dropped")
 #: Sample points kept per precision.
