@@ -77,3 +77,16 @@ def test_the_checked_in_amb_1dof_count_is_proven_and_the_header_says_so():
         assert "QP iteration count: PROVEN over the region" in fh.read()
     with open(os.path.join(GEN, "amb_cone_m5", "amb_cone_m5.h"), encoding="utf-8") as fh:
         assert "QP iteration count: SAMPLED" in fh.read()
+
+
+def test_a_split_partition_gives_the_same_proof(small):
+    """The region's pieces split into subtrees (tasks of the engine, here run in turn) prove
+    the same count over the same number of pieces as one depth-first run."""
+    from ofmpc_gen.certify.exact_cert import explore_region
+    from ofmpc_gen.workers import use_engine
+    with use_engine("serial"):
+        one = explore_region(["double"], small.to_json(), 120.0, parts=1)["double"]
+        split = explore_region(["double"], small.to_json(), 120.0, parts=4)["double"]
+    assert one["proven"] and split["proven"]
+    assert (split["iterations"], split["pieces"]) == (one["iterations"], one["pieces"])
+    assert len(split["samples"]) == len(one["samples"])

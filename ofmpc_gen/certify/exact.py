@@ -340,6 +340,7 @@ class ExactResult:
     samples: List[dict] = field(default_factory=list)
     worst_trail: Tuple[str, ...] = ()
     worst_t: Optional[np.ndarray] = None
+    open: List[Piece] = field(default_factory=list)
 
 
 def root_piece(n: int) -> Piece:
@@ -349,9 +350,10 @@ def root_piece(n: int) -> Piece:
 
 
 def explore(cert: DasCertifier, pieces: List[Piece], seconds: float, max_work: int,
-            max_samples: int = 200) -> ExactResult:
+            max_samples: int = 200, until_open: int = 0) -> ExactResult:
     """Follow ``pieces`` depth first until every part stops, the time runs out or a piece
-    passes ``max_work`` working-set changes."""
+    passes ``max_work`` working-set changes; ``until_open`` > 0: or until that many pieces
+    are open (returned in ``open``: independent subtrees for workers)."""
     t0 = time.monotonic()
     stack = list(pieces)
     worst, worst_trail, worst_t, leaves = 0, (), None, 0
@@ -361,9 +363,15 @@ def explore(cert: DasCertifier, pieces: List[Piece], seconds: float, max_work: i
         return ExactResult(worst, leaves, time.monotonic() - t0, finished, why, samples,
                            worst_trail, worst_t)
     while stack:
+        if 0 < until_open <= len(stack):
+            res = result(False, "split")
+            res.open = stack
+            return res
         if time.monotonic() - t0 > seconds:
-            return result(False, f"time budget of {seconds:.0f} s spent, {len(stack)} pieces "
-                                 "still open")
+            res = result(False, f"time budget of {seconds:.0f} s spent, {len(stack)} pieces "
+                                "still open")
+            res.open = stack
+            return res
         pc = stack.pop()
         try:
             children, stop = cert.step(pc)

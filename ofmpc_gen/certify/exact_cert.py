@@ -14,6 +14,7 @@ set exactly as many times as the piece says (double) and at most the proven coun
 """
 from __future__ import annotations
 
+import time
 from typing import Dict, Optional, Sequence
 
 import numpy as np
@@ -33,6 +34,8 @@ EXACT_SCHEME = ("exact v3: the das decisions on affine maps of the normalised re
 N_SAMPLES = 48
 #: Working-set changes after which a piece is taken as cycling (the certification stops).
 MAX_WORK_FACTOR = 6
+#: Subtrees per core where the engine has more cores than precisions.
+PARTS_PER_CORE = 4
 #: Uniform parameters whose histories an unfinished certificate counts (its ``why``).
 N_HISTORY_SAMPLES = 20000
 
@@ -48,20 +51,86 @@ def applies(record: DesignRecord) -> Optional[str]:
     return None
 
 
-def _job(precision: str, design_json: str, seconds: float) -> dict:
-    from .exact import DasCertifier, explore, root_piece
+def _certifier(precision: str, design_json: str):
+    """(record, model, half-widths, DasCertifier) of one precision of a design."""
+    from .exact import DasCertifier
     record = DesignRecord.from_json(design_json)
     model = build_model(spec_from_record(record))
     Gt, _ = gradient_map(record)
     half = default_region(record).half_widths
-    cert = DasCertifier(model, Gt, half, precision)
-    res = explore(cert, [root_piece(half.size)], seconds, MAX_WORK_FACTOR * model.nv + 20,
-                  max_samples=4 * N_SAMPLES)
+    return record, model, half, DasCertifier(model, Gt, half, precision)
+
+
+def _part(item: tuple, design_json: str, deadline: float):
+    """One task of the engine: follow the pieces of one precision (None: the whole region)
+    until they stop or the deadline (``time.time()``); ``until_open`` > 0 splits instead."""
+    from .exact import explore, root_piece
+    precision, pieces, until_open = item
+    _, model, half, cert = _certifier(precision, design_json)
+    return explore(cert, pieces or [root_piece(half.size)], deadline - time.time(),
+                   MAX_WORK_FACTOR * model.nv + 20, max_samples=4 * N_SAMPLES,
+                   until_open=until_open)
+
+
+def _parts_per_precision(n_precisions: int) -> int:
+    """Subtrees per precision: one where the engine has no more cores than precisions
+    (each precision's partition runs on its own core), else PARTS_PER_CORE per core."""
+    from ..workers import dask_client, engine, workers
+    kind = engine()
+    cores = 1 if kind == "serial" else \
+        sum(dask_client().nthreads().values()) if kind == "dask" else workers()
+    return 1 if cores <= n_precisions else PARTS_PER_CORE * cores // n_precisions
+
+
+def _merge(head, parts: list, seconds: float):
+    """One precision's result from its split (``head``) and its subtrees' results."""
+    from .exact import ExactResult
+    if not parts:
+        return head
+    every = [head] + parts
+    worst = max(every, key=lambda r: r.iterations)
+    undone = [r for r in parts if not r.finished]
+    hard = [r for r in undone if not r.why.startswith("time budget")]
+    why = hard[0].why if hard else "" if not undone else (
+        f"time budget of {seconds:.0f} s spent, {sum(len(r.open) for r in undone)} pieces "
+        "still open")
+    return ExactResult(worst.iterations, sum(r.pieces for r in every), 0.0, not undone, why,
+                       [x for r in every for x in r.samples], worst.worst_trail, worst.worst_t)
+
+
+def explore_region(precisions: Sequence[str], design_json: str, seconds: float,
+                   parts: Optional[int] = None) -> Dict[str, dict]:
+    """Each precision's exact certification over the region within ``seconds``: its pieces
+    split into ``parts`` independent subtrees (default: by the engine's cores) that run as
+    tasks of :func:`ofmpc_gen.workers.parallel_map` (a Dask cluster where that is the
+    engine).  A finished result is the same for any split."""
+    from ..workers import parallel_map
+    t0 = time.time()
+    deadline = t0 + seconds
+    n = _parts_per_precision(len(precisions)) if parts is None else parts
+    heads = {p: _part((p, None, n), design_json, deadline) for p in precisions} if n > 1 \
+        else {}
+    items = [(p, None, 0) for p in precisions] if n <= 1 else \
+        [(p, heads[p].open[i::n], 0) for i in range(n) for p in precisions
+         if heads[p].open[i::n]]
+    results = parallel_map(_part, items, design_json, deadline, min_chunk=1,
+                           desc="exact certification")
+    out = {}
+    for p in precisions:
+        mine = [r for (q, _, _), r in zip(items, results) if q == p]
+        res = mine[0] if n <= 1 else _merge(heads[p], mine, seconds)
+        out[p] = _entry(p, res, design_json, time.time() - t0)
+    return out
+
+
+def _entry(precision: str, res, design_json: str, seconds: float) -> dict:
+    """certificate.json's entry of one precision from its result."""
+    record, model, half, _ = _certifier(precision, design_json)
     step = max(1, len(res.samples) // N_SAMPLES)
     samples = [{"theta": (half * np.asarray(s["t"])).tolist(), "work": int(s["work"])}
                for s in res.samples[::step][:N_SAMPLES]]
     out = {"proven": bool(res.finished), "pieces": int(res.pieces),
-           "seconds": round(float(res.seconds), 1), "samples": samples}
+           "seconds": round(float(seconds), 1), "samples": samples}
     if res.worst_t is not None:          # a parameter that needs the largest count found
         out["worst_theta"] = (half * np.asarray(res.worst_t)).tolist()
     if res.finished:
@@ -71,6 +140,13 @@ def _job(precision: str, design_json: str, seconds: float) -> dict:
         out.update(why=res.why, iterations_reached=int(res.iterations),
                    histories=sampled_histories(record, precision, MAX_WORK_FACTOR * model.nv))
     return out
+
+
+def _job(precision: str, design_json: str, seconds: float) -> dict:
+    """One precision's entry, its partition followed in this process."""
+    from ..workers import use_engine
+    with use_engine("serial"):
+        return explore_region([precision], design_json, seconds)[precision]
 
 
 def sampled_histories(record: DesignRecord, precision: str, iterations: int,
@@ -105,11 +181,8 @@ def exact_certificate(record: DesignRecord, design_json: str, input_digest: str,
                       "dhat and r), cold start, the solver's own decisions and tolerances"}
     if why is not None:
         return {**base, "applies": False, "why": why}
-    from ..workers import parallel_map
-    results = parallel_map(_job, list(precisions), design_json, seconds, min_chunk=1,
-                           desc="exact certification")
     return {**base, "applies": True, "seconds_budget": seconds,
-            **dict(zip(precisions, results))}
+            **explore_region(list(precisions), design_json, seconds)}
 
 
 def apply_exact(data: dict, exact: dict, precisions: Sequence[str]) -> dict:
@@ -194,6 +267,7 @@ def check_samples(record: DesignRecord, data: dict) -> Dict[str, dict]:
     return out
 
 
-__all__ = ["EXACT_SCHEME", "N_HISTORY_SAMPLES", "N_SAMPLES", "applies", "apply_exact",
-           "check_samples", "exact_certificate", "exact_current", "exact_text",
+__all__ = ["EXACT_SCHEME", "N_HISTORY_SAMPLES", "N_SAMPLES", "PARTS_PER_CORE", "applies",
+           "apply_exact", "check_samples", "exact_certificate", "exact_current",
+           "exact_text", "explore_region",
            "sampled_histories"]
