@@ -51,13 +51,17 @@ def applies(record: DesignRecord) -> Optional[str]:
     return None
 
 
+def _region(design_json: str):
+    """(record, model, g = Gt theta's Gt, the region's half-widths) of a design."""
+    record = DesignRecord.from_json(design_json)
+    Gt, _ = gradient_map(record)
+    return record, build_model(spec_from_record(record)), Gt, default_region(record).half_widths
+
+
 def _certifier(precision: str, design_json: str):
     """(record, model, half-widths, DasCertifier) of one precision of a design."""
     from .exact import DasCertifier
-    record = DesignRecord.from_json(design_json)
-    model = build_model(spec_from_record(record))
-    Gt, _ = gradient_map(record)
-    half = default_region(record).half_widths
+    record, model, Gt, half = _region(design_json)
     return record, model, half, DasCertifier(model, Gt, half, precision)
 
 
@@ -125,7 +129,7 @@ def explore_region(precisions: Sequence[str], design_json: str, seconds: float,
 
 def _entry(precision: str, res, design_json: str, seconds: float) -> dict:
     """certificate.json's entry of one precision from its result."""
-    record, model, half, _ = _certifier(precision, design_json)
+    record, model, _, half = _region(design_json)
     step = max(1, len(res.samples) // N_SAMPLES)
     samples = [{"theta": (half * np.asarray(s["t"])).tolist(), "work": int(s["work"])}
                for s in res.samples[::step][:N_SAMPLES]]
