@@ -7,6 +7,8 @@
 - :mod:`.peers_py`   Python interfaces: DAQP, OSQP, Clarabel, PIQP, ProxQP, quadprog
 - :mod:`.mcu`        Cortex-M4F / M7 under QEMU: exact instructions per step and per QP
                      solve, output bits against the host, flash, RAM, stack
+- :mod:`.explicit`   explicit MPC over the declared region (critical regions, search
+                     tree); :mod:`.explicit_mcu` its C, measured on the same calls
 - :mod:`.run`        one controller's rows;  :func:`run_bench` all of them
 """
 from __future__ import annotations

@@ -42,6 +42,11 @@ def add_parsers(subparsers) -> None:
                    help="with --mcu --dir: build the QP with -D<NAME>_QP_COMPACT (das: rolled "
                         "loops on one phase, the same results; less flash, more "
                         "instructions)")
+    p.add_argument("--explicit", action="store_true",
+                   help="with --mcu --dir: also enumerate explicit MPC over the folder's "
+                        "declared region (where exact certification applies; a 120 s "
+                        "budget), check it against the exact QP and measure it on the same "
+                        "calls (Cortex-M4F float)")
     p.add_argument("--steps", type=int, default=None,
                    help="closed-loop periods replayed on the MCU (default 300, --quick 20)")
 
@@ -55,6 +60,9 @@ def _check(args) -> None:
     if args.compact and not args.dirs:
         raise DesignError("--compact", "measures the compact build of a folder: give --mcu "
                                        "--dir DIR as well")
+    if args.explicit and not args.dirs:
+        raise DesignError("--explicit", "measures explicit MPC of a folder: give --mcu --dir "
+                                        "DIR as well")
     if args.steps is not None and not args.mcu:
         raise DesignError("--steps", "sets the MCU periods: give --mcu as well")
     for d in args.dirs or ():
@@ -71,10 +79,15 @@ def _cmd_mcu_dirs(args) -> int:
     """``bench --mcu --dir DIR ...``: the MCU table of the given folders."""
     from ..bench.mcu import DEFAULT_STEPS, QUICK_STEPS, format_mcu_table, run_mcu_bench
     steps = args.steps or (QUICK_STEPS if args.quick else DEFAULT_STEPS)
-    report = run_mcu_bench(args.dirs, steps, work=args.work, compact=args.compact,
-                           log=None if args.json else lambda s: print(s, file=sys.stderr))
+    log = None if args.json else lambda s: print(s, file=sys.stderr)
+    report = run_mcu_bench(args.dirs, steps, work=args.work, compact=args.compact, log=log)
+    lines = []
+    if args.explicit:
+        from ..bench.explicit_mcu import add_explicit, format_explicit_lines
+        report = add_explicit(report, args.dirs, steps, args.work, log)
+        lines = format_explicit_lines(report)
     print(json.dumps(report, indent=1, sort_keys=True) if args.json
-          else format_mcu_table(report))
+          else "\n".join([format_mcu_table(report), *lines]))
     return 0 if report["ok"] else 1
 
 
