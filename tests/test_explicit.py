@@ -13,7 +13,7 @@ import pytest
 from conftest import ROOT
 from ofmpc_gen.bench.explicit import enumerate_law, law_error, order_by_share
 from ofmpc_gen.bench.explicit_tree import build_tree
-from ofmpc_gen.bench.explicit_mcu import explicit_folder
+from ofmpc_gen.bench.explicit_mcu import DIRECT, explicit_folder
 from ofmpc_gen.certify.exact_cert import _region
 
 FOLDER = os.path.join(ROOT, "generated", "amb_1dof")
@@ -26,7 +26,7 @@ def law():
     Gn = Gt * half[None, :]
     law = enumerate_law(record.name, model, Gn, seconds=300.0)
     order_by_share(law, Gn, samples=2000)
-    return law, model, Gn, build_tree(law, Gn)
+    return law, model, Gn, build_tree(law, Gn, direct=DIRECT)
 
 
 def test_the_law_is_the_exact_qp_on_every_point_of_the_region(law):
@@ -47,6 +47,9 @@ def test_the_search_tree_leads_every_point_to_its_region(law):
     rng = np.random.default_rng(12)
     for g in rng.uniform(-1.0, 1.0, (2000, Gn.shape[1])) @ Gn.T:
         phi = law.U.T @ g
+        first = law.regions[:DIRECT]
+        if any(np.max(c.R @ phi - c.r) <= 0.0 for c in first):
+            continue                                  # the regions tested before the tree
         cr = law.regions[tree.locate(phi)]
         assert np.max(cr.R @ phi - cr.r) <= 1e-9 * (1.0 + np.abs(cr.r).max())
 

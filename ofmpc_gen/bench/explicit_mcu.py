@@ -24,6 +24,10 @@ from .explicit_tree import SearchTree, build_tree, leaf_points
 ENUMERATION_SECONDS = 120.0
 #: Uniform points of the region the law is checked on.
 CHECK_POINTS = 2000
+#: Regions (the most frequent) tested before the search tree: 1 on amb_1dof takes the
+#: closed loop's median from 3,477 to 2,482 M4F instructions but the worst case from 3,477
+#: to 3,586 (the region's 24 rows on every call); the worst case is what a period needs.
+DIRECT = 0
 #: The region test's tolerance, in ulps of the build of the largest |phi| over the region.
 TOL_ULPS = 64.0
 #: g's distance from the range of the region's map, in ulps of max |g|, beyond which the
@@ -67,7 +71,7 @@ def render_law(law: ExplicitLaw, tree: SearchTree, name: str, Gn: np.ndarray) ->
     nxt = [", ".join(str(int(v)) for v in row) + "," for row in nxt.reshape(-1, 16)] \
         if nxt.size % 16 == 0 else [", ".join(str(int(v)) for v in nxt.reshape(-1)) + ","]
     ctx.update(nnode=h.shape[0], depth=tree.depth, node_h=_lines(h), node_c=_lines(c),
-               node_next=nxt)
+               node_next=nxt, ndirect=DIRECT)
     return render("bench/explicit_qp.c.j2", ctx)
 
 
@@ -111,7 +115,7 @@ def explicit_case(ctrl_dir: str, steps: int, work: str, log=None,
     out["check_region"] = law_error(law, model, rng.uniform(-1.0, 1.0,
                                                              (CHECK_POINTS, Gn.shape[1])) @ Gn.T)
     out["check_closed_loop"] = law_error(law, model, gs)
-    tree = build_tree(law, Gn)
+    tree = build_tree(law, Gn, direct=DIRECT)
     out.update(nodes=int(tree.h.shape[0]), depth=int(tree.depth), leaves=len(tree.leaves))
     folder = explicit_folder(ctrl_dir, law, tree, record.name, Gn, work)
     case = bench_folder(folder, steps, builds=(("cortex-m4f", "float"),), log=log,
@@ -126,12 +130,14 @@ def explicit_case(ctrl_dir: str, steps: int, work: str, log=None,
 
 def _worst_case(folder: str, law: ExplicitLaw, tree: SearchTree, Gn: np.ndarray,
                 work: str) -> dict:
-    """Cortex-M4F float instructions of ``qp_solve`` at a point inside every leaf's cell:
-    a leaf's work is the same on all its points, so their max is the worst case over the
-    region (leaves without an interior point, reached only on a boundary, are counted)."""
+    """Cortex-M4F float instructions of ``qp_solve`` at the centres of the regions tested
+    before the tree and at a point inside every leaf's cell: a leaf's work is the same on
+    all its points, so their max is the worst case over the region (leaves without an
+    interior point, reached only on a boundary, are counted)."""
     from ..toolchain.mcu import compile_objects
     from ..toolchain.qemu import measure
     pts, thin = leaf_points(law, tree, Gn)
+    pts = np.vstack([law.regions[i].centre[None, :] for i in range(DIRECT)] + [pts])
     objs = compile_objects(folder, "cortex-m4f", "float", os.path.join(work, "obj"))
     c = measure(folder, objs, pts, target="cortex-m4f", precision="float",
                 function="qp_solve", work=os.path.join(work, "run"))

@@ -37,67 +37,81 @@ class SearchTree:
             k = int(nxt)
 
 
-def region_extremes(law: ExplicitLaw, Gn: np.ndarray, H: np.ndarray) -> Tuple[np.ndarray,
-                                                                              np.ndarray]:
-    """(min, max) of every h' phi (rows of H) over every region (its rows and the region
-    box |t| <= 1): from the region's vertices (qhull, in t) where it resolves them, else
-    by LP."""
+def _cell(law: ExplicitLaw, P: np.ndarray, tree_h, tree_c, reg: int, path) -> Tuple[
+        np.ndarray, np.ndarray]:
+    """{t : region ``reg``'s rows, the path's tests, |t| <= 1} as (A, b)."""
+    n = P.shape[1]
+    cr = law.regions[reg]
+    rows = [cr.R @ P] + [np.atleast_2d((tree_h[k] @ P) * (-1.0 if right else 1.0))
+                         for k, right in path]
+    rhs = [cr.r] + [np.array([-tree_c[k] if right else tree_c[k]]) for k, right in path]
+    return (np.vstack(rows + [np.eye(n), -np.eye(n)]),
+            np.concatenate(rhs + [np.ones(2 * n)]))
+
+
+def _extremes(A: np.ndarray, b: np.ndarray, HP: np.ndarray, thick: float = 1e-11):
+    """(min, max) of every row of HP t over {t : A t <= b}: its vertices (qhull) where it
+    holds a ball of radius ``thick`` and qhull resolves it, else one LP pair per row; None
+    where it is empty or lower-dimensional."""
     from scipy.optimize import linprog
     from scipy.spatial import HalfspaceIntersection
-    n = Gn.shape[1]
-    P = law.U.T @ Gn
-    box = np.vstack([np.eye(n), -np.eye(n)])
-    lo = np.empty((H.shape[0], len(law.regions)))
-    hi = np.empty_like(lo)
-    for j, cr in enumerate(law.regions):
-        A = np.vstack([cr.R @ P, box])
-        b = np.concatenate([cr.r, np.ones(2 * n)])
+    from ..certify.polytope import chebyshev
+    r, c = chebyshev(A, b)
+    if c is None or r <= 1e-12:
+        return None
+    if r >= thick:
         try:
-            if cr.radius < 1e-6:
-                raise ValueError("thin")
-            v = HalfspaceIntersection(np.hstack([A, -b[:, None]]), cr.centre_t).intersections
-            vals = v @ P.T @ H.T
-            lo[:, j], hi[:, j] = vals.min(axis=0), vals.max(axis=0)
-        except Exception:                         # noqa: BLE001 - thin: LPs answer
-            for i, h in enumerate(H @ P):
-                lo[i, j] = linprog(h, A_ub=A, b_ub=b, bounds=[(None, None)] * n,
-                                   method="highs").fun
-                hi[i, j] = -linprog(-h, A_ub=A, b_ub=b, bounds=[(None, None)] * n,
-                                    method="highs").fun
+            v = HalfspaceIntersection(np.hstack([A, -b[:, None]]), c).intersections
+            vals = v @ HP.T
+            return vals.min(axis=0), vals.max(axis=0)
+        except Exception:                         # noqa: BLE001 - qhull refused: LPs answer
+            pass
+    n = A.shape[1]
+    lo = np.array([linprog(h, A_ub=A, b_ub=b, bounds=[(None, None)] * n,
+                           method="highs").fun for h in HP])
+    hi = np.array([-linprog(-h, A_ub=A, b_ub=b, bounds=[(None, None)] * n,
+                            method="highs").fun for h in HP])
     return lo, hi
 
 
-def build_tree(law: ExplicitLaw, Gn: np.ndarray, tol: float = 1e-9) -> SearchTree:
-    """The tree: at each node the region facet that splits its regions most evenly
-    (by their vertices: a region with vertices on both sides goes down both)."""
+def build_tree(law: ExplicitLaw, Gn: np.ndarray, tol: float = 1e-9, direct: int = 0
+               ) -> SearchTree:
+    """The tree over the regions after the first ``direct`` ones (which the law tests directly
+    before it: the most frequent): at each node the region facet that splits the node's
+    cells (each region cut by the tests on the way there) most evenly; a cell with points
+    on both sides goes down both, an empty or lower-dimensional one is dropped."""
+    P = law.U.T @ Gn
     cands = np.vstack([cr.R / np.linalg.norm(cr.R, axis=1)[:, None] for cr in law.regions])
     rhs = np.concatenate([cr.r / np.linalg.norm(cr.R, axis=1) for cr in law.regions])
     key = np.round(np.hstack([cands, rhs[:, None]]), 9)
     _, first = np.unique(key, axis=0, return_index=True)
     cands, rhs = cands[first], rhs[first]
-    lo, hi = region_extremes(law, Gn, cands)
-    lo, hi = lo - rhs[:, None], hi - rhs[:, None]
-    H, C, L, R = [], [], [], []
+    HP = cands @ P
+    H: List[np.ndarray] = []
+    C: List[float] = []
+    L: List[int] = []
+    R: List[int] = []
     leaves: List[int] = []
-
     paths: List[List[Tuple[int, bool]]] = []
 
     def node(regs: List[int], depth: int, path: List[Tuple[int, bool]]) -> Tuple[int, int]:
+        ext = {r: _extremes(*_cell(law, P, H, C, r, path), HP) for r in regs}
+        regs = [r for r in regs if ext[r] is not None] or regs[:1]
         if len(regs) == 1:
             leaves.append(regs[0])
             paths.append(path)
             return -(regs[0] + 1), depth
-        idx = np.array(regs)
-        left = lo[:, idx] < -tol                      # some vertex strictly on the left
-        right = hi[:, idx] > tol
-        score = np.maximum(left.sum(axis=1), right.sum(axis=1))
-        useful = (left.sum(axis=1) < len(regs)) & (right.sum(axis=1) < len(regs))
+        lo = np.stack([ext[r][0] for r in regs], axis=1) - rhs[:, None]
+        hi = np.stack([ext[r][1] for r in regs], axis=1) - rhs[:, None]
+        left, right = lo < -tol, hi > tol             # some point strictly on that side
+        nl, nr = left.sum(axis=1), right.sum(axis=1)
+        useful = (nl < len(regs)) & (nr < len(regs))
         if not np.any(useful):
             raise ArithmeticError(f"no facet splits regions {regs[:5]}...")
-        best = int(np.argmin(np.where(useful, score, np.inf)))
+        best = int(np.argmin(np.where(useful, np.maximum(nl, nr) + 1e-3 * (nl + nr), np.inf)))
         k = len(H)
         H.append(cands[best])
-        C.append(rhs[best])
+        C.append(float(rhs[best]))
         L.append(0)
         R.append(0)
         L[k], dl = node([r for r, s in zip(regs, left[best]) if s], depth + 1,
@@ -106,7 +120,7 @@ def build_tree(law: ExplicitLaw, Gn: np.ndarray, tol: float = 1e-9) -> SearchTre
                         path + [(k, True)])
         return k, max(dl, dr)
 
-    _, depth = node(list(range(len(law.regions))), 0, [])
+    _, depth = node(list(range(direct, len(law.regions))), 0, [])
     return SearchTree(np.array(H), np.array(C), np.array(L), np.array(R), depth, leaves,
                       paths)
 
@@ -116,17 +130,10 @@ def leaf_points(law: ExplicitLaw, tree: SearchTree, Gn: np.ndarray) -> Tuple[np.
     """(a g inside each leaf's cell, the leaves without an interior point: reached only on
     the boundary of their region)."""
     from ..certify.polytope import chebyshev
-    n = Gn.shape[1]
     P = law.U.T @ Gn
-    box = np.vstack([np.eye(n), -np.eye(n)])
     pts, thin = [], []
     for i, (reg, path) in enumerate(zip(tree.leaves, tree.paths)):
-        cr = law.regions[reg]
-        rows = [cr.R @ P] + [(tree.h[k] @ P) * (-1.0 if right else 1.0) for k, right in path]
-        rhs = [cr.r] + [np.array([-tree.c[k] if right else tree.c[k]]) for k, right in path]
-        A = np.vstack([np.atleast_2d(r) for r in rows] + [box])
-        b = np.concatenate([np.atleast_1d(r) for r in rhs] + [np.ones(2 * n)])
-        r, c = chebyshev(A, b)
+        r, c = chebyshev(*_cell(law, P, tree.h, tree.c, reg, path))
         if c is None or r <= 1e-12:
             thin.append(i)
             continue
@@ -134,4 +141,4 @@ def leaf_points(law: ExplicitLaw, tree: SearchTree, Gn: np.ndarray) -> Tuple[np.
     return np.array(pts), thin
 
 
-__all__ = ["SearchTree", "build_tree", "leaf_points", "region_extremes"]
+__all__ = ["SearchTree", "build_tree", "leaf_points"]
