@@ -90,3 +90,13 @@ def test_a_split_partition_gives_the_same_proof(small):
     assert one["proven"] and split["proven"]
     assert (split["iterations"], split["pieces"]) == (one["iterations"], one["pieces"])
     assert len(split["samples"]) == len(one["samples"])
+
+
+def test_knuths_estimate_of_the_partition_is_of_the_right_size(small):
+    """The estimate that tells the cone's partition out of reach is within a small factor
+    of a partition that is built (seeded: the same walks on every run)."""
+    from ofmpc_gen.certify.exact_cert import estimate_partition
+    res = _job("double", small.to_json(), 120.0)
+    est = estimate_partition(small.to_json(), "double", probes=300, seed=0)
+    assert res["proven"]
+    assert res["pieces"] / 4 <= est["mean"] <= 4 * res["pieces"]

@@ -176,6 +176,38 @@ def sampled_histories(record: DesignRecord, precision: str, iterations: int,
     return {"samples": int(samples), "distinct": len(counts)}
 
 
+def estimate_partition(design_json: str, precision: str, probes: int = 400,
+                       seed: int = 0) -> dict:
+    """Knuth's estimate of the number of pieces (leaves) of a design's exact partition,
+    without building it (D. E. Knuth, "Estimating the efficiency of backtrack programs",
+    Math. Comp. 1975): ``probes`` random walks from the region to a piece that stops,
+    each choosing uniformly among the children of every piece on the way; the product of
+    the branching factors is an unbiased estimate of the leaves.  Heavy-tailed where the
+    tree is uneven (the mean is unbiased, the median typical); for telling whether a
+    certification is within reach, not a count."""
+    from .exact import root_piece
+    _, model, half, cert = _certifier(precision, design_json)
+    rng = np.random.default_rng(seed)
+    t0 = time.monotonic()
+    est, depth = [], []
+    for _ in range(probes):
+        pc, w, d = root_piece(half.size), 1.0, 0
+        while d <= MAX_WORK_FACTOR * model.nv + 20:
+            children, stop = cert.step(pc)
+            opts = list(children) + ([None] if stop is not None else [])
+            w *= len(opts)
+            pick = opts[int(rng.integers(len(opts)))]
+            if pick is None:
+                break
+            pc, d = pick, d + 1
+        est.append(w)
+        depth.append(d)
+    e = np.array(est)
+    return {"probes": int(probes), "seed": int(seed), "mean": float(e.mean()),
+            "median": float(np.median(e)), "stderr": float(e.std() / np.sqrt(e.size)),
+            "deepest_walk": int(max(depth)), "seconds": round(time.monotonic() - t0, 1)}
+
+
 def exact_certificate(record: DesignRecord, design_json: str, input_digest: str,
                       precisions: Sequence[str], seconds: float) -> dict:
     """The ``"exact"`` entry of certificate.json for the das solver of ``record``."""
@@ -272,6 +304,7 @@ def check_samples(record: DesignRecord, data: dict) -> Dict[str, dict]:
 
 
 __all__ = ["EXACT_SCHEME", "N_HISTORY_SAMPLES", "N_SAMPLES", "PARTS_PER_CORE", "applies",
-           "apply_exact", "check_samples", "exact_certificate", "exact_current",
+           "apply_exact", "check_samples", "estimate_partition", "exact_certificate",
+           "exact_current",
            "exact_text", "explore_region",
            "sampled_histories"]
