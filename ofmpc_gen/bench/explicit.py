@@ -33,6 +33,8 @@ MIN_FACET = 1e-9
 MAX_REGIONS = 2000
 #: A row binding by less than this (normalised units) is dropped as redundant.
 REDUNDANT = 1e-9
+#: What :func:`_neighbour` returns for a crossing it cannot resolve.
+DEGENERATE = ("degenerate",)
 #: A multiplier or slack within this of zero counts as zero when naming an active set.
 ACTIVE_TOL = 1e-9
 
@@ -64,6 +66,9 @@ class ExplicitLaw:
     facets_crossed: int
     finished: bool
     why: str = ""
+    #: crossings that met only degenerate active sets (no full-dimensional region): a
+    #: neighbour may be missing there, which the check on points of the region shows
+    unresolved: int = 0
 
     def locate(self, g: np.ndarray) -> Tuple[int, np.ndarray]:
         """(region index or -1, z) of one g: the first region whose rows hold within a
@@ -177,11 +182,12 @@ def enumerate_law(name: str, model, Gn: np.ndarray, seconds: float = 300.0) -> E
     n = Gn.shape[1]
     box = np.vstack([np.eye(n), -np.eye(n)]), np.ones(2 * n)
     start = qp.active(np.zeros(Gn.shape[0]))
-    queue, seen, regions, crossed = [start], {start}, [], 0
+    queue, seen, regions, crossed, unresolved = [start], {start}, [], 0, 0
     while queue:
         if time.monotonic() - t0 > seconds or len(regions) >= MAX_REGIONS:
             why = f"stopped at {len(regions)} regions ({len(queue)} open)"
-            return ExplicitLaw(name, U, regions, time.monotonic() - t0, crossed, False, why)
+            return ExplicitLaw(name, U, regions, time.monotonic() - t0, crossed, False, why,
+                               unresolved)
         W = queue.pop()
         try:
             C, d, Fz, fz = qp.maps(W)
@@ -192,7 +198,8 @@ def enumerate_law(name: str, model, Gn: np.ndarray, seconds: float = 300.0) -> E
         if not rad > 1e-12:                 # dependent or weakly active rows at a crossing
             why = (f"active set {_named(W)} met at a crossing has no full-dimensional "
                    "region (degenerate: not handled by this enumeration)")
-            return ExplicitLaw(name, U, regions, time.monotonic() - t0, crossed, False, why)
+            return ExplicitLaw(name, U, regions, time.monotonic() - t0, crossed, False, why,
+                               unresolved)
         Ct = C @ Gn                                             # rows in t
         At, bt = _irredundant(Ct, d)
         regions.append(CriticalRegion(W, *_rows_in_phi(At, bt, Gn, U), Fz @ U, fz,
@@ -201,15 +208,53 @@ def enumerate_law(name: str, model, Gn: np.ndarray, seconds: float = 300.0) -> E
             r, c = _facet_point(At, bt, i)
             if c is None or r <= MIN_FACET:
                 continue
-            x = c + CROSS_STEP * At[i]
-            if np.max(np.abs(x)) > 1.0:
+            nb = _neighbour(qp, Gn, c, At[i], r, box)
+            if nb is None:
                 continue                                         # on the region's boundary
             crossed += 1
-            nb = qp.active(Gn @ x)
+            if nb is DEGENERATE:
+                unresolved += 1
+                continue
             if nb not in seen:
                 seen.add(nb)
                 queue.append(nb)
-    return ExplicitLaw(name, U, regions, time.monotonic() - t0, crossed, True)
+    return ExplicitLaw(name, U, regions, time.monotonic() - t0, crossed, True, "", unresolved)
+
+
+def _neighbour(qp: "_Qp", Gn: np.ndarray, c: np.ndarray, a: np.ndarray, r: float, box):
+    """The optimal active set just across the facet with centre c and outward normal a
+    (None where that is outside the region box): CROSS_STEP beyond it, or further (up to
+    the facet's radius) where the set met there is degenerate (no full-dimensional region:
+    a weakly active row named active)."""
+    nb = None
+    for step in (CROSS_STEP, 10 * CROSS_STEP, 100 * CROSS_STEP):
+        x = c + min(step, 0.5 * r) * a
+        if np.max(np.abs(x)) > 1.0:
+            return nb
+        nb = qp.active(Gn @ x)
+        if _thick(qp, Gn, nb, box):
+            return nb
+        for drop in range(len(nb)):            # primal degenerate: a basis among its rows
+            sub = nb[:drop] + nb[drop + 1:]
+            if _thick(qp, Gn, sub, box):
+                return sub
+        rng = np.random.default_rng(len(nb))     # or a point beside it (seeded: the same
+        for _ in range(4):                       # enumeration on every run)
+            y = x + min(step, 0.5 * r) * rng.uniform(-1.0, 1.0, x.size)
+            if np.max(np.abs(y)) <= 1.0 and _thick(qp, Gn, qp.active(Gn @ y), box):
+                return qp.active(Gn @ y)
+    return DEGENERATE
+
+
+def _thick(qp: "_Qp", Gn: np.ndarray, W, box) -> bool:
+    """Whether active set W's region holds a ball (radius > 1e-12) in the region box."""
+    from ..certify.polytope import chebyshev
+    try:
+        C, d, _, _ = qp.maps(W)
+    except np.linalg.LinAlgError:
+        return False
+    rad, _ = chebyshev(np.vstack([C @ Gn, box[0]]), np.concatenate([d, box[1]]))
+    return bool(rad > 1e-12)
 
 
 def _named(W) -> str:

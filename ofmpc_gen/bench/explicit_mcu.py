@@ -105,7 +105,7 @@ def explicit_case(ctrl_dir: str, steps: int, work: str, log=None,
     law = enumerate_law(record.name, model, Gn, seconds)
     out = {"regions": len(law.regions), "rows": int(sum(c.R.shape[0] for c in law.regions)),
            "phi": int(law.U.shape[1]), "seconds": round(law.seconds, 1),
-           "facets_crossed": law.facets_crossed}
+           "facets_crossed": law.facets_crossed, "unresolved_crossings": law.unresolved}
     if not law.finished:
         return {**out, "skipped": f"no law: {law.why} ({len(law.regions)} regions in "
                                   f"{law.seconds:.0f} s)"}
@@ -181,7 +181,9 @@ def format_explicit(controller: str, e: dict) -> list:
            f"{e['check_region']['points']} uniform points of the region "
            f"({e['check_region']['outside']} outside every region), "
            f"{e['check_closed_loop']['max_abs_error']:.1e} on the closed loop's "
-           f"{e['check_closed_loop']['points']} (double, Python)"]
+           f"{e['check_closed_loop']['points']} (double, Python)"
+           + (f"; {e['unresolved_crossings']} facet crossings met only degenerate active sets"
+              if e.get("unresolved_crossings") else "")]
     if "skipped" in e:
         return out + [f"  not measured: {e['skipped']}"]
     out += [_table_line(controller, r, f"{controller} (explicit)") for r in e["rows_mcu"]]
