@@ -24,9 +24,9 @@ from .explicit_tree import SearchTree, build_tree, leaf_points
 ENUMERATION_SECONDS = 120.0
 #: Uniform points of the region the law is checked on.
 CHECK_POINTS = 2000
-#: Regions (the most frequent) tested before the search tree: 1 on amb_1dof takes the
+#: Regions (the most frequent) tested before the search tree: 1 on amb_1dof took the
 #: closed loop's median from 3,477 to 2,482 M4F instructions but the worst case from 3,477
-#: to 3,586 (the region's 24 rows on every call); the worst case is what a period needs.
+#: to 3,586 (the region's 24 rows on every call; rolled loops); a period needs the worst.
 DIRECT = 0
 #: The region test's tolerance, in ulps of the build of the largest |phi| over the region.
 TOL_ULPS = 64.0
@@ -57,7 +57,7 @@ def render_law(law: ExplicitLaw, tree: SearchTree, name: str, Gn: np.ndarray) ->
            for p, t in (("float", np.float32), ("double", np.float64))}
     start_vals = [", ".join(str(s) for s in starts[i:i + 16]) + ","
                   for i in range(0, len(starts), 16)]
-    ctx = {"name": name, "prefix": name.upper(), "nreg": len(law.regions),
+    ctx = {"name": name, "prefix": name.upper(), "nreg": len(law.regions), "nv": Gn.shape[0],
            "nphi": law.U.shape[1], "tol_float": repr(tol["float"]),
            "range_float": repr(RANGE_ULPS * float(np.finfo(np.float32).eps)),
            "range_double": repr(RANGE_ULPS * float(np.finfo(np.float64).eps)),
