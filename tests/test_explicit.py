@@ -83,3 +83,9 @@ def test_explicit_without_a_folder_is_refused(capsys):
     import cli
     assert cli.main(["bench", "--explicit"]) == 2
     assert "--explicit" in capsys.readouterr().err
+
+
+def test_explicit_of_a_scheduled_folder_says_it_does_not_apply():
+    from ofmpc_gen.bench.explicit_mcu import explicit_case
+    out = explicit_case(os.path.join(ROOT, "generated", "amb_flywheel"), 5, "unused")
+    assert "scheduled" in out["skipped"]

@@ -94,7 +94,11 @@ def explicit_case(ctrl_dir: str, steps: int, work: str, log=None,
     found within ``seconds``)."""
     from ..certify.exact_cert import _region, applies
     from ..design.record import DesignRecord
+    from ..codegen.manifest import folder_kind
     from .mcu import bench_folder, mcu_inputs
+    if folder_kind(ctrl_dir) != "mpc":
+        return {"skipped": f"explicit MPC is of one MPC folder's QP, not of a "
+                           f"{folder_kind(ctrl_dir)} folder"}
     with open(os.path.join(ctrl_dir, "design.json"), encoding="utf-8") as fh:
         design_json = fh.read()
     why = applies(DesignRecord.from_json(design_json))
