@@ -55,6 +55,9 @@ def render_law(law: ExplicitLaw, tree: SearchTree, name: str, Gn: np.ndarray) ->
     phi_max = float(np.linalg.norm(P, 2) * np.sqrt(Gn.shape[1]))
     tol = {p: TOL_ULPS * float(np.finfo(t).eps) * phi_max
            for p, t in (("float", np.float32), ("double", np.float64))}
+    if starts[-1] > 65535 or tree.h.shape[0] > 32767:
+        raise ValueError(f"the law's {starts[-1]} rows / {tree.h.shape[0]} tree nodes pass "
+                         "the C tables' index types (unsigned short / short)")
     start_vals = [", ".join(str(s) for s in starts[i:i + 16]) + ","
                   for i in range(0, len(starts), 16)]
     ctx = {"name": name, "prefix": name.upper(), "nreg": len(law.regions), "nv": Gn.shape[0],
