@@ -95,6 +95,7 @@ class _Qp:
         self.m, self.m2 = model.m, model.m2
         self.G = np.vstack([self.A, -self.A[:self.m2]])
         self.h = np.concatenate([self.up, -self.lo[:self.m2]])
+        self._regions: dict = {}
 
     def maps(self, W):
         """(rows C g <= d of the region in g, z = Fz g + fz)."""
@@ -125,6 +126,23 @@ class _Qp:
         n = nv
         return (np.vstack(C) if C else np.zeros((0, n)),
                 np.concatenate(d) if d else np.zeros(0), Fz, fz)
+
+    def region(self, W, Gn: np.ndarray, box):
+        """(C, d, Fz, fz, radius, centre) of W's region in the region box (t units), None
+        where S_WW is singular; computed once per active set (the enumeration asks for a
+        neighbour's before it visits it)."""
+        from ..certify.polytope import chebyshev
+        cache = self._regions
+        if W not in cache:
+            try:
+                C, d, Fz, fz = self.maps(W)
+            except np.linalg.LinAlgError:
+                cache[W] = None
+            else:
+                rad, centre = chebyshev(np.vstack([C @ Gn, box[0]]),
+                                        np.concatenate([d, box[1]]))
+                cache[W] = (C, d, Fz, fz, rad, centre)
+        return cache[W]
 
     def active(self, g) -> Tuple[Tuple[int, int], ...]:
         """The optimal active set at g (the exact QP's multipliers above ACTIVE_TOL)."""
@@ -173,7 +191,6 @@ def enumerate_law(name: str, model, Gn: np.ndarray, seconds: float = 300.0) -> E
     seconds : float
         Time budget.
     """
-    from ..certify.polytope import chebyshev
     t0 = time.monotonic()
     qp = _Qp(model)
     u, s, _ = np.linalg.svd(Gn, full_matrices=False)
@@ -189,19 +206,14 @@ def enumerate_law(name: str, model, Gn: np.ndarray, seconds: float = 300.0) -> E
             return ExplicitLaw(name, U, regions, time.monotonic() - t0, crossed, False, why,
                                unresolved)
         W = queue.pop()
-        try:
-            C, d, Fz, fz = qp.maps(W)
-        except np.linalg.LinAlgError:
-            C = None
-        rad, centre = (chebyshev(np.vstack([C @ Gn, box[0]]), np.concatenate([d, box[1]]))
-                       if C is not None else (-np.inf, None))
-        if not rad > 1e-12:                 # dependent or weakly active rows at a crossing
+        reg = qp.region(W, Gn, box)
+        if not _thick(qp, Gn, W, box):      # dependent or weakly active rows at a crossing
             why = (f"active set {_named(W)} met at a crossing has no full-dimensional "
                    "region (degenerate: not handled by this enumeration)")
             return ExplicitLaw(name, U, regions, time.monotonic() - t0, crossed, False, why,
                                unresolved)
-        Ct = C @ Gn                                             # rows in t
-        At, bt = _irredundant(Ct, d)
+        C, d, Fz, fz, rad, centre = reg
+        At, bt = _irredundant(C @ Gn, d)                        # rows in t
         regions.append(CriticalRegion(W, *_rows_in_phi(At, bt, Gn, U), Fz @ U, fz,
                                       Gn @ centre, centre, rad))
         for i in range(At.shape[0]):
@@ -241,20 +253,17 @@ def _neighbour(qp: "_Qp", Gn: np.ndarray, c: np.ndarray, a: np.ndarray, r: float
         rng = np.random.default_rng(len(nb))     # or a point beside it (seeded: the same
         for _ in range(4):                       # enumeration on every run)
             y = x + min(step, 0.5 * r) * rng.uniform(-1.0, 1.0, x.size)
-            if np.max(np.abs(y)) <= 1.0 and _thick(qp, Gn, qp.active(Gn @ y), box):
-                return qp.active(Gn @ y)
+            if np.max(np.abs(y)) <= 1.0:
+                beside = qp.active(Gn @ y)
+                if _thick(qp, Gn, beside, box):
+                    return beside
     return DEGENERATE
 
 
 def _thick(qp: "_Qp", Gn: np.ndarray, W, box) -> bool:
     """Whether active set W's region holds a ball (radius > 1e-12) in the region box."""
-    from ..certify.polytope import chebyshev
-    try:
-        C, d, _, _ = qp.maps(W)
-    except np.linalg.LinAlgError:
-        return False
-    rad, _ = chebyshev(np.vstack([C @ Gn, box[0]]), np.concatenate([d, box[1]]))
-    return bool(rad > 1e-12)
+    reg = qp.region(W, Gn, box)
+    return reg is not None and bool(reg[4] > 1e-12)
 
 
 def _named(W) -> str:

@@ -193,6 +193,7 @@ def format_explicit(controller: str, e: dict) -> list:
               if e.get("unresolved_crossings") else "")]
     if "skipped" in e:
         return out + [f"  not measured: {e['skipped']}"]
+    from .mcu import _table_line
     out += [_table_line(controller, r, f"{controller} (explicit)") for r in e["rows_mcu"]]
     w = e["worst"]
     out.append(f"  search tree: {e['nodes']} nodes, depth {e['depth']}, {e['leaves']} leaves; "
@@ -201,11 +202,6 @@ def format_explicit(controller: str, e: dict) -> list:
                f"({w['leaves_thin']} leaves reached only on a boundary not measured); "
                f"flash {w['flash_bytes']:,} B")
     return out
-
-
-def _table_line(controller: str, r: dict, label: str) -> str:
-    from .mcu import _table_line as line
-    return line(controller, r, label)
 
 
 __all__ = ["ENUMERATION_SECONDS", "add_explicit", "explicit_case", "explicit_folder",
