@@ -15,7 +15,6 @@ Documented with runnable examples in docs/python-api.md.
 """
 from __future__ import annotations
 
-import json
 import os
 from typing import Any, Optional, Tuple, Union
 
@@ -109,6 +108,7 @@ class Controller:
         from .toolchain.binding import CController
         from .toolchain.build import build_controller, folder_precisions
         from .toolchain.fmu import default_precision
+        from .certify.certificate import read_certificate
         self.folder = folder
         self.record = load_record(folder)
         name = self.record.name
@@ -118,8 +118,7 @@ class Controller:
                                            f"{' and '.join(folder_precisions(folder))} only")
         if not os.path.isfile(os.path.join(folder, "build", self.precision, f"lib{name}.so")):
             build_controller(folder, self.precision, example=False)
-        with open(os.path.join(folder, "certificate.json"), encoding="utf-8") as fh:
-            self.certificate = json.load(fh)
+        self.certificate = read_certificate(folder).data
         self.binding = CController(folder, self.precision)
 
     @property

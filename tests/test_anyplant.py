@@ -51,7 +51,7 @@ def test_two_output_one_input_plant_generates_builds_verifies_and_simulates_in_c
     from ofmpc_gen.certify.verify import verify
     out = str(tmp_path / "servo2")
     _, cert = generate(SERVO, {}, out)
-    assert cert.data["double"]["max_du0_A"] <= 1e-6
+    assert cert.data["double"]["max_du0"] <= 1e-6
     for prec in ("double", "float"):
         build_controller(out, prec)
     rep = verify(out, n=2000)

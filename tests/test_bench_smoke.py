@@ -39,7 +39,7 @@ def test_bench_quick_runs(tmp_path, capsys):
     assert 0.0 <= case["active_fraction"] <= 1.0
     assert isinstance(case["skipped"], dict)
     qp = case["rows"][names.index("ours QP (double)")]
-    assert qp["max_du0_A"] is not None and qp["iterations"]["median"] >= 1
+    assert qp["max_du0"] is not None and qp["iterations"]["median"] >= 1
     text = format_table(report) + "\n" + format_notes(report)
     assert "ours QP (double)" in text and "amb_1dof" in text
     for name in case["skipped"]:
@@ -79,7 +79,7 @@ def test_qemu_float_build_matches_host(tmp_path):
     _, ys = closed_loop(d, 40)
     r = qemu_compare(out, ys, timeout=120)
     assert r["ran"] and r["steps"] == len(ys) > 0
-    assert r["max_abs_du_A"] <= 1e-3
+    assert r["max_abs_du"] <= 1e-3
 
 
 def _check_mcu_row(r, steps):

@@ -36,7 +36,7 @@ def test_target_qp_is_certified_and_listed_in_the_folder(thermal):
     t = cert.data["targets"]
     assert t["method"] == "das" and t["active_fraction"] > 0.1
     for p in ("double", "float"):
-        assert t[p]["max_du0_A"] <= t[p]["tol_du0_A"]
+        assert t[p]["max_du0"] <= t[p]["tol_du0"]
         assert t[p]["validation"]["failures"] == 0
     for f in ("thermal2_tq_qp.c", "thermal2_tq_qp.h", "thermal2_tq_qp_das.inc",
               "thermal2_tq_config.h"):

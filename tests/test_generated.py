@@ -28,8 +28,8 @@ def test_certificates_meet_their_tolerances():
         with open(os.path.join(checked_in_root(), name, "certificate.json")) as fh:
             c = json.load(fh)
         assert c["instances"] >= 10000
-        assert c["double"]["max_du0_A"] <= 1e-6 and c["double"]["max_violation_A"] <= 1e-9
-        assert c["float"]["max_du0_A"] <= c["float"]["tol_du0_A"]
+        assert c["double"]["max_du0"] <= 1e-6 and c["double"]["max_violation"] <= 1e-9
+        assert c["float"]["max_du0"] <= c["float"]["tol_du0"]
 
 
 def test_every_checked_in_qp_is_validated_without_silent_errors_or_many_false_alarms():
@@ -72,3 +72,29 @@ def test_design_record_round_trips_through_json():
         back = DesignRecord.from_json(d.to_json())
         assert back.to_json() == d.to_json()
         assert back.est.L.tobytes() == d.est.L.tobytes() and back.qp.H.tobytes() == d.qp.H.tobytes()
+
+
+def test_certificate_metrics_name_no_unit_and_old_keys_are_refused(tmp_path):
+    """The error keys carry no unit (an N or W plant is not in amperes; ``input_unit``
+    names it): every checked-in certificate uses them, and a folder whose certificate has
+    the older "_A" keys is refused with the remedy, and is out of date for generate."""
+    from ofmpc_gen.certify.certificate import LEGACY_KEYS, certificate_current, read_certificate
+    from ofmpc_gen.design.record import load_record
+    import pytest
+    from ofmpc_gen.errors import DesignError
+    folder = os.path.join(checked_in_root(), "amb_1dof")
+    with open(os.path.join(folder, "certificate.json")) as fh:
+        text = fh.read()
+    assert not any(k in text for k in LEGACY_KEYS)
+    assert json.loads(text)["input_unit"] == "A"
+    old = json.loads(text)
+    old["double"]["tol_du0_A"] = old["double"].pop("tol_du0")
+    (tmp_path / "certificate.json").write_text(json.dumps(old))
+    with pytest.raises(DesignError) as e:
+        read_certificate(str(tmp_path))
+    assert "tol_du0_A" in str(e.value) and "regenerate" in str(e.value)
+    with open(os.path.join(folder, "design.json")) as fh:
+        design_json = fh.read()
+    record = load_record(folder)
+    assert certificate_current(record, design_json, json.loads(text))
+    assert not certificate_current(record, design_json, old)

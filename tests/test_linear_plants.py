@@ -208,5 +208,5 @@ def test_flexible_rotor_from_a_file_generates_certifies_both_precisions_and_veri
     assert ver.returncode == 0, ver.stdout + ver.stderr
     ver = run("verify", str(out_dir))
     assert ver.returncode == 0, ver.stdout + ver.stderr
-    tol = cert["double"]["tol_du0_A"]         # the certificate's own, relative to the inputs
+    tol = cert["double"]["tol_du0"]         # the certificate's own, relative to the inputs
     assert f"(tol {tol:g})" in ver.stdout      # the replay's tolerance is printed

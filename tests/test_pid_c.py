@@ -36,7 +36,7 @@ def test_pid_folder_builds_and_matches_its_python_statement(tmp_path, plant, set
     rep = verify(out)                      # strict builds in both precisions + closed loop
     assert rep["ok"], rep
     cl = rep["closed_loop"]
-    assert cl["max_du_A"] <= 1e-9 and cl["limit_margin"] <= 1e-9
+    assert cl["max_du"] <= 1e-9 and cl["limit_margin"] <= 1e-9
     assert rep["builds"]["double"]["imports"] == []     # not even sqrt
 
 

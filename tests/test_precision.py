@@ -130,5 +130,5 @@ def test_verify_fails_a_design_that_drops_the_plant_in_its_own_run(tmp_path):
     lost = [cl for cl in runs if not cl["held"]]
     assert lost, "no run of 12 dropped the pole: the design is no longer on the edge"
     for cl in lost:
-        assert cl["replay_max_du_A"] <= 1e-9 and cl["left_at_s"] > 0
+        assert cl["replay_max_du"] <= 1e-9 and cl["left_at_s"] > 0
         assert not _closed_loop_ok(cl)

@@ -150,7 +150,7 @@ def test_generated_rate_folder_certifies_and_verifies(rate_folder):
     rep = verify(out)
     assert rep["ok"], rep
     cl = rep["closed_loop"]
-    assert cl["replay_max_du_A"] <= 1e-9 and cl["max_du_A"] <= 1e-6, cl
+    assert cl["replay_max_du"] <= 1e-9 and cl["max_du"] <= 1e-6, cl
 
 
 def test_the_closed_loop_hits_the_rate_limit(rate_folder):

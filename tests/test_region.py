@@ -131,7 +131,7 @@ def _check_worst_at_count(record, prec, entry):
     res = DasReference(spec, prec, entry["iterations"]).solve(g[None, :])
     ref = solve_exact(spec.H, g, spec.G(), spec.h())
     nu = spec.nu
-    assert np.max(np.abs(res.z[0, :nu] - ref.z[:nu])) <= entry["tol_du0_A"]
+    assert np.max(np.abs(res.z[0, :nu] - ref.z[:nu])) <= entry["tol_du0"]
     assert int(res.status[0]) == 0
 
 
@@ -172,10 +172,11 @@ def test_far_outside_the_region_a_wrong_answer_is_flagged(tmp_path, precision):
     in float, but never with status OK (the status's tolerances are capped at the
     certified accuracy)."""
     from ofmpc_gen.certify.instances import problem_from_design
-    from ofmpc_gen.certify.verify import load_certificate, shipped_solver
+    from ofmpc_gen.certify.certificate import read_certificate
+    from ofmpc_gen.certify.verify import shipped_solver
     from ofmpc_gen.design.exact_qp import solve_exact
     folder = os.path.join(checked_in_root(), "amb_cone")
-    rec, cert = load_record(folder), load_certificate(folder)
+    rec, cert = load_record(folder), read_certificate(folder)
     spec = problem_from_design(rec).spec
     G, h, nu = spec.G(), spec.h(), spec.nu
     tol = 1e-6 if precision == "double" else 1e-3

@@ -198,7 +198,7 @@ def test_the_cells_run_one_common_count_that_each_certificate_scanned():
             k = e["iterations"]
             assert e.get("certified_iterations", k) <= k
             hit = [s for s in e["scan"] if s["iterations"] == k]
-            assert hit and hit[0]["max_du0_A"] <= e["tol_du0_A"]
+            assert hit and hit[0]["max_du0"] <= e["tol_du0"]
 
 
 def test_common_counts_leaves_a_count_no_certificate_scanned():

@@ -129,4 +129,4 @@ def test_generated_c_with_unbalance_equals_the_python_reference(tmp_path):
     with open(f"{out}/fw_unb.c") as fh:
         assert "the rotating ones" in fh.read()
     cl = closed_loop_agreement(d, out, steps=600)
-    assert cl["max_du_A"] <= 1e-6 and cl["max_dx"] <= 1e-9, cl
+    assert cl["max_du"] <= 1e-6 and cl["max_dx"] <= 1e-9, cl

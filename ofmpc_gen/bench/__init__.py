@@ -127,7 +127,7 @@ def format_table(report: dict) -> str:
                          f"{_kilo(ins['p99'])} | {_kilo(ins['max'])} | "
                          f"{_fmt(t['median'])} | {_fmt(t['p99'])} | "
                          f"{_fmt(t['max'])} | {it['median']:.0f}/{it['max']:.0f}{fail} | "
-                         f"{_fmt(r['max_du0_A'], digits=2)} |")
+                         f"{_fmt(r['max_du0'], digits=2)} |")
     return "\n".join(lines)
 
 

@@ -56,7 +56,7 @@ def _row(solver: str, lang: str, inst: InstanceSet, z, iters, tmed, instr=None,
             "time_us": {k: (v / 1e3 if v is not None else None)
                         for k, v in _stats(tmed).items()},
             "iterations": {"median": float(np.median(it)), "max": float(np.max(it))},
-            "failed": int(np.sum(np.asarray(iters) < 0)), "max_du0_A": err, "note": note}
+            "failed": int(np.sum(np.asarray(iters) < 0)), "max_du0": err, "note": note}
 
 
 def _subset(n: int, k: int) -> np.ndarray:

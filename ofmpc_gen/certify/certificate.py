@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from dataclasses import dataclass
 from typing import Dict, List, Mapping, Optional, Tuple
 
@@ -57,6 +58,32 @@ REFERENCE = ("DAQP active set (else Clarabel), equality QP on it, KKT-checked "
              "(ofmpc_gen.design.exact_qp)")
 #: What the recorded costs are.
 COST_UNIT = "estimated Cortex-M4F instructions per float solve (QpMethod.cost)"
+#: Keys of an older generator that named every plant's input unit "A" (now unit-free, with
+#: the plant's unit in ``input_unit``): such a certificate is out of date.
+LEGACY_KEYS = ("max_du0_A", "tol_du0_A", "max_violation_A", "tol_violation_A", "max_dz_A")
+
+
+def legacy_keys(data: dict) -> List[str]:
+    """The :data:`LEGACY_KEYS` that certificate ``data`` still uses (empty: none)."""
+    entries = [data.get(p, {}) for p in PRECISIONS]
+    return sorted({k for e in entries if isinstance(e, dict) for k in e if k in LEGACY_KEYS})
+
+
+def read_certificate(folder: str) -> "Certification":
+    """The certificate.json of generated folder ``folder``; a missing one, or one from an
+    older generator (:data:`LEGACY_KEYS`), is refused with the remedy."""
+    path = os.path.join(folder, "certificate.json")
+    if not os.path.isfile(path):
+        raise DesignError("DIR", f"{folder!r} has no certificate.json; generate it first")
+    with open(path, encoding="utf-8") as fh:
+        data = json.load(fh)
+    old = legacy_keys(data)
+    if old:
+        raise DesignError("certificate.json", f"{path} has the keys of an older generator "
+                                              f"({', '.join(old)}: every input unit named A); "
+                                              f"regenerate the folder (cli.py generate PLANT "
+                                              f"--out {folder})")
+    return Certification(data)
 
 
 @dataclass(frozen=True)
@@ -167,6 +194,8 @@ def certificate_current(record: DesignRecord, design_json: str, data: dict) -> b
     method, the solvers of the alternatives (and which methods apply) and the recorded
     costs are unchanged, and its method is still the cheapest certified one."""
     try:
+        if legacy_keys(data):
+            return False
         method = get_method(data["method"])
         if data.get("input_digest") != certificate_digest(record, design_json, method):
             return False
@@ -206,7 +235,7 @@ def schedule_text(entry: dict) -> str:
 
 def choice_text(data: dict) -> str:
     """One line: the chosen method, its cost, and every alternative's result."""
-    parts = [f"method {data.get('method', 'ipm')}"
+    parts = [f"method {data['method']}"
              + (f" (cost {data['cost']:.0f})" if "cost" in data else "")]
     for name, e in sorted(data.get("alternatives", {}).items()):
         if e.get("certified"):

@@ -89,11 +89,12 @@ def held_out(out_dir: str, n: int = 20000, seed: int = HELD_OUT_SEED,
     """Run the folder's shipped QP solver on ``n`` held-out region draws (module docstring),
     in ``precisions`` (default: those its certificate covers)."""
     from ..codegen.manifest import folder_kind
-    from .verify import load_certificate, shipped_solver
+    from .certificate import read_certificate
+    from .verify import shipped_solver
     if folder_kind(out_dir) == "pid":
         raise DesignError("--held-out", f"{out_dir!r} is a PID read-off: it has no QP to check")
     record = load_record(out_dir)
-    cert = load_certificate(out_dir)
+    cert = read_certificate(out_dir)
     precisions = cert.precisions if precisions is None else tuple(precisions)
     problem = problem_from_design(record)
     draws = region_instances(record, n, seed)
@@ -105,7 +106,7 @@ def held_out(out_dir: str, n: int = 20000, seed: int = HELD_OUT_SEED,
     with tempfile.TemporaryDirectory() as wd:
         for prec in precisions:
             solver = shipped_solver(out_dir, problem.spec, prec, wd, cert.method)
-            tol = float(cert.data[prec].get("tol_du0_A", 1e-6 if prec == "double" else 1e-3))
+            tol = float(cert.data[prec].get("tol_du0", 1e-6 if prec == "double" else 1e-3))
             zs = np.empty_like(zr)
             st = np.empty(len(zr), int)
             for i, g in enumerate(draws.g):

@@ -130,7 +130,7 @@ def validate(solver: CompiledQp, problem: QpProblem, cs: CertSet, counts: Dict[s
             "wrong_with_ok": int(np.sum(bad & ~e.not_ok)),
             "flagged": int(e.not_ok.sum()),
             "false_alarms": int(np.sum(e.not_ok & ~bad)),
-            "max_du0_A": float(e.du0.max()) if n else 0.0,
+            "max_du0": float(e.du0.max()) if n else 0.0,
             "statement": statement(n, int(bad.sum()))}
 
 
@@ -213,13 +213,13 @@ def job_summary(res: JobResult) -> dict:
     """A certified method's entry of one precision (its counts first)."""
     cert = res.cert
     c = cert.certified
-    out = {"iterations": c.iterations, "tol_du0_A": cert.tol_du0,
-           "tol_violation_A": cert.tol_violation, "max_du0_A": c.max_du0, "max_dz_A": c.max_dz,
-           "max_violation_A": c.max_violation, "n_not_ok_status": c.n_not_ok,
+    out = {"iterations": c.iterations, "tol_du0": cert.tol_du0,
+           "tol_violation": cert.tol_violation, "max_du0": c.max_du0, "max_dz": c.max_dz,
+           "max_violation": c.max_violation, "n_not_ok_status": c.n_not_ok,
            "instances": cert.n, "search": res.search.to_dict(),
            "validation": res.validation,
-           "scan": [{"iterations": s.iterations, "max_du0_A": s.max_du0,
-                     "max_violation_A": s.max_violation} for s in cert.scan]}
+           "scan": [{"iterations": s.iterations, "max_du0": s.max_du0,
+                     "max_violation": s.max_violation} for s in cert.scan]}
     if cert.max_work is not None:
         out["max_work_iterations"] = cert.max_work
         if cert.unsettled:
@@ -236,7 +236,7 @@ def why_not(res) -> Optional[str]:
     v = res.validation
     if v["failures"]:
         return (f"{res.cert.precision}: {v['failures']} of {v['draws']} validation draws beyond "
-                f"tolerance at the certified counts (worst {v['max_du0_A']:.3g})")
+                f"tolerance at the certified counts (worst {v['max_du0']:.3g})")
     return None
 
 

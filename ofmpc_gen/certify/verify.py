@@ -14,7 +14,6 @@
 """
 from __future__ import annotations
 
-import json
 import os
 import tempfile
 from typing import Callable, Optional
@@ -30,7 +29,7 @@ from ..errors import DesignError
 from ..toolchain.binding import CController, CompiledQp
 from ..toolchain.build import build_controller, library_sources
 from ..toolchain.compile import compile_library
-from .certificate import Certification
+from .certificate import read_certificate
 from .cert_set import certification_set
 from .exact_cert import check_samples
 from .closed_loop import envelope_run
@@ -39,21 +38,12 @@ from .instances import exact_solutions, problem_from_design
 from .targets import saturation_reference, saturation_run, target_problem, target_set
 
 
-def load_certificate(out_dir: str) -> Certification:
-    """The folder's certificate.json."""
-    path = os.path.join(out_dir, "certificate.json")
-    if not os.path.isfile(path):
-        raise DesignError("DIR", f"{out_dir!r} has no certificate.json; generate it first")
-    with open(path, encoding="utf-8") as fh:
-        return Certification(json.load(fh))
-
-
 def closed_loop_agreement(design, out_dir: str, steps: int = 1200, seed: int = 4,
                           reference: Optional[Callable[[], object]] = None) -> dict:
     """Compiled vs Python reference (``reference()`` makes one; default
     :class:`ReferenceController`) on the nonlinear certification run (same noise, same
-    impacts): two independent closed loops (``max_du_A``, ``max_dx``), and the measurements
-    of the compiled loop replayed into the reference (``replay_max_du_A``).  The replay
+    impacts): two independent closed loops (``max_du``, ``max_dx``), and the measurements
+    of the compiled loop replayed into the reference (``replay_max_du``).  The replay
     compares the two controllers alone; the independent runs also let the plant amplify
     any difference, which a loop held at a limit in most periods does without bound
     (amb_cone with a reduced observer and du_max = 0.6 A: the rate limit active in 1,167
@@ -66,8 +56,8 @@ def closed_loop_agreement(design, out_dir: str, steps: int = 1200, seed: int = 4
     Gu, hu = design.limits.rows
     margin = float(np.max((rc.u - design.info.u0) @ Gu.T - hu))
     n = min(len(rc.u), len(rp.u))
-    out = {"steps": steps, "max_du_A": float(np.max(np.abs(rc.u[:n] - rp.u[:n]))),
-           "max_dx": float(np.max(np.abs(rc.x[:n] - rp.x[:n]))), "replay_max_du_A": du_replay,
+    out = {"steps": steps, "max_du": float(np.max(np.abs(rc.u[:n] - rp.u[:n]))),
+           "max_dx": float(np.max(np.abs(rc.x[:n] - rp.x[:n]))), "replay_max_du": du_replay,
            "max_abs_y": float(np.max(np.abs(rc.y))), "limit_margin": margin,
            "held_c": bool(np.isnan(rc.stopped_at)),
            "held_python": bool(np.isnan(rp.stopped_at)),
@@ -105,8 +95,8 @@ def replay_tolerance(cert_data: Optional[dict]) -> float:
     (the compiled step and the reference differ by the QP's certified accuracy and the
     estimator's rounding), else float's for a float-only certificate, else REPLAY_TOL."""
     for prec in ("double", "float"):
-        if cert_data and prec in cert_data and "tol_du0_A" in cert_data[prec]:
-            return float(cert_data[prec]["tol_du0_A"])
+        if cert_data and prec in cert_data and "tol_du0" in cert_data[prec]:
+            return float(cert_data[prec]["tol_du0"])
     return REPLAY_TOL
 
 
@@ -118,7 +108,7 @@ def _closed_loop_ok(cl: dict, tol: float = REPLAY_TOL) -> bool:
     dropping it means the design sits on the edge, where rounding decides); the independent
     runs are reported: they may drift apart where the loop amplifies rounding."""
     cl["replay_tol"], cl["limit_tol"] = float(tol), float(LIMIT_TOL)
-    return bool(cl["replay_max_du_A"] <= tol and cl["limit_margin"] <= LIMIT_TOL and cl["held"])
+    return bool(cl["replay_max_du"] <= tol and cl["limit_margin"] <= LIMIT_TOL and cl["held"])
 
 
 def verify_pid(out_dir: str) -> dict:
@@ -153,7 +143,7 @@ def verify_targets(design: DesignRecord, out_dir: str, entry: dict) -> dict:
             k = int(entry[prec]["iterations"])
             c = compare(shipped_solver(out_dir, problem.spec, prec, wd, get_method("das"),
                                        owner=design.name), problem, gs, refs, iterations=k)
-            tol = float(entry[prec]["tol_du0_A"])
+            tol = float(entry[prec]["tol_du0"])
             out[prec] = {"iterations": k, "max_du0": c.max_du0, "tol_du0": tol,
                          "max_violation": c.max_violation,
                          "ok": bool(c.max_du0 <= tol and c.max_violation <= LIMIT_TOL)}
@@ -201,7 +191,7 @@ def verify(out_dir: str, *, n: Optional[int] = None) -> dict:
     if folder_kind(out_dir) == "pid":
         return verify_pid(out_dir)
     design = load_record(out_dir)
-    cert = load_certificate(out_dir)
+    cert = read_certificate(out_dir)
     precs = cert.precisions
     report = {"controller": design.name, "method": cert.method.name, "builds": {},
               "unit": design.info.input_unit(), "precisions": list(precs)}
@@ -221,10 +211,10 @@ def verify(out_dir: str, *, n: Optional[int] = None) -> dict:
             k = int(cp["iterations"])
             c = compare(shipped_solver(out_dir, problem.spec, prec, wd, cert.method), problem,
                         gs, refs, iterations=k)
-            tol = float(cp["tol_du0_A"])
+            tol = float(cp["tol_du0"])
             report[prec] = {"iterations": k, "polish_steps": cp.get("polish_steps"),
-                            "instances": len(gs), "max_du0_A": c.max_du0,
-                            "max_violation_A": c.max_violation, "tol_du0_A": tol,
+                            "instances": len(gs), "max_du0": c.max_du0,
+                            "max_violation": c.max_violation, "tol_du0": tol,
                             "ok": bool(c.max_du0 <= tol and c.max_violation <= LIMIT_TOL)}
     report["closed_loop"] = closed_loop_agreement(design, out_dir)
     cl = report["closed_loop"]

@@ -163,8 +163,8 @@ def _print_certificate(label: str, c: dict) -> None:
     parts = [f"{label}: {c['instances']} QP instances ({100 * c['active_fraction']:.0f} % active)"]
     for prec in precs:
         p = c[prec]
-        parts.append(f"{prec}: {schedule_text(p)}, max |du0| {p['max_du0_A']:.3g} {unit}, "
-                     f"max violation {p['max_violation_A']:.3g} {unit}")
+        parts.append(f"{prec}: {schedule_text(p)}, max |du0| {p['max_du0']:.3g} {unit}, "
+                     f"max violation {p['max_violation']:.3g} {unit}")
     print("; ".join(parts) + ("" if len(precs) == 2 else " (precision=double: float not "
                                                          "certified)"))
     if "validation" in c["double"]:
@@ -192,7 +192,7 @@ def _print_certificate(label: str, c: dict) -> None:
     if t:
         print(f"  target QP (target=constrained): {t['instances']} instances "
               f"({100 * t['active_fraction']:.0f} % active); " + "; ".join(
-                  f"{p}: {schedule_text(t[p])}, max |du| {t[p]['max_du0_A']:.3g} {unit}, "
+                  f"{p}: {schedule_text(t[p])}, max |du| {t[p]['max_du0']:.3g} {unit}, "
                   f"validation {t[p]['validation']['failures']} of "
                   f"{t[p]['validation']['draws']} beyond tolerance" for p in precs))
 
@@ -243,14 +243,14 @@ def _cmd_verify(args) -> int:
                 f" + {r['polish_steps']} polish steps" if r.get("polish_steps") is not None else "")
             print(f"{prec}: {rep['method']} {counts} (the folder's own "
                   f"{rep['controller']}_qp.c) on {r['instances']} instances, max |du0| "
-                  f"{r['max_du0_A']:.3g} {unit} (tol {r['tol_du0_A']:g}), max violation "
-                  f"{r['max_violation_A']:.3g} {unit}: {'ok' if r['ok'] else 'FAILED'}")
+                  f"{r['max_du0']:.3g} {unit} (tol {r['tol_du0']:g}), max violation "
+                  f"{r['max_violation']:.3g} {unit}: {'ok' if r['ok'] else 'FAILED'}")
         cl = rep["closed_loop"]
         limits = (f"coils in [{cl['coil_min_A']:.4f}, {cl['coil_max_A']:.4f}] A" if "coil_min_A" in cl
                   else f"limit margin {cl['limit_margin']:.3g} (<= 0: inside)")
         print(f"closed loop vs Python reference ({cl['steps']} steps): replayed measurements "
-              f"max |du| {cl['replay_max_du_A']:.3g} {unit} (tol {cl['replay_tol']:g}); "
-              f"independent runs max |du| {cl['max_du_A']:.3g}, max |dx| "
+              f"max |du| {cl['replay_max_du']:.3g} {unit} (tol {cl['replay_tol']:g}); "
+              f"independent runs max |du| {cl['max_du']:.3g}, max |dx| "
               f"{cl['max_dx']:.3g}; {limits} (tol {cl['limit_tol']:g}): "
               f"{'ok' if cl['ok'] else 'FAILED'}")
         if not cl.get("held", True):

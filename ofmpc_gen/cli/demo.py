@@ -28,9 +28,9 @@ def run_demo(out_root: str = "demo", plant: str = "amb_cone", say: Callable = pr
         f"({100 * c['active_fraction']:.0f} % with active constraints)")
     for prec in ("double", "float"):
         p = c[prec]
-        say(f"  {prec}: {c.get('method', 'ipm')}, {schedule_text(p)}, "
-            f"max |du0| = {p['max_du0_A']:.3g} A "
-            f"(tolerance {p['tol_du0_A']:g}), max violation = {p['max_violation_A']:.3g} A")
+        say(f"  {prec}: {c['method']}, {schedule_text(p)}, "
+            f"max |du0| = {p['max_du0']:.3g} A "
+            f"(tolerance {p['tol_du0']:g}), max violation = {p['max_violation']:.3g} A")
     for prec in ("double", "float"):
         b = build_controller(out_dir, prec)
         say(f"built {b.library.static_lib} (strict flags; imports {', '.join(b.imports)})")
@@ -39,10 +39,10 @@ def run_demo(out_root: str = "demo", plant: str = "amb_cone", say: Callable = pr
     say("example_main (compiled controller + generated plant): " + trace[-1])
     rep = verify(out_dir)
     cl = rep["closed_loop"]
-    say(f"verify: double {rep['double']['max_du0_A']:.3g} A, float "
-        f"{rep['float']['max_du0_A']:.3g} A on {rep['double']['instances']} instances; "
+    say(f"verify: double {rep['double']['max_du0']:.3g} A, float "
+        f"{rep['float']['max_du0']:.3g} A on {rep['double']['instances']} instances; "
         f"closed loop (nonlinear plant, lift-up + impacts + noise, compiled C vs Python): "
-        f"max |du| = {cl['max_du_A']:.3g} A, max |dx| = {cl['max_dx']:.3g} m, coil currents "
+        f"max |du| = {cl['max_du']:.3g} A, max |dx| = {cl['max_dx']:.3g} m, coil currents "
         f"in [{cl['coil_min_A']:.3f}, {cl['coil_max_A']:.3f}] A")
     from ..sim.scenarios import run
     res = run("cone-liftup", {"alpha": design.options.alpha}, out_dir, quick=True)

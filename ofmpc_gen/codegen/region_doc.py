@@ -40,7 +40,7 @@ def region_doc(record, certificate: dict) -> List[str]:
         lines.append(line.rstrip())
     precs = [p for p in PRECISIONS if p in certificate]
     v = {p: certificate[p].get("validation") for p in precs}
-    tols = {p: format(float(certificate[p].get("tol_du0_A", 1e-6 if p == "double" else 1e-3)),
+    tols = {p: format(float(certificate[p].get("tol_du0", 1e-6 if p == "double" else 1e-3)),
                       ".3g") for p in precs}
     if precs and all(v.values()):
         lines.append(f"Validation: {' / '.join(str(v[p]['failures']) for p in precs)} "

@@ -184,8 +184,8 @@ def common_counts(certs: list, records: List[DesignRecord]) -> list:
         for p in PRECISIONS:
             entry = data[p]
             ok = [s for s in entry["scan"] if s["iterations"] == top[p]
-                  and s["max_du0_A"] <= entry["tol_du0_A"]
-                  and s["max_violation_A"] <= entry["tol_violation_A"]]
+                  and s["max_du0"] <= entry["tol_du0"]
+                  and s["max_violation"] <= entry["tol_violation"]]
             if top[p] != o[p] and not ok:
                 return certs
             entry["iterations"] = top[p]

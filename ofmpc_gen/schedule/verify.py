@@ -135,9 +135,9 @@ def verify_scheduled(folder: str, n: Optional[int] = None, seconds: float = RUNU
     for c in data["cells"]:
         rep = verify(os.path.join(folder, c["name"]), n=n)
         cells[c["name"]] = {"ok": rep["ok"], "method": rep["method"],
-                            "double_max_du0": rep["double"]["max_du0_A"],
-                            "float_max_du0": rep["float"]["max_du0_A"],
-                            "closed_loop_max_du": rep["closed_loop"]["max_du_A"]}
+                            "double_max_du0": rep["double"]["max_du0"],
+                            "float_max_du0": rep["float"]["max_du0"],
+                            "closed_loop_max_du": rep["closed_loop"]["max_du"]}
     ru = runup_agreement(folder, seconds)
     return {"kind": "scheduled", "controller": settings.name, "cells": cells, "runup": ru,
             "ok": bool(all(c["ok"] for c in cells.values()) and ru["ok"])}

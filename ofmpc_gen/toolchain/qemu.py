@@ -307,7 +307,7 @@ def qemu_compare(out_dir: str, ys, work: Optional[str] = None, timeout: float = 
     Returns
     -------
     dict
-        ``emulator``, ``steps``, ``ran``, ``identical_steps``, ``max_abs_du_A``, and
+        ``emulator``, ``steps``, ``ran``, ``identical_steps``, ``max_abs_du``, and
         ``instructions`` (min / median / max per step); or ``{"skipped": why}`` when
         arm-none-eabi-gcc or qemu-system-arm is missing.
     """
@@ -319,7 +319,7 @@ def qemu_compare(out_dir: str, ys, work: Optional[str] = None, timeout: float = 
     cmp = compare_outputs(r, host_outputs(out_dir, ys, work=os.path.join(work, "host")))
     return {"emulator": "qemu-system-arm -M mps2-an386 (Cortex-M4F)", "steps": r.calls,
             "ran": True, "returncode": 0, "identical_steps": cmp["identical_calls"],
-            "max_abs_du_A": cmp["max_abs_diff"], "instructions": r.stats()}
+            "max_abs_du": cmp["max_abs_diff"], "instructions": r.stats()}
 
 
 __all__ = ["CallCounts", "analyse_output", "compare_outputs", "count_calls", "host_outputs",
