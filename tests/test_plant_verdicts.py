@@ -242,3 +242,20 @@ def test_the_certificate_tolerances_and_stress_draws_follow_the_plants_own_sizes
     # g: in radians every entry is the degree one / c (the cost's units): the physical draws,
     # the vertices and the multipliers (scale / diag(G H^-1 G')) scale alike
     assert np.allclose(gr * c, gd, rtol=0.0, atol=1e-9 * np.abs(gd).max())
+
+
+def test_inputs_of_very_different_sizes_are_refused_naming_them_and_the_units_remedy(tmp_path):
+    """A heater in W beside a valve opening: cond(H) 7.6e10; the refusal names both sizes
+    and the remedy, which holds (the heater in MW certifies: tests/plants/mixer.py)."""
+    from ofmpc_gen.codegen.controller import check_generatable
+    from ofmpc_gen.design.region import input_spread
+    mixer = os.path.join(HERE, "mixer.py")
+    watts = build_design(mixer, {"plant.P_unit": 1.0})
+    with pytest.raises(DesignError) as e:
+        check_generatable(watts)
+    text = str(e.value)
+    assert "cond(H)" in text and "differ" in text and "valve 0.667 -" in text \
+        and "heater 1.37e+05 W" in text and "units of similar size" in text
+    megawatts = build_design(mixer)
+    assert input_spread(megawatts) == ""
+    check_generatable(megawatts)

@@ -32,6 +32,7 @@ from ..codegen.qp import (PRECISIONS, QpMethod, QpSolverSpec, Schedule, get_meth
                           spec_from_record)
 from ..codegen.qp.ipm.context import DEFAULT_POLISH_STEPS
 from ..design.record import DesignRecord
+from ..design.region import input_spread
 from ..codegen.qp.das.model import NV_MAX
 from ..errors import DesignError
 from .cert_set import certification_set
@@ -345,6 +346,7 @@ def run_certification(record: DesignRecord, design_json: Optional[str] = None,
         raise DesignError("certificate", _float_cause(record, spec, only_float)
                           + "no QP method certifies: " + "; ".join(
             f"{k}: {e['why']}" for k, e in entries.items()) + " (remedies: "
+            + (input_spread(record) + "; " if input_spread(record) else "")
             + _horizon_remedy(record) + f"fewer moves M "
             f"(NV = M x nu = {spec.nv}; das applies up to {NV_MAX}), a smaller declared region "
             "(region_x / region_d / region_r), or a better conditioned design (R, alpha)"

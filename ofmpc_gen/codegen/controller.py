@@ -14,6 +14,7 @@ import numpy as np
 
 from .. import fixedla
 from ..design.record import DesignRecord
+from ..design.region import input_spread
 from ..errors import DesignError
 from .abi import STEP_FLAGS
 from .env import render
@@ -50,8 +51,10 @@ def check_generatable(design: DesignRecord) -> None:
                               f"{key} = {val} exceeds the generator's limit {MAX_DIM[key]}")
     ev = fixedla.eigvalsh(design.qp.H)
     if ev[0] <= 1e-10 * ev[-1]:
+        spread = input_spread(design)
         raise DesignError("R", f"QP is not strictly convex enough to generate (cond(H) = "
-                               f"{ev[-1] / max(ev[0], 1e-300):.3g})")
+                               f"{ev[-1] / max(ev[0], 1e-300):.3g}): "
+                          + (spread or "give a larger input weight R (a smaller alpha)"))
 
 
 def data_arrays(design: DesignRecord, pid: bool = False) -> List[CArray]:

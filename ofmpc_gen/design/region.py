@@ -214,6 +214,27 @@ def input_box(d: DesignRecord) -> np.ndarray:
     return input_reach(*d.limits.rows)
 
 
+#: Inputs whose sizes (:func:`input_box`) differ more than this many-fold make a QP whose
+#: conditioning and single accuracy (relative to the largest input) suit none of them.
+SIZE_SPREAD = 100.0
+
+
+def input_spread(d: DesignRecord) -> str:
+    """What to do when the inputs' sizes differ more than :data:`SIZE_SPREAD`-fold (a valve
+    opening in [0, 1] beside a heater in W), naming each input's size; else ""."""
+    size = input_box(d)
+    finite = size[np.isfinite(size) & (size > 0)]
+    if finite.size < 2 or finite.max() <= SIZE_SPREAD * finite.min():
+        return ""
+    info = d.info
+    each = ", ".join(f"{n} {s:.3g}{' ' + u if u else ''}"
+                     for n, s, u in zip(info.input_names, size, info.input_units))
+    return (f"the inputs' sizes differ {finite.max() / finite.min():.3g}-fold ({each}; the "
+            "largest |u_i| the limits allow): write the plant's inputs in units of similar "
+            "size (kW for a heater beside a valve opening), which the weights, the QP's "
+            "conditioning and its accuracy (relative to the largest input) all need")
+
+
 def parameter_map(d: DesignRecord) -> np.ndarray:
     """P with instance p = P theta = [g; u_prev; f] over theta = [xhat; dhat; r (; u_prev)]:
     Gt (:func:`gradient_map`), with a rate limit the rows [0, I] (u_prev), with output rows
