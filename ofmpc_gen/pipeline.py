@@ -40,9 +40,10 @@ CHECKED_IN: Dict[str, Tuple[str, Dict[str, object]]] = {
 }
 #: name -> time budget [s per precision] of the exact certification of the checked-in
 #: controllers (run by ``generate --all`` only when the entry is not current): amb_1dof
-#: finishes (about 1 min); the cone's partition is far larger than its 70 min, and its
-#: certificate says how far it got.
-CHECKED_IN_EXACT: Dict[str, float] = {"amb_1dof": 900.0, "amb_cone": 4200.0, "amb_cone_m5": 60.0}
+#: finishes (about 1 min); the cone's partition has of the order of 1e10 pieces (Knuth's
+#: estimate, in its certificate), out of reach at any budget: 15 min say how far it gets
+#: and keep a regeneration short.
+CHECKED_IN_EXACT: Dict[str, float] = {"amb_1dof": 900.0, "amb_cone": 900.0, "amb_cone_m5": 60.0}
 
 
 def checked_in_root() -> str:

@@ -100,3 +100,19 @@ def test_knuths_estimate_of_the_partition_is_of_the_right_size(small):
     est = estimate_partition(small.to_json(), "double", probes=300, seed=0)
     assert res["proven"]
     assert res["pieces"] / 4 <= est["mean"] <= 4 * res["pieces"]
+
+
+def test_an_unfinished_certificate_says_how_far_out_of_reach_it_is(small):
+    """The cone's entry: not proven, Knuth's estimate of its partition far above the
+    pieces closed, and the text says both; a time-bounded estimate keeps the walks that
+    finished in time (none here)."""
+    from ofmpc_gen.certify.exact_cert import estimate_partition
+    with open(os.path.join(GEN, "amb_cone", "certificate.json"), encoding="utf-8") as fh:
+        data = json.load(fh)
+    for p in ("double", "float"):
+        e = data["exact"][p]
+        assert not e["proven"] and e["estimate"]["probes"] >= 20
+        assert e["estimate"]["mean"] > 1000 * e["pieces"]
+    assert "Knuth's estimate" in " ".join(exact_text(data))
+    none = estimate_partition(small.to_json(), "double", probes=400, seconds=0.0)
+    assert none["probes"] == 0 and "mean" not in none

@@ -98,3 +98,23 @@ def test_certificate_metrics_name_no_unit_and_old_keys_are_refused(tmp_path):
     record = load_record(folder)
     assert certificate_current(record, design_json, json.loads(text))
     assert not certificate_current(record, design_json, old)
+
+
+def test_design_json_holds_each_fact_once_and_an_older_layout_is_refused(tmp_path):
+    """Format 4: the name, Ts, N and M at the top level only (DESIGN.md section 4), the
+    estimator form, rho, the observer and the target mode in ``options`` only; a folder of
+    an older layout is refused with the remedy."""
+    import pytest
+    from ofmpc_gen.design.record import FORMAT, load_record
+    from ofmpc_gen.errors import DesignError
+    with open(os.path.join(checked_in_root(), "amb_cone", "design.json")) as fh:
+        data = json.load(fh)
+    assert data["format"] == FORMAT == 4
+    assert not {"name", "Ts", "N", "M"} & set(data["options"])
+    assert not {"estimator", "rho", "observer", "target_mode"} & set(data)
+    assert data["options"]["target"] == "exact" and len(data["target"]) == 15
+    data["format"] = 3
+    (tmp_path / "design.json").write_text(json.dumps(data))
+    with pytest.raises(DesignError) as e:
+        load_record(str(tmp_path))
+    assert "layout 3 is not 4" in str(e.value) and "regenerate" in str(e.value)

@@ -1,5 +1,5 @@
 /* amb_1dof_data.c -- constants of controller "amb_1dof", printed round-trip exact
- * from design.json (digest 5f2ebd40a02dca12). Matrices are row-major. Do not edit. */
+ * from design.json (digest 26e7a1058594c92e). Matrices are row-major. Do not edit. */
 #include "amb_1dof_data.h"
 
 #define LIT(x) ((amb_1dof_real)(x))

@@ -1,5 +1,5 @@
 /* amb_cone_data.c -- constants of controller "amb_cone", printed round-trip exact
- * from design.json (digest e49fefae28d3164b). Matrices are row-major. Do not edit. */
+ * from design.json (digest c3d83382dd4a42a3). Matrices are row-major. Do not edit. */
 #include "amb_cone_data.h"
 
 #define LIT(x) ((amb_cone_real)(x))

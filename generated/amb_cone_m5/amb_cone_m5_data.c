@@ -1,5 +1,5 @@
 /* amb_cone_m5_data.c -- constants of controller "amb_cone_m5", printed round-trip exact
- * from design.json (digest beff491f59e98d98). Matrices are row-major. Do not edit. */
+ * from design.json (digest 456a88d5266408ca). Matrices are row-major. Do not edit. */
 #include "amb_cone_m5_data.h"
 
 #define LIT(x) ((amb_cone_m5_real)(x))

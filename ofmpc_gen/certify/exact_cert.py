@@ -38,6 +38,10 @@ MAX_WORK_FACTOR = 6
 PARTS_PER_CORE = 4
 #: Uniform parameters whose histories an unfinished certificate counts (its ``why``).
 N_HISTORY_SAMPLES = 20000
+#: Knuth's estimate of an unfinished partition's size (:func:`estimate_partition`): walks,
+#: and the time after which they stop (how far out of reach, for the certificate's ``why``).
+ESTIMATE_PROBES = 400
+ESTIMATE_SECONDS = 120.0
 
 
 def applies(record: DesignRecord) -> Optional[str]:
@@ -119,11 +123,12 @@ def explore_region(precisions: Sequence[str], design_json: str, seconds: float,
          if heads[p].open[i::n]]
     results = parallel_map(_part, items, design_json, deadline, min_chunk=1,
                            desc="exact certification")
+    seconds_spent = time.time() - t0         # the partition's time (the entries' extras not)
     out = {}
     for p in precisions:
         mine = [r for (q, _, _), r in zip(items, results) if q == p]
         res = mine[0] if n <= 1 else _merge(heads[p], mine, seconds)
-        out[p] = _entry(p, res, design_json, time.time() - t0)
+        out[p] = _entry(p, res, design_json, seconds_spent)
     return out
 
 
@@ -142,7 +147,9 @@ def _entry(precision: str, res, design_json: str, seconds: float) -> dict:
         out["worst_sequence"] = " ".join(res.worst_trail)
     else:
         out.update(why=res.why, iterations_reached=int(res.iterations),
-                   histories=sampled_histories(record, precision, MAX_WORK_FACTOR * model.nv))
+                   histories=sampled_histories(record, precision, MAX_WORK_FACTOR * model.nv),
+                   estimate=estimate_partition(design_json, precision, ESTIMATE_PROBES, 0,
+                                               ESTIMATE_SECONDS))
     return out
 
 
@@ -177,33 +184,46 @@ def sampled_histories(record: DesignRecord, precision: str, iterations: int,
 
 
 def estimate_partition(design_json: str, precision: str, probes: int = 400,
-                       seed: int = 0) -> dict:
+                       seed: int = 0, seconds: Optional[float] = None) -> dict:
     """Knuth's estimate of the number of pieces (leaves) of a design's exact partition,
     without building it (D. E. Knuth, "Estimating the efficiency of backtrack programs",
     Math. Comp. 1975): ``probes`` random walks from the region to a piece that stops,
     each choosing uniformly among the children of every piece on the way; the product of
     the branching factors is an unbiased estimate of the leaves.  Heavy-tailed where the
     tree is uneven (the mean is unbiased, the median typical); for telling whether a
-    certification is within reach, not a count."""
+    certification is within reach, not a count.  With ``seconds`` the walks stop when that
+    time is spent, a walk under way is dropped (``probes`` says how many finished; none:
+    no ``mean``)."""
     from .exact import root_piece
     _, model, half, cert = _certifier(precision, design_json)
     rng = np.random.default_rng(seed)
     t0 = time.monotonic()
     est, depth = [], []
+    late = (lambda: False) if seconds is None else \
+        (lambda: time.monotonic() - t0 > seconds)
     for _ in range(probes):
-        pc, w, d = root_piece(half.size), 1.0, 0
+        pc, w, d, cut = root_piece(half.size), 1.0, 0, False
         while d <= MAX_WORK_FACTOR * model.nv + 20:
+            if late():
+                cut = True
+                break
             children, stop = cert.step(pc)
             opts = list(children) + ([None] if stop is not None else [])
             w *= len(opts)
+            if not opts:                  # every part of the piece was dropped: no leaf
+                break
             pick = opts[int(rng.integers(len(opts)))]
             if pick is None:
                 break
             pc, d = pick, d + 1
+        if cut:
+            break
         est.append(w)
         depth.append(d)
     e = np.array(est)
-    return {"probes": int(probes), "seed": int(seed), "mean": float(e.mean()),
+    if not e.size:
+        return {"probes": 0, "seed": int(seed), "seconds": round(time.monotonic() - t0, 1)}
+    return {"probes": int(e.size), "seed": int(seed), "mean": float(e.mean()),
             "median": float(np.median(e)), "stderr": float(e.std() / np.sqrt(e.size)),
             "deepest_walk": int(max(depth)), "seconds": round(time.monotonic() - t0, 1)}
 
@@ -271,6 +291,12 @@ def exact_text(data: dict) -> list:
                 out.append(f"  the partition has at least {h['distinct']} pieces: the "
                            f"distinct working-set histories of {h['samples']} uniform "
                            f"draws of the region")
+            est = x.get("estimate")
+            if est and est["probes"]:
+                out.append(f"  and about {est['mean']:.2g} (Knuth's estimate, {est['probes']} "
+                           f"random walks; median walk {est['median']:.2g}): "
+                           f"{est['mean'] / max(x['pieces'], 1):.2g} times the pieces "
+                           f"closed in {x['seconds']:.0f} s")
     return out
 
 

@@ -28,8 +28,12 @@ from .plants.base import CoilMap, PlantModel
 from .synchronous import SynchronousModel
 from .targets import TargetQp, TargetSelector, target_qp
 
-#: Version of the design.json layout (bump when a key changes meaning).
-FORMAT = 3
+#: Version of the design.json layout (bump when a key changes meaning).  4: every fact in
+#: one place (the name, Ts, N and M at the top level only, the estimator form, rho, the
+#: observer and the target mode in ``options`` only).
+FORMAT = 4
+#: Options kept at the top level of design.json (DESIGN.md section 4), not in ``options``.
+TOP_LEVEL_OPTIONS = ("name", "Ts", "N", "M")
 
 
 @dataclass(frozen=True, eq=False)
@@ -186,7 +190,11 @@ class DesignRecord:
         return record_to_dict(self)
 
     def to_json(self) -> str:
-        """design.json: sorted keys, one space indent, no NaN."""
+        """design.json: sorted keys, one space indent, no NaN (written once per record)."""
+        return self._json_text
+
+    @cached_property
+    def _json_text(self) -> str:
         return json.dumps(self.to_dict(), sort_keys=True, indent=1, allow_nan=False) + "\n"
 
     @classmethod
@@ -221,15 +229,15 @@ def record_to_dict(d: DesignRecord) -> dict:
     out = {
         "format": FORMAT, "name": d.name, "plant": i.name, "plant_ref": i.ref,
         "params": dict(i.params), "overrides": _jsonable(dict(d.overrides)),
-        "options": d.options.to_json_dict(),
+        "options": {k: v for k, v in d.options.to_json_dict().items()
+                    if k not in TOP_LEVEL_OPTIONS},
         "Ts": d.Ts, "N": d.N, "M": d.M,
         "A": _mat(d.model.A), "B": _mat(d.model.B), "Bd": _mat(d.aug.Bd), "Cd": _mat(d.aug.Cd),
         "Bd_plant": _mat(d.model.Bd), "C": _mat(d.model.C), "Q": _mat(d.Q), "R": _mat(d.R),
         "P": _mat(d.P), "H": _mat(d.qp.H), "F": _mat(d.qp.F), "G": _mat(d.qp.G),
         "h": _mat(d.qp.h), "K": _mat(d.K), "L": _mat(d.est.L), "Lc": _mat(d.est.Lc),
         "Pcov": _mat(d.est.Pcov), "target": _mat(d.targets.T), "Hsel": _mat(d.targets.Hsel),
-        "estimator": d.est.form, "rho": d.est.rho, "W": _mat(d.est.W), "V": _mat(d.est.V),
-        "observer": d.options.observer, "target_mode": d.options.target,
+        "W": _mat(d.est.W), "V": _mat(d.est.V),
         "state_names": list(d.model.state_names), "plant_state_names": list(i.state_names),
         "input_names": list(i.input_names), "disturbance_names": list(i.dist_names),
         "output_names": list(i.output_names),
@@ -348,14 +356,15 @@ def record_from_dict(data: dict) -> DesignRecord:
                                          "regenerate the folder with this version")
     model, aug, sync = _model_from(data)
     nx, nu = model.nx, model.nu
+    options = DesignOptions(**data["options"], **{k: data[k] for k in TOP_LEVEL_OPTIONS})
     est = Estimator(L=_arr(data, "L"), Lc=_arr(data, "Lc"), Pcov=_arr(data, "Pcov"),
-                    W=_arr(data, "W"), V=_arr(data, "V"), rho=float(data["rho"]),
-                    form=data["estimator"],
+                    W=_arr(data, "W"), V=_arr(data, "V"), rho=float(options.rho),
+                    form=options.estimator,
                     spectral_radius=float(data["estimator_spectral_radius"]))
     targets = TargetSelector(T=_arr(data, "target"), Hsel=_arr(data, "Hsel"), nx=nx, nu=nu)
     coil, limits, pd, dfilter = _limits_from(data, nu)
     return DesignRecord(name=data["name"], info=_info_from(data),
-                        options=DesignOptions(**data["options"]),
+                        options=options,
                         overrides=dict(data["overrides"]), model=model, f0=_arr(data, "f0"),
                         aug=aug, est=est, targets=targets, Q=_arr(data, "Q"), R=_arr(data, "R"),
                         P=_arr(data, "P"), qp=_qp_from(data, nx, nu), K=_arr(data, "K"), pd=pd,

@@ -1,5 +1,5 @@
 /* amb_flywheel_s0_data.c -- constants of controller "amb_flywheel_s0", printed round-trip exact
- * from design.json (digest 851708b4e244404d). Matrices are row-major. Do not edit. */
+ * from design.json (digest 0d53a8cd5145c77c). Matrices are row-major. Do not edit. */
 #include "amb_flywheel_s0_data.h"
 
 #define LIT(x) ((amb_flywheel_s0_real)(x))

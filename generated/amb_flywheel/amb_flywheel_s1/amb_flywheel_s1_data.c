@@ -1,5 +1,5 @@
 /* amb_flywheel_s1_data.c -- constants of controller "amb_flywheel_s1", printed round-trip exact
- * from design.json (digest c701032720a04408). Matrices are row-major. Do not edit. */
+ * from design.json (digest 590ba639d46f4c21). Matrices are row-major. Do not edit. */
 #include "amb_flywheel_s1_data.h"
 
 #define LIT(x) ((amb_flywheel_s1_real)(x))

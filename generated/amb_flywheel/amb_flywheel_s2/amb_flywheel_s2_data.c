@@ -1,5 +1,5 @@
 /* amb_flywheel_s2_data.c -- constants of controller "amb_flywheel_s2", printed round-trip exact
- * from design.json (digest caf0977dc70f7b40). Matrices are row-major. Do not edit. */
+ * from design.json (digest a524cacf0582a7ef). Matrices are row-major. Do not edit. */
 #include "amb_flywheel_s2_data.h"
 
 #define LIT(x) ((amb_flywheel_s2_real)(x))

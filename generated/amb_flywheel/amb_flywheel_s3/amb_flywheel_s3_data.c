@@ -1,5 +1,5 @@
 /* amb_flywheel_s3_data.c -- constants of controller "amb_flywheel_s3", printed round-trip exact
- * from design.json (digest 77486c5d67b3fc23). Matrices are row-major. Do not edit. */
+ * from design.json (digest 1a023a0963637992). Matrices are row-major. Do not edit. */
 #include "amb_flywheel_s3_data.h"
 
 #define LIT(x) ((amb_flywheel_s3_real)(x))

@@ -1,5 +1,5 @@
 /* amb_flywheel_s4_data.c -- constants of controller "amb_flywheel_s4", printed round-trip exact
- * from design.json (digest 7ead79be9aad0a16). Matrices are row-major. Do not edit. */
+ * from design.json (digest d48f01d12918348b). Matrices are row-major. Do not edit. */
 #include "amb_flywheel_s4_data.h"
 
 #define LIT(x) ((amb_flywheel_s4_real)(x))

@@ -1,5 +1,5 @@
 /* amb_flywheel_s5_data.c -- constants of controller "amb_flywheel_s5", printed round-trip exact
- * from design.json (digest d430177153ac5591). Matrices are row-major. Do not edit. */
+ * from design.json (digest 2eaf3e17dcf4ea86). Matrices are row-major. Do not edit. */
 #include "amb_flywheel_s5_data.h"
 
 #define LIT(x) ((amb_flywheel_s5_real)(x))
