@@ -8,6 +8,7 @@ folder together.
 from __future__ import annotations
 
 import hashlib
+import weakref
 from typing import Dict, List
 
 import numpy as np
@@ -29,8 +30,20 @@ from .targets import has_target_qp, target_kernels, target_prefix
 MAX_DIM = {"nxa": 64, "nv": 64, "nc": 512}
 
 
+#: Records that passed :func:`check_generatable` (generate checks before certifying, the
+#: render again: the second time is free).
+_GENERATABLE: "weakref.WeakSet" = weakref.WeakSet()
+
+
 def check_generatable(design: DesignRecord) -> None:
     """Refuse designs the C generator does not implement (and say which option)."""
+    if design in _GENERATABLE:
+        return
+    _check_generatable(design)
+    _GENERATABLE.add(design)
+
+
+def _check_generatable(design: DesignRecord) -> None:
     o = design.options
     if design.limits is None:
         raise DesignError("u_max", "the C generator needs input limits: a coil map, or u_min "

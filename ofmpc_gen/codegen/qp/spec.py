@@ -24,6 +24,7 @@ from every state.  The instance is then p = [g; u_prev; f] (u_prev with rate row
 """
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 from typing import Optional
 
@@ -291,8 +292,13 @@ class QpSolverSpec:
         return np.tile(np.asarray(u_prev, float).reshape(-1), self.M)
 
 
+#: The specs built, per record (frozen) and name: one generate asks for them a dozen times.
+_SPECS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
 def spec_from_record(record, *, name: Optional[str] = None) -> QpSolverSpec:
-    """The solver data of a :class:`~ofmpc_gen.design.DesignRecord`.
+    """The solver data of a :class:`~ofmpc_gen.design.DesignRecord` (built once per record
+    and name; the record and the spec are frozen).
 
     Raises
     ------
@@ -300,6 +306,15 @@ def spec_from_record(record, *, name: Optional[str] = None) -> QpSolverSpec:
         When the design's QP is not the per-move input rows (with rate and output rows) the
         solvers implement, or has no input limits at all.
     """
+    known = _SPECS.setdefault(record, {})
+    key = name or record.name
+    if key not in known:
+        known[key] = _build_spec(record, key)
+    return known[key]
+
+
+def _build_spec(record, name: str) -> QpSolverSpec:
+    """:func:`spec_from_record`'s work."""
     lim = record.limits
     if lim is None:
         raise DesignError("u_max", "the generated QP solver needs input limits: a coil map, "
@@ -307,7 +322,7 @@ def spec_from_record(record, *, name: Optional[str] = None) -> QpSolverSpec:
     du = record.options.du_max
     qp = record.qp
     G, h = np.asarray(qp.G, float), np.asarray(qp.h, float).reshape(-1)
-    spec = QpSolverSpec(name=name or record.name, H=np.asarray(qp.H, float),
+    spec = QpSolverSpec(name=name, H=np.asarray(qp.H, float),
                         Ku=np.asarray(lim.A, float), b_up=lim.up, b_lo=lim.lo,
                         M=int(record.M),
                         du_max=None if du is None else np.broadcast_to(
