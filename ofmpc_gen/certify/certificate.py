@@ -343,10 +343,11 @@ def run_certification(record: DesignRecord, design_json: Optional[str] = None,
     if not costs:
         only_float = "float" in precisions and any(   # a method double certifies alone
             why_not(results[(k, "double")]) is None for k in names)
+        spread = input_spread(record)
         raise DesignError("certificate", _float_cause(record, spec, only_float)
                           + "no QP method certifies: " + "; ".join(
             f"{k}: {e['why']}" for k, e in entries.items()) + " (remedies: "
-            + (input_spread(record) + "; " if input_spread(record) else "")
+            + (spread + "; " if spread else "")
             + _horizon_remedy(record) + f"fewer moves M "
             f"(NV = M x nu = {spec.nv}; das applies up to {NV_MAX}), a smaller declared region "
             "(region_x / region_d / region_r), or a better conditioned design (R, alpha)"
