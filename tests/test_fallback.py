@@ -14,7 +14,7 @@ import pytest
 
 from ofmpc_gen.certify.das_reference import DasReference
 from ofmpc_gen.codegen.fallback import fallback_plan
-from ofmpc_gen.codegen.qp.spec import spec_from_record
+from ofmpc_gen.codegen.qp import spec_from_record
 from ofmpc_gen.design.record import load_record
 from ofmpc_gen.design.reference import QPSolution, ReferenceController
 from ofmpc_gen.pipeline import checked_in_root

@@ -233,29 +233,109 @@ def test_the_certificate_tolerances_and_stress_draws_follow_the_plants_own_sizes
     deg = build_design(AFTI, {"precision": "double"})
     rad = build_design(_afti_in_radians(tmp_path), {"precision": "double", "y_scale": c})
     pd, pr = problem_from_design(deg), problem_from_design(rad)
-    assert pd.scale == 25.0 and np.isclose(pr.scale, 25.0 * c, rtol=1e-12)
-    assert _tolerance("double", None, pd.scale) == 25.0 * 1e-6
+    # the QP measures 25 deg in units of 32 deg, 25 deg in rad (0.436) in radians: the
+    # tolerances are 1e-6 / 1e-3 of the inputs' size in either
+    sd, sr = pd.spec.z_scale[0], pr.spec.z_scale[0]
+    assert (sd, sr) == (32.0, 1.0)
+    assert pd.scale == 25.0 / 32.0 and np.isclose(pr.scale, 25.0 * c, rtol=1e-12)
+    assert _tolerance("double", None, pd.scale) * sd == 25.0 * 1e-6
     assert np.isclose(_tolerance("float", None, pr.scale), 25.0 * c * 1e-3, rtol=1e-12)
     assert np.isclose(_violation_tolerance(None, pr.scale), 25.0 * c * 1e-9, rtol=1e-12)
     assert np.array_equal(pd.x_box, default_region(deg).x)
-    gd, gr = sample_instances(pd, 200, 3), sample_instances(pr, 200, 3)
-    # g: in radians every entry is the degree one / c (the cost's units): the physical draws,
-    # the vertices and the multipliers (scale / diag(G H^-1 G')) scale alike
+    gd, gr = sample_instances(pd, 200, 3) / sd, sample_instances(pr, 200, 3) / sr
+    # g in the design's units: in radians every entry is the degree one / c (the cost's
+    # units): the physical draws, the vertices and the multipliers (scale / diag(G H^-1 G'))
+    # scale alike
     assert np.allclose(gr * c, gd, rtol=0.0, atol=1e-9 * np.abs(gd).max())
 
 
-def test_inputs_of_very_different_sizes_are_refused_naming_them_and_the_units_remedy(tmp_path):
-    """A heater in W beside a valve opening: cond(H) 7.6e10; the refusal names both sizes
-    and the remedy, which holds (the heater in MW certifies: tests/plants/mixer.py)."""
+def test_a_heater_in_w_kw_or_mw_beside_a_valve_gets_the_same_qp_in_its_units():
+    """The QP measures each input in a power-of-two unit near its size
+    (design.region.qp_input_scale): the tank's heater in W, kW or MW beside a valve opening
+    gives the same QP up to that rounding (cond(H) 7.6e10 in W without it, refused), the
+    scaled QP's exact answers are the design's QP's, and the mirror of the das C on it
+    flags no correct answer (the row scaling keeps its tolerances in the QP's units)."""
+    from ofmpc_gen.certify.das_reference import DasReference
+    from ofmpc_gen.certify.instances import exact_solutions, problem_from_design, \
+        sample_instances
     from ofmpc_gen.codegen.controller import check_generatable
-    from ofmpc_gen.design.region import input_spread
+    from ofmpc_gen.design.exact_qp import solve_soft
+    from ofmpc_gen.design.region import qp_input_scale
     mixer = os.path.join(HERE, "mixer.py")
-    watts = build_design(mixer, {"plant.P_unit": 1.0})
-    with pytest.raises(DesignError) as e:
-        check_generatable(watts)
-    text = str(e.value)
-    assert "cond(H)" in text and "differ" in text and "valve 0.667 -" in text \
-        and "heater 1.37e+05 W" in text and "units of similar size" in text
-    megawatts = build_design(mixer)
-    assert input_spread(megawatts) == ""
-    check_generatable(megawatts)
+    conds = {}
+    for unit, power in ((1.0, 17), (1e3, 7), (1e6, -3)):
+        d = build_design(mixer, {"plant.P_unit": unit})
+        assert qp_input_scale(d).tolist() == [1.0, 2.0 ** power]
+        check_generatable(d)
+        problem = problem_from_design(d)
+        spec = problem.spec
+        assert 0.25 <= problem.scale <= 4.0
+        conds[unit] = np.linalg.cond(spec.H)
+        gs = sample_instances(problem, 60, 1)
+        refs = exact_solutions(problem, gs)
+        for p, r in zip(gs, refs):          # the design's own QP, in its units
+            sol = solve_soft(d.qp.H, p[:spec.nv] / spec.z_scale, d.qp.G,
+                             np.asarray(d.qp.h, float).reshape(-1), np.zeros(d.qp.nc))
+            assert np.allclose(sol.z / spec.z_scale, r.z, rtol=0, atol=1e-9)
+        res = DasReference(spec, "float", 10).solve(gs)
+        assert np.all(res.status == 0)
+    assert np.linalg.cond(build_design(mixer, {"plant.P_unit": 1.0}).qp.H) > 1e10
+    assert max(conds.values()) < 2.0 * min(conds.values()) < 20.0
+
+
+def test_a_heater_in_watts_generates_certifies_and_its_c_scales_exactly(tmp_path):
+    """End to end on the tank with its heater in W (inputs 2e5-fold apart): generate
+    certifies both precisions, the C's qp_solve scales into the QP's units and back (the
+    closed loop matches the Python reference in the design's units) and verify passes."""
+    import subprocess
+    import sys
+    out = tmp_path / "mixer_w"
+    cli = os.path.join(os.path.dirname(HERE), "..", "cli.py")
+    gen = subprocess.run([sys.executable, cli, "generate", os.path.join(HERE, "mixer.py"),
+                          "--set", "plant.P_unit=1", "--out", str(out)],
+                         capture_output=True, text=True)
+    assert gen.returncode == 0, gen.stderr[-2000:]
+    c = (out / "mixer.c").read_text()
+    assert "static const real_t qp_unit[NU] = { LIT(1.0), LIT(131072.0) };" in c
+    assert "to_qp_units(ws->g, ws->g);" in c and "from_qp_units(ws->z);" in c
+    ver = subprocess.run([sys.executable, cli, "verify", str(out)], capture_output=True,
+                         text=True)
+    assert ver.returncode == 0, ver.stdout[-2000:] + ver.stderr[-2000:]
+    assert "closed loop vs Python reference" in ver.stdout and ": ok" in ver.stdout
+    from ofmpc_gen.api import Controller                 # qp_solve in the design's units
+    from ofmpc_gen.design.exact_qp import solve_soft
+    ctrl = Controller(str(out), "double")
+    d = ctrl.record
+    from ofmpc_gen.design.region import input_box
+    size = np.tile(input_box(d), d.M)                     # unconstrained answers 0-2x beyond
+    active = 0
+    for w in np.random.default_rng(3).standard_normal((20, d.qp.nv)):
+        g = -d.qp.H @ (2.0 * w * size)
+        z, status = ctrl.qp(g)
+        active += int(np.any(np.abs(z) > 0.99 * size))
+        ref = solve_soft(d.qp.H, g, d.qp.G, np.asarray(d.qp.h, float).reshape(-1),
+                         np.zeros(d.qp.nc)).z
+        assert status == 0 and np.allclose(z, ref, rtol=1e-9, atol=1e-9 * 1.4e5)
+    assert active >= 5
+
+
+def test_rate_limited_inputs_of_different_units_compile_strictly_and_match_the_reference(
+        tmp_path):
+    """The tank in W with rate limits: the step passes the last command to the QP in the
+    QP's units (uq), both precisions compile under the strict flags, and the compiled
+    closed loop (double, a fixed 30 iterations) is the Python reference's."""
+    from ofmpc_gen.certify.certificate import fixed_schedule
+    from ofmpc_gen.certify.verify import closed_loop_agreement
+    from ofmpc_gen.codegen.writer import write_tree
+    from ofmpc_gen.pipeline import render_all
+    from ofmpc_gen.toolchain.build import build_controller
+    d = build_design(os.path.join(HERE, "mixer.py"),
+                     {"plant.P_unit": 1.0, "du_max": [0.05, 1e4]})
+    out = str(tmp_path / "mixer_rate")
+    write_tree(out, render_all(d, fixed_schedule(d, 30, method="das")))
+    c = open(os.path.join(out, "mixer.c")).read()
+    assert "to_qp_units(ws->g, ws->u_prev, uq, ws->g);" in c and "fallback(ws->g, uq, ws->z)" in c
+    for prec in ("double", "float"):
+        build_controller(out, prec, example=False)
+    cl = closed_loop_agreement(d, out, steps=400)
+    assert cl["replay_max_du"] <= 1e-9 * 1.4e5 and cl["limit_margin"] <= 1e-9, cl

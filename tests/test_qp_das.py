@@ -158,9 +158,10 @@ def test_wide_refinement_of_an_ill_conditioned_float_build(workdir):
     narrow = DasReference(p.spec, "float", 12)
     narrow.wide = False
     rn = narrow.solve(gs[1:-1])
-    e_wide = np.abs(ref.z[1:-1, 0] - exact[:, 0])
-    e_narrow = np.abs(rn.z[:, 0] - exact[:, 0])
-    # measured: 90th percentile 2.2e-4 against 4.9e-4 V; wrong with OK 0 against 3
+    s = p.spec.z_scale[0]                     # the QP measures volts in units of 32
+    e_wide = np.abs(ref.z[1:-1, 0] - exact[:, 0]) * s
+    e_narrow = np.abs(rn.z[:, 0] - exact[:, 0]) * s
+    # measured [V]: 90th percentile 2.2e-4 against 4.9e-4; wrong with OK 0 against 3
     assert np.quantile(e_wide, 0.9) < 0.6 * np.quantile(e_narrow, 0.9)
     assert not np.any((e_wide > 1e-3) & (ref.status[1:-1] == 0))
     assert np.any((e_narrow > 1e-3) & (rn.status == 0))

@@ -37,13 +37,19 @@ def test_the_generated_qp_is_the_designs_for_every_previous_input():
     d = build_design(THERMAL, {"du_max": 5.0})
     spec = spec_from_record(d)
     assert spec.has_rate and spec.n_param == spec.nv + d.model.nu
-    assert np.array_equal(spec.G(), d.qp.G)
+    # its heater powers (limits 8 W from u0) in the QP's units of 8: every row of the QP
+    # is the design's row in z = S z~, divided by a power of two (exactly)
+    assert spec.u_scale.tolist() == [8.0, 8.0]
+    GS = d.qp.G * spec.z_scale[None, :]
+    ratio = np.abs(GS).max(axis=1) / np.abs(spec.G()).max(axis=1)
+    assert np.all(np.frexp(ratio)[0] == 0.5)
+    assert np.array_equal(spec.G() * ratio[:, None], GS)
     rng = np.random.default_rng(0)
     for _ in range(20):
         theta = rng.normal(size=d.qp.E.shape[1])
         u_prev = theta[-d.model.nu:]
-        p = np.concatenate([rng.normal(size=spec.nv), u_prev])
-        assert np.allclose(spec.rhs(p), d.qp.rhs(theta), rtol=0, atol=1e-14)
+        p = spec.to_qp(np.concatenate([rng.normal(size=spec.nv), u_prev]))
+        assert np.allclose(spec.rhs(p) * ratio, d.qp.rhs(theta), rtol=0, atol=1e-13)
 
 
 @pytest.mark.parametrize("plant,du", [("amb_1dof", 0.2), ("thermal2", 5.0),
@@ -332,7 +338,7 @@ def test_float_das_ignores_the_leaving_slots_residue(tmp_path):
     spec = spec_from_record(d)
     solver = build_solver(spec, str(tmp_path), "float", method=get_method("das"),
                           tunable=True)
-    p = np.array([88.51204575, 83.82663513, 79.35340599, -14.08613777])
+    p = spec.to_qp(np.array([88.51204575, 83.82663513, 79.35340599, -14.08613777]))
     ref = exact_of(spec, p)
     for k in (8, 16, 32):
         solver.set_counts({"iterations": k})

@@ -124,7 +124,7 @@ def test_checked_in_certificates_state_their_region_and_statement():
 
 def _check_worst_at_count(record, prec, entry):
     from ofmpc_gen.certify.das_reference import DasReference
-    from ofmpc_gen.codegen.qp.spec import spec_from_record
+    from ofmpc_gen.codegen.qp import spec_from_record
     from ofmpc_gen.design.exact_qp import solve_exact
     spec = spec_from_record(record)
     g = np.asarray(entry["search"]["worst_g"], float)

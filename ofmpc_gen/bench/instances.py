@@ -91,7 +91,7 @@ def make_instances(plant: str, overrides: Optional[dict] = None, *, n_random: in
     design = build_design(plant, overrides)
     problem = problem_from_design(design)
     g_cl, ys = closed_loop(design, closed_loop_steps)
-    gs = np.vstack([g_cl, sample_instances(problem, n_random, seed)])
+    gs = np.vstack([g_cl * problem.spec.z_scale, sample_instances(problem, n_random, seed)])
     refs = exact_solutions(problem, gs)
     z_ref = np.array([r.z for r in refs])
     if label is None:

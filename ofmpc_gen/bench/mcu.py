@@ -26,6 +26,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 from ..certify.closed_loop import envelope_run, scenario_gradients
 from ..codegen.manifest import folder_kind
+from ..codegen.qp import spec_from_record
 from ..design.record import load_record
 from ..design.reference import ReferenceController
 from ..toolchain.calibrate import calibrate
@@ -61,9 +62,11 @@ def mcu_inputs(ctrl_dir: str, steps: int, seed: int = 1):
     """
     record = load_record(ctrl_dir)
     ys = envelope_run(record, ReferenceController(record), steps, seed).y
-    # with a rate limit the instances are [g; u_prev]: qp_solve takes g and centres the
-    # rate rows on the workspace's own last command (the work is the same for any u_prev)
-    return ys, scenario_gradients(record, steps, seed)[:, :int(record.qp.nv)]
+    # with a rate limit the instances are [g; u_prev]: qp_solve takes g (in the design's
+    # units) and centres the rate rows on the workspace's own last command (the work is the
+    # same for any u_prev)
+    spec = spec_from_record(record)
+    return ys, scenario_gradients(record, steps, seed)[:, :spec.nv] / spec.z_scale
 
 
 def calibrations(targets: Sequence[str], work: Optional[str] = None) -> Dict[str, dict]:

@@ -32,7 +32,6 @@ from ..codegen.qp import (PRECISIONS, QpMethod, QpSolverSpec, Schedule, get_meth
                           spec_from_record)
 from ..codegen.qp.ipm.context import DEFAULT_POLISH_STEPS
 from ..design.record import DesignRecord
-from ..design.region import input_spread
 from ..codegen.qp.das.model import NV_MAX
 from ..errors import DesignError
 from .cert_set import certification_set
@@ -290,7 +289,7 @@ def _float_cause(record: DesignRecord, spec, only_float: bool) -> str:
     D = 1.0 / np.sqrt(np.diag(H))
     ev = np.linalg.eigvalsh(H * D[:, None] * D[None, :])
     cond = float(ev[-1] / ev[0])
-    reach = float(np.max(input_box(record)))
+    reach = float(np.max(input_box(record) / spec.z_scale[:spec.nu]))   # the QP's units
     est, tol = FLOAT_EPS * cond * reach, _tolerance("float", None, reach)
     if est <= tol:
         return ""
@@ -343,11 +342,9 @@ def run_certification(record: DesignRecord, design_json: Optional[str] = None,
     if not costs:
         only_float = "float" in precisions and any(   # a method double certifies alone
             why_not(results[(k, "double")]) is None for k in names)
-        spread = input_spread(record)
         raise DesignError("certificate", _float_cause(record, spec, only_float)
                           + "no QP method certifies: " + "; ".join(
             f"{k}: {e['why']}" for k, e in entries.items()) + " (remedies: "
-            + (spread + "; " if spread else "")
             + _horizon_remedy(record) + f"fewer moves M "
             f"(NV = M x nu = {spec.nv}; das applies up to {NV_MAX}), a smaller declared region "
             "(region_x / region_d / region_r), or a better conditioned design (R, alpha)"

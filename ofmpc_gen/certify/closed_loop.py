@@ -16,7 +16,7 @@ from ..design.record import DesignRecord
 from ..design.region import disturbance_reach, run_scale
 from ..design.reference import ReferenceController
 from ..sim.simulate import simulate
-from ..codegen.qp.spec import spec_from_record
+from ..codegen.qp import spec_from_record
 from .instances import valid_u_prev
 
 
@@ -161,8 +161,9 @@ def run_gradients(design: DesignRecord, res) -> Tuple[np.ndarray, np.ndarray]:
     limits as the certification reads it."""
     nr = design.targets.Hsel.shape[0]
     du = np.asarray(res.u, float) - design.info.u0
-    u_prev = valid_u_prev(spec_from_record(design),
-                          np.vstack([np.zeros((1, du.shape[1])), du[:-1]]))
+    spec = spec_from_record(design)
+    s = spec.z_scale[:spec.nu]          # shrunk and rounded in the QP's units
+    u_prev = valid_u_prev(spec, np.vstack([np.zeros((1, du.shape[1])), du[:-1]]) / s) * s
     xt = np.array([design.targets(dh, np.zeros(nr))[0] for dh in res.dhat])
     gs = np.array([design.gradient(x - t, u, dh, up)
                    for x, t, u, dh, up in zip(res.xhat, xt, res.ut, res.dhat, u_prev)])
@@ -202,7 +203,7 @@ def certification_run(design: DesignRecord, steps: int = 1500, seed: int = 1
     if design.qp.y_rows != (0, 0):
         parts.append(run_free_responses(design, res, u_prev))
     blind = int(np.sum((np.asarray(res.status, int) & OUT_OF_RANGE_BIT) != 0))
-    return np.hstack(parts), np.hstack([np.asarray(res.xhat, float),
+    return spec_from_record(design).to_qp(np.hstack(parts)), np.hstack([np.asarray(res.xhat, float),
                                         np.asarray(res.dhat, float)]), blind
 
 

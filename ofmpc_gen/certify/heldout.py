@@ -25,7 +25,7 @@ from ..design.exact_qp import ExactSolution, daqp_solution, solution_on, solve_e
 from ..design.record import DesignRecord, load_record
 from ..errors import DesignError
 from ..workers import parallel_map
-from ..codegen.qp.spec import QpSolverSpec, spec_from_record
+from ..codegen.qp import QpSolverSpec, spec_from_record
 from .instances import exact_data, problem_from_design, violations
 from .region import region_instances
 

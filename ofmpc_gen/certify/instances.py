@@ -30,11 +30,13 @@ class QpProblem:
     spec : QpSolverSpec
         The QP data the C solver is generated from.
     F : (nx, nv) array
-        Linear-term map of the condensed QP.
+        Linear-term map of the condensed QP, in the QP's units (its columns times
+        :attr:`QpSolverSpec.z_scale`); ``ut`` below is in them too.
     x_box : (nx,) array
         Half-widths of the state box sampled for x - xt [the states' units].
     scale : float
-        The inputs' size (the largest |u_i| the input limits allow; 1 without limits): the
+        The inputs' size in the QP's units (the largest |u_i| / s_i the input limits allow;
+        1 without limits): the
         certificate's tolerances are relative to it (:data:`TOL_REL`), so that a plant
         written in other units is held to the same accuracy.
     """
@@ -63,15 +65,16 @@ def problem_from_design(design, *, name: Optional[str] = None, x_box=None) -> Qp
     :func:`ofmpc_gen.design.region.default_region`) and the inputs' size."""
     from ..design.region import default_region, input_box
     spec = spec_from_record(design, name=name)
-    F = np.asarray(design.qp.F, float)
+    F = np.asarray(design.qp.F, float) * spec.z_scale[None, :]     # g in the QP's units
     box = np.array(default_region(design).x, float) if x_box is None \
         else np.asarray(x_box, float)
-    scale = float(np.max(input_box(design))) if design.limits is not None else 1.0
+    s = spec.z_scale[:spec.nu]
+    scale = float(np.max(input_box(design) / s)) if design.limits is not None else 1.0
     free = None
-    if spec.has_outputs:
+    if spec.has_outputs:      # f = free [x; ut], ut in the QP's units
         Fy = design.qp.free_response_map(design.model.ny)
         nx, nd, nu = F.shape[0], design.aug.nd, spec.nu
-        free = np.hstack([Fy[:, :nx], Fy[:, nx + nd:nx + nd + nu]])
+        free = np.hstack([Fy[:, :nx], Fy[:, nx + nd:nx + nd + nu] * s[None, :]])
     return QpProblem(spec=spec, F=F, x_box=box, free=free,
                      scale=scale if np.isfinite(scale) and scale > 0 else 1.0)
 
@@ -106,7 +109,8 @@ def sample_u_prev(spec: QpSolverSpec, rng, n: int) -> np.ndarray:
 
 
 def valid_u_prev(spec: QpSolverSpec, us: np.ndarray) -> np.ndarray:
-    """Previous inputs (rows) as the certification uses them: shrunk toward 0 into the input
+    """Previous inputs (rows, in the QP's units) as the certification uses them: shrunk
+    toward 0 into the input
     rows with a margin of (NU + 2) float32 roundings (a point on a limit stays within
     about 1e-6 of it), then rounded toward 0 to float32 values, so that both precisions
     read the same u_prev and it still meets every row exactly."""

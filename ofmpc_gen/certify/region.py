@@ -25,7 +25,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from ..codegen.qp.spec import QpSolverSpec, spec_from_record
+from ..codegen.qp import QpSolverSpec, spec_from_record
 from ..design.exact_qp import active_set
 from ..design.record import DesignRecord
 from ..design.region import Region, default_region, parameter_map
@@ -59,7 +59,8 @@ def feasible_theta(spec: QpSolverSpec, theta: np.ndarray, region: Region) -> np.
     if not region.u.size:
         return theta
     flat = theta.reshape(-1, theta.shape[-1])
-    flat[:, -spec.nu:] = valid_u_prev(spec, flat[:, -spec.nu:])
+    s = spec.z_scale[:spec.nu]          # theta's u_prev in the design's units
+    flat[:, -spec.nu:] = valid_u_prev(spec, flat[:, -spec.nu:] / s) * s
     return flat.reshape(theta.shape)
 
 

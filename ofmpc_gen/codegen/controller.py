@@ -15,14 +15,13 @@ import numpy as np
 
 from .. import fixedla
 from ..design.record import DesignRecord
-from ..design.region import input_spread
 from ..errors import DesignError
 from .abi import STEP_FLAGS
 from .env import render
 from .fallback import fallback_code
 from .literals import CArray, c_array, c_literal
 from .qp.das.model import check_spec
-from .qp.spec import spec_from_record
+from .qp.from_record import spec_from_record
 from .sparse import nonzeros, product_body
 from .targets import has_target_qp, target_kernels, target_prefix
 
@@ -62,12 +61,11 @@ def _check_generatable(design: DesignRecord) -> None:
         if val > MAX_DIM[key]:
             raise DesignError("M" if key != "nxa" else "plant",
                               f"{key} = {val} exceeds the generator's limit {MAX_DIM[key]}")
-    ev = fixedla.eigvalsh(design.qp.H)
+    ev = fixedla.eigvalsh(spec.H)     # in the QP's units: inputs of alike size
     if ev[0] <= 1e-10 * ev[-1]:
-        spread = input_spread(design)
         raise DesignError("R", f"QP is not strictly convex enough to generate (cond(H) = "
-                               f"{ev[-1] / max(ev[0], 1e-300):.3g}): "
-                          + (spread or "give a larger input weight R (a smaller alpha)"))
+                               f"{ev[-1] / max(ev[0], 1e-300):.3g}): give a larger input "
+                               "weight R (a smaller alpha)")
 
 
 def data_arrays(design: DesignRecord, pid: bool = False) -> List[CArray]:
@@ -222,6 +220,7 @@ def controller_context(design: DesignRecord, design_json: str, pid: bool = False
         "rate": 1 if design.options.du_max is not None and not pid else 0,
         "nout": 0 if pid else spec.n_out,
         "qp_args": "" if pid else _qp_args(spec),
+        "qp_unit": [] if pid else _qp_unit(spec),
         "tg": "targets_and_pd" if pid else "targets_and_gradient",
         **kernels(design, pid), **speed_context(design),
         "fallback": fallback_code(spec, design.name.upper(),
@@ -241,9 +240,17 @@ def controller_context(design: DesignRecord, design_json: str, pid: bool = False
 
 
 def _qp_args(spec) -> str:
-    """The run-time bound arguments of the QP call: the last command (rate rows) and the
-    free responses of the output rows, both kept in the workspace."""
-    return ("ws->u_prev, " if spec.has_rate else "") + ("ws->yfree, " if spec.has_outputs else "")
+    """The run-time bound arguments of the QP call: the last command (rate rows; in the
+    QP's units ``uq`` where they are not the design's) and the free responses of the output
+    rows, both kept in the workspace."""
+    last = "uq, " if spec.u_scale is not None else "ws->u_prev, "
+    return (last if spec.has_rate else "") + ("ws->yfree, " if spec.has_outputs else "")
+
+
+def _qp_unit(spec) -> List[str]:
+    """The literals of the QP's input units (:func:`~ofmpc_gen.design.region.qp_input_scale`);
+    empty where every input keeps its own."""
+    return [] if spec.u_scale is None else [f"LIT({c_literal(v)})" for v in spec.u_scale]
 
 
 def _target_context(design: DesignRecord, pid: bool) -> dict:

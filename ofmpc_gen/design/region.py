@@ -214,36 +214,44 @@ def input_box(d: DesignRecord) -> np.ndarray:
     return input_reach(*d.limits.rows)
 
 
-#: Inputs whose sizes (:func:`input_box`) differ more than this many-fold make a QP whose
-#: conditioning and single accuracy (relative to the largest input) suit none of them.
-SIZE_SPREAD = 100.0
+#: An input whose size (:func:`input_box`) is within this factor of 1 keeps its own unit in
+#: the QP; another is measured there in a power-of-two unit near its size
+#: (:func:`qp_input_scale`).
+QP_UNIT_BAND = 4.0
 
 
-def input_spread(d: DesignRecord) -> str:
-    """What to do when the inputs' sizes differ more than :data:`SIZE_SPREAD`-fold (a valve
-    opening in [0, 1] beside a heater in W), naming each input's size; else ""."""
+def qp_input_scale(d: DesignRecord) -> np.ndarray:
+    """Per input, the power of two s_i in which the generated QP measures it (the QP's
+    z_i = u_i / s_i, u_i the input as a deviation, :class:`~ofmpc_gen.codegen.qp.QpSolverSpec`).
+
+    s_i is 1 for an input whose size (the largest |u_i| its limits allow) is within
+    :data:`QP_UNIT_BAND` of 1 (every built-in plant: amperes), else that size rounded to a
+    power of two: in the QP every input is then of size 1/4 to 4, whatever its unit (a
+    heater in W, kW or MW beside a valve opening, a force in N or kN), which the QP's
+    conditioning, the float solver and its tolerances (in the QP's units) need.  Powers of
+    two make the scaling exact in both precisions."""
+    nu = d.model.nu
+    if d.limits is None:
+        return np.ones(nu)
     size = input_box(d)
-    finite = size[np.isfinite(size) & (size > 0)]
-    if finite.size < 2 or finite.max() <= SIZE_SPREAD * finite.min():
-        return ""
-    info = d.info
-    each = ", ".join(f"{n} {s:.3g}{' ' + u if u else ''}"
-                     for n, s, u in zip(info.input_names, size, info.input_units))
-    return (f"the inputs' sizes differ {finite.max() / finite.min():.3g}-fold ({each}; the "
-            "largest |u_i| the limits allow): write the plant's inputs in units of similar "
-            "size (kW for a heater beside a valve opening), which the weights, the QP's "
-            "conditioning and its accuracy (relative to the largest input) all need")
+    s = np.ones(nu)
+    out = np.isfinite(size) & (size > 0) & (
+        (size > QP_UNIT_BAND) | (size * QP_UNIT_BAND < 1.0))
+    s[out] = 2.0 ** np.round(np.log2(size[out]))
+    return s
 
 
 def parameter_map(d: DesignRecord) -> np.ndarray:
-    """P with instance p = P theta = [g; u_prev; f] over theta = [xhat; dhat; r (; u_prev)]:
+    """P with instance p = P theta = [g; u_prev; f] over theta = [xhat; dhat; r (; u_prev)]
+    (p in the QP's units, theta in the design's):
     Gt (:func:`gradient_map`), with a rate limit the rows [0, I] (u_prev), with output rows
     the free responses f = Fx xhat + Fd dhat + Fu ut (:func:`free_response_rows`)."""
     Gt, Ut = gradient_map(d)
     rows = [Gt]
     nu = d.model.nu
-    if d.options.du_max is not None:
-        rows.append(np.hstack([np.zeros((nu, Gt.shape[1] - nu)), np.eye(nu)]))
+    if d.options.du_max is not None:     # u_prev in the QP's units
+        rows.append(np.hstack([np.zeros((nu, Gt.shape[1] - nu)),
+                               np.diag(1.0 / qp_input_scale(d))]))
     if d.qp.y_rows != (0, 0):
         rows.append(free_response_rows(d, Ut))
     return np.vstack(rows)
@@ -260,7 +268,9 @@ def free_response_rows(d: DesignRecord, Ut: np.ndarray) -> np.ndarray:
 
 def gradient_map(d: DesignRecord) -> Tuple[np.ndarray, np.ndarray]:
     """(Gt, Ut) with g = Gt theta and u_t = Ut theta for theta = [xhat; dhat; r], and
-    u_prev last where the QP depends on it (:attr:`DesignRecord.uses_u_prev`).
+    u_prev last where the QP depends on it (:attr:`DesignRecord.uses_u_prev`); g in the
+    QP's units (the design's g times s_i on input i's entries, :func:`qp_input_scale`),
+    theta and u_t in the design's.
 
     g = F'(xhat - xt) - H [ut; ...; ut] (+ Gs s; + Gp (u_prev - ut) in the delta-u form),
     [xt; ut] = T [dhat; r]; dhat holds every disturbance state (the rotating ones of
@@ -280,8 +290,8 @@ def gradient_map(d: DesignRecord) -> Tuple[np.ndarray, np.ndarray]:
     if d.uses_u_prev:
         Gt = np.hstack([Gt, np.zeros((Gt.shape[0], nu)) if d.qp.Gp is None else d.qp.Gp])
         Ut = np.hstack([Ut, np.zeros((nu, nu))])
-    return Gt, Ut
+    return np.tile(qp_input_scale(d), d.M)[:, None] * Gt, Ut
 
 
 __all__ = ["Region", "default_region", "disturbance_reach", "gradient_map", "input_box",
-           "free_response_rows", "parameter_map", "run_scale"]
+           "free_response_rows", "parameter_map", "qp_input_scale", "run_scale", "QP_UNIT_BAND"]

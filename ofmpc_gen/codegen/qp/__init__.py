@@ -19,7 +19,8 @@ from dataclasses import dataclass
 from typing import Dict, Mapping, Optional, Tuple
 
 from ...errors import DesignError
-from .spec import QpSolverSpec, spec_from_record
+from .from_record import spec_from_record
+from .spec import QpSolverSpec
 
 #: Precisions every generated controller is built and certified in.
 PRECISIONS = ("double", "float")

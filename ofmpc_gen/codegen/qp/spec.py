@@ -7,6 +7,14 @@ G = kron(I_M, [Ku; -Ku]) (lower rows only when every row has a lower bound) and
 h = [b_up; b_lo] per move.  The rows are the design's input limits: coil currents
 (Ku, b_up = i_max - i0, b_lo = i0 - i_min) and/or per-input limits (rows I).
 
+An input far from size 1 (a heater in W, a force in kN) is measured in a power-of-two unit
+near its size (``u_scale``, :func:`ofmpc_gen.design.region.qp_input_scale`): the QP's
+z_i = du_i / s_i, its data are H = S H_u S, Ku S (each row and its bounds divided by a
+power of two), du_max / s, Gy S (S = diag(s) over the moves), and an instance is
+[S g_u; u_prev / s; f] (:meth:`QpSolverSpec.to_qp`).  The generated ``<name>_qp_solve``
+scales on the way in and out, so its callers see the design's units; the certificate's
+figures are in the QP's.
+
 With a rate limit ``du_max`` (eq. 2.23) the rows |u_k - u_{k-1}| <= du_max follow, move by
 move (``+D_k`` then ``-D_k``), with u_{-1} = u_prev, the previous period's input: their
 right-hand side moves with it, h(s) = h + E_s s with s = u_prev.  An *instance* of the QP is
@@ -24,7 +32,6 @@ from every state.  The instance is then p = [g; u_prev; f] (u_prev with rate row
 """
 from __future__ import annotations
 
-import weakref
 from dataclasses import dataclass
 from typing import Optional
 
@@ -64,6 +71,9 @@ class QpSolverSpec:
         Softness delta > 0 of each output row pair.
     y_step : int
         Outputs per constrained step (the rows of one step in Gy).
+    u_scale : (nu,) array or None
+        The power of two s_i in which the QP measures input i (z_i = du_i / s_i; every
+        datum above already in these units); None: every input in its own unit.
     """
 
     name: str
@@ -78,6 +88,7 @@ class QpSolverSpec:
     y_lo: Optional[np.ndarray] = None
     y_soft: Optional[np.ndarray] = None
     y_step: int = 1
+    u_scale: Optional[np.ndarray] = None
 
     def __post_init__(self):
         if not (isinstance(self.name, str) and self.name.isidentifier() and self.name.isascii()):
@@ -111,6 +122,11 @@ class QpSolverSpec:
             object.__setattr__(self, "du_max", du.copy())
         if self.Gy is not None:
             self._check_outputs()
+        if self.u_scale is not None:
+            sc = matrix("u_scale", self.u_scale, (nu,))
+            if not np.all((sc > 0) & (np.frexp(sc)[0] == 0.5)):
+                raise DesignError("u_scale", f"must be positive powers of two, got {sc.tolist()}")
+            object.__setattr__(self, "u_scale", None if np.all(sc == 1.0) else sc.copy())
 
     def _check_outputs(self) -> None:
         """Validate the output rows (Gy, y_up, y_lo, y_soft, y_step)."""
@@ -208,6 +224,22 @@ class QpSolverSpec:
                                           "output rows)")
         return p[:self.nv], p[self.nv:]
 
+    @property
+    def z_scale(self) -> np.ndarray:
+        """(nv,) the unit of every entry of z (s over the moves; ones without scaling)."""
+        return np.tile(np.ones(self.nu) if self.u_scale is None else self.u_scale, self.M)
+
+    def instance_scale(self) -> np.ndarray:
+        """(n_param,) v with the QP's instance p = v * [g; u_prev; f] of the design's
+        (:attr:`z_scale` on g, 1 / s on u_prev, 1 on the free responses)."""
+        s = np.ones(self.nu) if self.u_scale is None else self.u_scale
+        return np.concatenate([self.z_scale, 1.0 / s if self.has_rate else np.zeros(0),
+                               np.ones(self.n_out)])
+
+    def to_qp(self, p) -> np.ndarray:
+        """Instances (rows) in the design's units -> the QP's (exact: powers of two)."""
+        return np.asarray(p, float) * self.instance_scale()
+
     def soft(self) -> np.ndarray:
         """(nc,) softness of every row: y_soft on both rows of an output pair, 0 (hard)
         elsewhere."""
@@ -292,78 +324,4 @@ class QpSolverSpec:
         return np.tile(np.asarray(u_prev, float).reshape(-1), self.M)
 
 
-#: The specs built, per record (frozen) and name: one generate asks for them a dozen times.
-_SPECS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
-
-
-def spec_from_record(record, *, name: Optional[str] = None) -> QpSolverSpec:
-    """The solver data of a :class:`~ofmpc_gen.design.DesignRecord` (built once per record
-    and name; the record and the spec are frozen).
-
-    Raises
-    ------
-    DesignError
-        When the design's QP is not the per-move input rows (with rate and output rows) the
-        solvers implement, or has no input limits at all.
-    """
-    known = _SPECS.setdefault(record, {})
-    key = name or record.name
-    if key not in known:
-        known[key] = _build_spec(record, key)
-    return known[key]
-
-
-def _build_spec(record, name: str) -> QpSolverSpec:
-    """:func:`spec_from_record`'s work."""
-    lim = record.limits
-    if lim is None:
-        raise DesignError("u_max", "the generated QP solver needs input limits: a coil map, "
-                                   "or u_min and u_max")
-    du = record.options.du_max
-    qp = record.qp
-    G, h = np.asarray(qp.G, float), np.asarray(qp.h, float).reshape(-1)
-    spec = QpSolverSpec(name=name, H=np.asarray(qp.H, float),
-                        Ku=np.asarray(lim.A, float), b_up=lim.up, b_lo=lim.lo,
-                        M=int(record.M),
-                        du_max=None if du is None else np.broadcast_to(
-                            np.asarray(du, float), (lim.A.shape[1],)),
-                        **_output_part(record, G, h))
-    E = np.asarray(qp.E)
-    if E.size and np.any(E != 0.0):
-        # theta = [xhat; dhat; u_t; u_prev]: outside the output rows only u_prev may move
-        # the bounds
-        a, b = qp.y_rows
-        rest = np.delete(E, np.arange(a, b), axis=0)
-        Es = np.delete(spec.E_shift()[:, :spec.n_uprev], np.arange(a, b), axis=0)
-        nth = E.shape[1]
-        if np.any(rest[:, :nth - spec.n_uprev]) \
-                or not np.array_equal(rest[:, nth - spec.n_uprev:], Es):
-            raise DesignError("qp", "the generated solver's bounds may move with the last "
-                                    "input (du_max) and the free response (y_min / y_max) "
-                                    "only")
-    if G.shape != (spec.nc, spec.nv) or not np.array_equal(G, spec.G()) \
-            or not np.array_equal(h, spec.h()):
-        raise DesignError("qp", "the design's G, h are not the per-move input rows "
-                                "kron(I_M, [Ku; -Ku]), [b_up; b_lo] (and output and rate "
-                                "rows) the generated solver implements")
-    return spec
-
-
-def _output_part(record, G: np.ndarray, h: np.ndarray) -> dict:
-    """The spec's output fields (Gy, y_up, y_lo, y_soft, y_step) of the record's output
-    rows; DesignError when only one side of the band is given."""
-    if record.qp.y_rows == (0, 0):
-        return {}
-    o = record.options
-    if o.y_min is None or o.y_max is None:
-        raise DesignError("y_min" if o.y_min is None else "y_max",
-                          "the generated controller's output rows are two-sided: give both "
-                          "y_min and y_max (a far bound for the side that does not matter)")
-    q = record.model.ny
-    plus = record.qp.plus_rows(q)
-    soft = np.asarray(record.qp.soft_rows, float)
-    return {"Gy": G[plus], "y_up": h[plus], "y_lo": -h[plus + q], "y_soft": soft[plus],
-            "y_step": q}
-
-
-__all__ = ["QpSolverSpec", "spec_from_record"]
+__all__ = ["QpSolverSpec"]
