@@ -21,7 +21,7 @@ from typing import Any, Optional, Tuple, Union
 import numpy as np
 
 from .design.build import build_design
-from .design.options import resolve
+from .design.settings import resolve
 from .design.plants import PlantSpec, get_plant
 from .design.record import DesignRecord, load_record
 from .errors import DesignError
@@ -48,8 +48,7 @@ def design(plant: PlantLike, **options: Any) -> DesignRecord:
     DesignError
         A bad option (naming it and what is allowed) or a design that cannot work.
     """
-    resolve(_spec(plant), options)
-    return build_design(plant, options)
+    return build_design(plant, resolve(_spec(plant), options))
 
 
 def generate(design_or_plant: Union[DesignRecord, PlantLike], out: str, *,
@@ -77,8 +76,8 @@ def generate(design_or_plant: Union[DesignRecord, PlantLike], out: str, *,
     else:
         plant, settings = design_or_plant, dict(options)
     check_out_dir(out)
-    resolve(_spec(plant), settings)
-    write(plant, settings, out, recertify=recertify, default_float=default_float, method=method)
+    write(plant, resolve(_spec(plant), settings), out, recertify=recertify,
+          default_float=default_float, method=method)
     return load(out, precision)
 
 

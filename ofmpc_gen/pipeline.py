@@ -100,7 +100,7 @@ def generate(plant: str, overrides: Mapping[str, object], out_dir: str, *,
     check_generatable(record)
     # the same design kept on disk (another CPU's last bits) is rendered from its own text
     record, _, _ = adopt_kept(record, _kept_folders(out_dir, record.name))
-    if default_float and record.options.precision == "double":
+    if default_float and record.options.certification.precision == "double":
         raise DesignError("--float", "precision=double certifies double alone: a float "
                                      "default would not compile; drop --float")
     design_json = record.to_json()
@@ -149,7 +149,7 @@ def generate_pid(plant: str, overrides: Mapping[str, object], out_dir: str, *,
     record = build_design(plant, overrides)
     check_generatable(record)
     require_pd(record)
-    if record.options.precision != "both":
+    if record.options.certification.precision != "both":
         raise DesignError("precision", "the PID read-off has no QP to certify: it is built in "
                                        "both precisions; drop precision=double")
     for text in record.notices if notice is not None else ():   # after every refusal

@@ -136,10 +136,10 @@ def test_every_public_name_has_a_docstring():
 
 
 def test_readme_option_table_is_generated_from_design_options():
-    from ofmpc_gen.design.options import options_table
+    from ofmpc_gen.design.settings import options_table
     with open(os.path.join(ROOT, "README.md"), encoding="utf-8") as fh:
         readme = fh.read()
-    assert options_table() in readme, "README option table: paste ofmpc_gen.design.options." \
+    assert options_table() in readme, "README option table: paste ofmpc_gen.design.settings." \
                                       "options_table()"
 
 
@@ -154,7 +154,7 @@ def test_set_help_lists_every_option():
 
 
 @pytest.mark.parametrize("light", ["ofmpc_gen.cli.parser", "ofmpc_gen.design.options",
-                                   "ofmpc_gen.design.plants"])
+                                   "ofmpc_gen.design.settings", "ofmpc_gen.design.plants"])
 def test_light_modules_do_not_load_the_numerical_stack(light):
     """--help and argument checks must not import CasADi, SciPy, Jinja or the scenarios."""
     import subprocess

@@ -115,7 +115,7 @@ def test_defaults_come_from_the_plant():
     assert default_horizon(1.313443, 5) == 13             # 1.313^8 <= 10 < 1.313^9
     assert default_horizon(1.0001, 5) == 30               # slow growth: capped
     d = build_design(AFTI)                                # no N, M, alpha, P, var_wn, Ts given
-    assert (d.N, d.M, d.options.P) == (13, 5, "dare")
+    assert (d.N, d.M, d.options.weights.P) == (13, 5, "dare")
     assert d.Ts == 0.05
     rotor = build_design(ROTOR)                           # no Ts in the file: from w_max
     w = np.max(np.abs(np.log(np.linalg.eigvals(rotor.model.A)))) / rotor.Ts

@@ -26,7 +26,7 @@ def test_the_output_rows_are_marked_soft_and_survive_design_json():
     # one softness per output: y_soft times the largest row diagonal of G H^-1 G'
     G = d.qp.G[a:b]
     diag = np.einsum("ij,ji->i", G, np.linalg.solve(d.qp.H, G.T))
-    np.testing.assert_allclose(d.qp.soft[a:b], d.options.y_soft * diag.max(), rtol=1e-12)
+    np.testing.assert_allclose(d.qp.soft[a:b], d.options.constraints.y_soft * diag.max(), rtol=1e-12)
     assert build_design("amb_1dof").qp.y_rows == (0, 0)
     assert build_design("amb_1dof", {**BAND, "y_horizon": 5}).qp.y_rows == (a, a + 10)
 

@@ -28,7 +28,7 @@ def _compare(d, ctrl, kind):
     xk = np.zeros(Ak.shape[0])
     for k in range(60):
         y = rng.normal(0, 2e-7, 5)   # small: no coil limit becomes active
-        if k == 0 and kind == "pid" or d.options.observer == "reduced" and k == 0:
+        if k == 0 and kind == "pid" or d.options.estimation.observer == "reduced" and k == 0:
             xk[-5:] = y          # the reference starts its derivative filter with y_prev = y
         u_ref, _ = ctrl.step(y)
         u_ss = Ck @ xk + Dk @ y

@@ -153,7 +153,7 @@ def fixed_schedule(record: DesignRecord, iterations: int,
 def precisions_of(record: DesignRecord) -> Tuple[str, ...]:
     """The precisions a design is certified in: its ``precision`` option ("both": double
     and float; "double": double alone)."""
-    return PRECISIONS if record.options.precision == "both" else ("double",)
+    return PRECISIONS if record.options.certification.precision == "both" else ("double",)
 
 
 def certificate_digest(record: DesignRecord, design_json: str, method: QpMethod) -> str:

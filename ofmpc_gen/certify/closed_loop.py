@@ -95,10 +95,10 @@ def envelope_run(design: DesignRecord, controller, steps: int = RUN_STEPS, seed:
     plant, o = design.plant, design.options
     rng = np.random.default_rng(seed)
     scale = run_scale(design)
-    dq = _offset_state(design, -o.cert_offset * scale * rng.choice([-1.0, 1.0]))
+    dq = _offset_state(design, -o.certification.cert_offset * scale * rng.choice([-1.0, 1.0]))
     Tx = design.info.state_transform
     x0 = plant.x0 + (np.linalg.solve(Tx, dq) if Tx is not None else dq)
-    reach = o.cert_pulse * disturbance_reach(design)
+    reach = o.certification.cert_pulse * disturbance_reach(design)
     pulse = np.zeros((steps, plant.nd))
     starts = [int(steps * (0.3 + 0.6 * j / max(1, plant.nd))) for j in range(plant.nd)]
     for j, k0 in enumerate(starts):
@@ -120,22 +120,22 @@ def _lost_after(design: DesignRecord, t_lost: float, pulse_times) -> Tuple[str, 
     o = design.options
     before = [(t, j) for j, t in enumerate(pulse_times) if t <= t_lost]
     if not before:
-        return "cert_offset", (f"from the initial offset ({o.cert_offset:g} of the range), "
+        return "cert_offset", (f"from the initial offset ({o.certification.cert_offset:g} of the range), "
                                "before the first pulse")
     t, j = max(before)
     names = design.info.dist_names
     name = names[j] if j < len(names) else f"d[{j}]"
-    rate = (" with the input rates limited to du_max" if o.du_max is not None else "")
+    rate = (" with the input rates limited to du_max" if o.constraints.du_max is not None else "")
     return "cert_pulse", (f"{t_lost - t:.4g} s after the pulse on disturbance {name} at "
-                          f"t = {t:.4g} s ({o.cert_pulse:g} of its static reach){rate}")
+                          f"t = {t:.4g} s ({o.certification.cert_pulse:g} of its static reach){rate}")
 
 
 def _check_run(design: DesignRecord, res, pulse_times, steps: int) -> None:
     """Refuse a certification run that was lost, naming the event it was lost after and the
     setting that lowers it; or one of full length that has not settled at its end."""
     o = design.options
-    what = (f"the certification run (every output {o.cert_offset:g} of its range off the "
-            f"operating point, pulses at {o.cert_pulse:g} of the actuators' reach)")
+    what = (f"the certification run (every output {o.certification.cert_offset:g} of its range off the "
+            f"operating point, pulses at {o.certification.cert_pulse:g} of the actuators' reach)")
     if not np.isnan(res.stopped_at):
         where = "twice the range" if design.y_range is not None else \
             f"{DIVERGED_SCALES:g} times y_scale (the plant declares no range)"
@@ -198,7 +198,7 @@ def certification_run(design: DesignRecord, steps: int = 1500, seed: int = 1
     res = envelope_run(design, ReferenceController(design), steps, seed)
     gs, u_prev = run_gradients(design, res)
     parts = [gs]
-    if design.options.du_max is not None:
+    if design.options.constraints.du_max is not None:
         parts.append(u_prev)
     if design.qp.y_rows != (0, 0):
         parts.append(run_free_responses(design, res, u_prev))

@@ -9,16 +9,18 @@ import sys
 from ..errors import DesignError
 
 
-def settings(args, plant=None) -> dict:
+def settings(args, plant=None):
     """The ``--config`` file's settings updated by the ``--set`` values; with ``plant``,
-    checked against it (names, choices, ranges) before any numerical work."""
-    from ..design.options import load_config, parse_sets
+    resolved against it (names, choices, ranges checked before any numerical work) into a
+    :class:`~ofmpc_gen.design.settings.ResolvedOptions`, which reads as the settings and
+    which the design takes without resolving again."""
+    from ..design.settings import load_config, parse_sets
     values = {**load_config(args.config), **parse_sets(args.sets)}
-    if plant is not None:
-        from ..design.options import resolve
-        from ..design.plants import get_plant
-        resolve(get_plant(plant), values)
-    return values
+    if plant is None:
+        return values
+    from ..design.settings import resolve
+    from ..design.plants import get_plant
+    return resolve(get_plant(plant), values)
 
 
 def _cmd_plants(args) -> int:

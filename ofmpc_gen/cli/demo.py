@@ -45,7 +45,7 @@ def run_demo(out_root: str = "demo", plant: str = "amb_cone", say: Callable = pr
         f"max |du| = {cl['max_du']:.3g} A, max |dx| = {cl['max_dx']:.3g} m, coil currents "
         f"in [{cl['coil_min_A']:.3f}, {cl['coil_max_A']:.3f}] A")
     from ..sim.scenarios import run
-    res = run("cone-liftup", {"alpha": design.options.alpha}, out_dir, quick=True)
+    res = run("cone-liftup", {"alpha": design.options.weights.alpha}, out_dir, quick=True)
     m = res.metrics
     say(f"simulate cone-liftup --c {out_dir} (seed Fig. 4.6, shortened): final offset "
         f"{m['final_offset_um']:.3g} um, settled in {m['settle_s']:.3g} s, coil currents in "

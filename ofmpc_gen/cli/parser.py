@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from ..design.options import options_help
+from ..design.settings import options_help
 from . import bench as cli_bench
 from . import sim as cli_sim
 from . import sweep as cli_sweep

@@ -64,7 +64,7 @@ def _summary(res) -> str:
 def cmd_simulate(args) -> int:
     """``cli.py simulate``: run one scenario, print its metrics and claims (or JSON), write
     figures."""
-    from ..design.options import parse_sets
+    from ..design.settings import parse_sets
     from ..sim.scenarios import run
     res = run(args.scenario, parse_sets(args.sets), args.c_dir, quick=args.quick)
     paths = res.plot(args.plot) if args.plot else []

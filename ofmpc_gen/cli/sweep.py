@@ -85,14 +85,15 @@ def _metric_list(field: str, text, measured, allow_many: bool = True):
 
 def build_spec(args):
     """The checked :class:`~ofmpc_gen.sweep.SweepSpec` of the command line (DesignError)."""
-    from ..design.options import PLANT_PREFIX, option_names
+    from ..design.options import option_names
+    from ..design.settings import PLANT_PREFIX
     from ..design.plants import get_plant
     from ..sweep.run import SweepSpec
     from ..sweep.space import parse_axes
     from .commands import settings
     plant = os.path.abspath(args.plant) if args.plant.endswith(".py") else args.plant
     spec = get_plant(plant)
-    fixed = settings(args, plant)
+    fixed = dict(settings(args, plant))      # checked against the plant; the values as given
     if args.random is not None and args.random < 1:
         raise DesignError("--random", f"must be a positive number of candidates, got {args.random}")
     axes = parse_axes(args.grid, args.random)

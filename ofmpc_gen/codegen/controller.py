@@ -19,10 +19,9 @@ from ..errors import DesignError
 from .abi import STEP_FLAGS
 from .env import render
 from .fallback import fallback_code
-from .literals import CArray, c_array, c_literal
+from .literals import CArray, c_array, c_literal, nonzeros, product_body
 from .qp.das.model import check_spec
-from .qp.from_record import spec_from_record
-from .sparse import nonzeros, product_body
+from .qp.spec import spec_from_record
 from .targets import has_target_qp, target_kernels, target_prefix
 
 #: Generated dimensions are bounded so that the stack use of step() stays small.
@@ -47,7 +46,7 @@ def _check_generatable(design: DesignRecord) -> None:
     if design.limits is None:
         raise DesignError("u_max", "the C generator needs input limits: a coil map, or u_min "
                                    "and u_max")
-    if o.target == "constrained":
+    if o.constraints.target == "constrained":
         design.target_qp          # refuses an integrator or missing limits
     spec = spec_from_record(design)      # refuses a one-sided output band
     if spec.has_outputs:
@@ -77,7 +76,7 @@ def data_arrays(design: DesignRecord, pid: bool = False) -> List[CArray]:
                               "sensor fault (design.json y_range)", lim),
            c_array("r_limit", "range of each reference, |r - r0| (the controlled outputs' "
                               "y_limit)", Hsel @ lim)]
-    if design.options.observer == "reduced" or pid:
+    if design.options.estimation.observer == "reduced" or pid:
         out.append(c_array("df_a", "reduced observer: derivative-filter pole exp(-Ts / tau_f) "
                                    "per output (design.json dfilter_a)", design.dfilter.a))
     if has_offsets(design):
@@ -205,7 +204,7 @@ def controller_context(design: DesignRecord, design_json: str, pid: bool = False
     return {
         "name": design.name, "NAME": design.name.upper(), "plant": design.info.name,
         "step_flags": STEP_FLAGS,
-        "digest": digest, "Ts": c_literal(design.Ts), "N": design.N, "y_horizon": design.options.y_horizon or design.N,
+        "digest": digest, "Ts": c_literal(design.Ts), "N": design.N, "y_horizon": design.options.constraints.y_horizon or design.N,
         "estimator": design.est.form, "current_form": 1 if design.est.form == "current" else 0,
         "nx": m.nx, "nu": m.nu, "ny": m.ny, "nd": design.aug.nd,
         "nr": design.targets.Hsel.shape[0],
@@ -215,9 +214,9 @@ def controller_context(design: DesignRecord, design_json: str, pid: bool = False
         "output_names": _names(design.info.output_names),
         "dist_names": _names(design.disturbance_state_names),
         "arrays": data_arrays(design, pid), "has_offsets": 1 if has_offsets(design) else 0,
-        "reduced": 1 if design.options.observer == "reduced" or pid else 0,
+        "reduced": 1 if design.options.estimation.observer == "reduced" or pid else 0,
         "pid": 1 if pid else 0, "delta_u": 0 if pid or design.qp.Gp is None else 1,
-        "rate": 1 if design.options.du_max is not None and not pid else 0,
+        "rate": 1 if design.options.constraints.du_max is not None and not pid else 0,
         "nout": 0 if pid else spec.n_out,
         "qp_args": "" if pid else _qp_args(spec),
         "qp_unit": [] if pid else _qp_unit(spec),
@@ -293,8 +292,8 @@ def limit_macros(design: DesignRecord) -> List[Dict[str, str]]:
     lim = design.limits
     if lim is not None and lim.u_min is not None:
         out += [macro("U_MIN", lim.u_min, f"input limits [{unit}]"), macro("U_MAX", lim.u_max)]
-    if design.options.du_max is not None:
-        du = np.broadcast_to(np.asarray(design.options.du_max, float), (design.model.nu,))
+    if design.options.constraints.du_max is not None:
+        du = np.broadcast_to(np.asarray(design.options.constraints.du_max, float), (design.model.nu,))
         out.append(macro("DU_MAX", du, f"rate limit: |u_k - u_(k-1)| per period [{unit}]"))
     if has_offsets(design):
         out += [macro("U0", design.info.u0, f"operating input [{unit}]"),

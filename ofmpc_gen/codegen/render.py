@@ -77,7 +77,7 @@ def render_folder(design_json: str, method: Optional[QpMethod], schedule: Option
     entries = manifest(record.name, tuple(sorted(qp_files)))
     ctx = {**controller_context(record, design_json, pid), **pctx, **_example_context(record),
            "default_float": 1 if default_float else 0,
-           "double_only": 0 if pid else int(record.options.precision == "double"),
+           "double_only": 0 if pid else int(record.options.certification.precision == "double"),
            "qp_method": "none" if pid else method.name,
            "qp_title": "" if pid else method.title,
            "qp_entry": "" if pid else method.entry(record.name),

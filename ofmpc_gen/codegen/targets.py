@@ -17,9 +17,8 @@ import numpy as np
 from ..design.record import DesignRecord
 from ..design.targets import INSIDE_TOL
 from .env import render
-from .literals import c_literal
+from .literals import c_literal, product_body
 from .qp import QpSolverSpec, Schedule, get_method
-from .sparse import product_body
 
 #: The target solver's prefix after the controller's name.
 SUFFIX = "tq"
@@ -32,7 +31,7 @@ def target_prefix(name: str) -> str:
 
 def has_target_qp(record: DesignRecord) -> bool:
     """Whether the design selects its targets with the target QP (``target=constrained``)."""
-    return record.options.target == "constrained"
+    return record.options.constraints.target == "constrained"
 
 
 def target_spec(record: DesignRecord) -> QpSolverSpec:

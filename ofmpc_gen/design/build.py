@@ -19,7 +19,8 @@ from .condense import condense, first_move_gain, loop_radius, pd_gains, previous
 from .region import default_region
 from .estimator import Estimator, block_covariance, derivative_filter, disturbance_scale, kalman
 from .linear import DiscreteModel, discretise, linearise, transform
-from .options import DesignOptions, resolve
+from .options import DesignOptions
+from .settings import resolve
 from .plants import get_plant
 from .plants.base import PlantModel, PlantSpec
 from .record import DesignRecord, PlantInfo
@@ -43,8 +44,8 @@ DEFAULT_TAU_INV = 2500.0
 
 def _u_scale(plant: PlantModel, o: DesignOptions, limits):
     """The alpha rule's input scale: given, else i_max - i0 (coils) or half the input span."""
-    if o.u_scale is not None:
-        return o.u_scale
+    if o.weights.u_scale is not None:
+        return o.weights.u_scale
     if plant.coil is not None:
         return plant.coil.i_max - float(np.max(plant.coil.i0))
     if limits is not None and limits.u_min is not None:
@@ -55,27 +56,27 @@ def _u_scale(plant: PlantModel, o: DesignOptions, limits):
 
 def _weights(model: DiscreteModel, plant: PlantModel, o: DesignOptions, y_scale, limits):
     """(Q, R, P) from alpha (eq. 4.22) or as given."""
-    if o.Q is not None and o.R is not None:
-        Q, R = o.Q, o.R
+    if o.weights.Q is not None and o.weights.R is not None:
+        Q, R = o.weights.Q, o.weights.R
     else:
-        if o.alpha is None and (o.Q is not None or o.R is not None):
-            missing = "R" if o.Q is not None else "Q"
+        if o.weights.alpha is None and (o.weights.Q is not None or o.weights.R is not None):
+            missing = "R" if o.weights.Q is not None else "Q"
             raise DesignError(missing, "give Q and R, or alpha (eq. 4.22)")
-        alpha = DEFAULT_ALPHA if o.alpha is None else o.alpha
-        Qa, Ra = alpha_weights(model, alpha, y_scale, _u_scale(plant, o, limits), o.y_frac,
-                               o.u_frac)
-        Q = Qa if o.Q is None else o.Q
-        R = Ra if o.R is None else o.R
+        alpha = DEFAULT_ALPHA if o.weights.alpha is None else o.weights.alpha
+        Qa, Ra = alpha_weights(model, alpha, y_scale, _u_scale(plant, o, limits), o.weights.y_frac,
+                               o.weights.u_frac)
+        Q = Qa if o.weights.Q is None else o.weights.Q
+        R = Ra if o.weights.R is None else o.weights.R
     Q, R = check_weights(model, Q, R)
     if o.formulation == "delta_u":
-        return Q, R, delta_u_terminal(model, Q, R, o.P)
-    return Q, R, terminal_weight(model, Q, R, o.P)
+        return Q, R, delta_u_terminal(model, Q, R, o.weights.P)
+    return Q, R, terminal_weight(model, Q, R, o.weights.P)
 
 
 def _abs_input_limits(plant: PlantModel, o: DesignOptions):
     """(u_min, u_max) absolute: the options', else the plant's, else None."""
-    if o.u_min is not None or o.u_max is not None:
-        return o.u_min, o.u_max
+    if o.constraints.u_min is not None or o.constraints.u_max is not None:
+        return o.constraints.u_min, o.constraints.u_max
     return plant.input_limits
 
 
@@ -84,18 +85,18 @@ def _scales(plant: PlantModel, o: DesignOptions, ny: int):
     y_range is the option, else the plant's sensor_range, else its output_scale (with a
     notice: a size for the weights is not a sensor's range)."""
     base = plant.output_scale
-    y_scale = per_channel("y_scale", o.y_scale if o.y_scale is not None
+    y_scale = per_channel("y_scale", o.weights.y_scale if o.weights.y_scale is not None
                           else (base if base is not None else 1.0), ny, lower=0.0,
                           lower_open=True)
-    size = () if o.y_scale is not None or base is not None else (
+    size = () if o.weights.y_scale is not None or base is not None else (
         f"y_scale: the plant declares no output_scale, so the outputs' size is taken as 1 "
         f"{_units_text(plant)}: the alpha rule's weights, the certification run's "
         f"offset (cert_offset of it) and noise (1 %) follow it, so a plant written in other "
         f"units gets another controller; give output_scale in the plant or --set "
         f"y_scale=...",)
-    if o.y_range == "off":
+    if o.constraints.y_range == "off":
         return y_scale, None, size
-    rng = o.y_range if o.y_range is not None else plant.sensor_range
+    rng = o.constraints.y_range if o.constraints.y_range is not None else plant.sensor_range
     if rng is not None or base is None:
         return y_scale, None if rng is None else per_channel("y_range", rng, ny, lower=0.0,
                                                               lower_open=True), size
@@ -115,8 +116,8 @@ def _disturbance_model(model: DiscreteModel, o: DesignOptions, pm: PlantModel,
     with output disturbances added on the controlled outputs (rows of ``hsel``) where it has
     fewer than measurements (:func:`~.augment.output_disturbances`), and a notice either
     way."""
-    if o.Bd is not None or o.Cd is not None or model.nd >= model.ny:
-        return augment(model, o.Bd, o.Cd), ()
+    if o.estimation.Bd is not None or o.estimation.Cd is not None or model.nd >= model.ny:
+        return augment(model, o.estimation.Bd, o.estimation.Cd), ()
     controlled = [int(np.argmax(row)) for row in hsel]
     Bd, Cd, added = output_disturbances(model, controlled)
     short = (f"Bd/Cd: the plant has {model.nd} disturbance channel(s) for {model.ny} "
@@ -141,12 +142,12 @@ def _disturbance_variances(aug: AugmentedModel, o: DesignOptions, scale: np.ndar
     (:func:`~.augment.output_disturbances`) take that default unless the list covers them."""
     nd = aug.nd_const
     default = (NOISE_SHARE * disturbance_scale(aug, scale)) ** 2
-    if o.var_wd is None:
+    if o.estimation.var_wd is None:
         return default
-    if np.ndim(o.var_wd) and len(o.var_wd) == nd:
-        return per_channel("var_wd", o.var_wd, nd, lower=0.0)
-    given = per_channel("var_wd", o.var_wd, plant_nd if nd > plant_nd and o.Bd is None
-                        and o.Cd is None else nd, lower=0.0)
+    if np.ndim(o.estimation.var_wd) and len(o.estimation.var_wd) == nd:
+        return per_channel("var_wd", o.estimation.var_wd, nd, lower=0.0)
+    given = per_channel("var_wd", o.estimation.var_wd, plant_nd if nd > plant_nd and o.estimation.Bd is None
+                        and o.estimation.Cd is None else nd, lower=0.0)
     return np.concatenate([given, default[len(given):]])
 
 
@@ -167,20 +168,20 @@ def _estimator(aug: AugmentedModel, o: DesignOptions, scale: np.ndarray, pairs=(
     nx, nd, ny = aug.nx, aug.nd_const, aug.Caug.shape[0]
     plant_nd = nd if plant_nd is None else plant_nd
     var_wd = _disturbance_variances(aug, o, scale, plant_nd)
-    W0 = o.W0 if o.W0 is not None else block_covariance(nx, nd, o.var_wx, var_wd)
-    if aug.ns and o.W0 is None:
-        if o.var_ws is not None:
-            ws = per_channel("var_ws", o.var_ws, aug.ns, lower=0.0)
+    W0 = o.estimation.W0 if o.estimation.W0 is not None else block_covariance(nx, nd, o.estimation.var_wx, var_wd)
+    if aug.ns and o.estimation.W0 is None:
+        if o.estimation.var_ws is not None:
+            ws = per_channel("var_ws", o.estimation.var_ws, aug.ns, lower=0.0)
         else:
             wd = per_channel("var_wd", var_wd, nd, lower=0.0)
             ws = 100.0 * np.array([wd[c] for p in pairs for c in p])
         W0 = np.diag(np.concatenate([np.diag(W0), ws]))
-    if o.V0 is not None:
-        V0 = o.V0
+    if o.estimation.V0 is not None:
+        V0 = o.estimation.V0
     else:
-        wn = (NOISE_SHARE * np.asarray(scale, float)) ** 2 if o.var_wn is None else o.var_wn
+        wn = (NOISE_SHARE * np.asarray(scale, float)) ** 2 if o.estimation.var_wn is None else o.estimation.var_wn
         V0 = np.diag(per_channel("var_wn", wn, ny, lower=0.0))
-    return kalman(aug, W0, V0, o.rho, o.estimator)
+    return kalman(aug, W0, V0, o.estimation.rho, o.estimation.estimator)
 
 
 #: The nominal unconstrained loop must contract at least this much per period.
@@ -216,8 +217,8 @@ def check_stabilising(model: DiscreteModel, K: np.ndarray, o: DesignOptions,
     radius = loop_radius(model.A, model.B, K, Kp)
     if not o.check_stability or (np.isfinite(radius) and radius < 1.0 - STABILITY_MARGIN):
         return
-    on_q = isinstance(o.P, str) and o.P.lower() == "q"
-    dare = isinstance(o.P, str) and o.P.lower() == "dare"
+    on_q = isinstance(o.weights.P, str) and o.weights.P.lower() == "q"
+    dare = isinstance(o.weights.P, str) and o.weights.P.lower() == "dare"
     what = "A - B K" if Kp is None else "on [x; u_prev] (delta_u)"
     raise DesignError("P" if on_q else "N",
                       f"the MPC does not stabilise the plant: the unconstrained closed loop "
@@ -233,10 +234,10 @@ def _spec(plant: "str | PlantSpec") -> PlantSpec:
 def _delta_u_model(model: DiscreteModel, o: DesignOptions) -> AugmentedModel:
     """The delta-u form's disturbance model (seed 2.6: Bd = B, Cd = 0, u-hat = u_prev +
     dhat), or DesignError naming the option that rules it out."""
-    for key, bad, fix in (("Bd", o.Bd is not None, "drop Bd"),
-                          ("Cd", o.Cd is not None, "drop Cd"),
-                          ("unbalance", o.unbalance, "set unbalance=false"),
-                          ("target", o.target != "exact", "set target=exact")):
+    for key, bad, fix in (("Bd", o.estimation.Bd is not None, "drop Bd"),
+                          ("Cd", o.estimation.Cd is not None, "drop Cd"),
+                          ("unbalance", o.estimation.unbalance, "set unbalance=false"),
+                          ("target", o.constraints.target != "exact", "set target=exact")):
         if bad:
             raise DesignError("formulation", f"delta_u lumps every mismatch into the inputs "
                                              f"(Bd = B, Cd = 0) with exact targets, so {key} "
@@ -259,7 +260,10 @@ def build_design(plant: "str | PlantSpec", overrides: Optional[Mapping[str, Any]
         A registered name (``amb_cone``), a path to a ``.py`` file defining ``SPEC``,
         ``module:ATTR``, or a :class:`PlantSpec`.
     overrides : mapping, optional
-        Plant parameters and design options by name (see ``cli.py design --help``).
+        Plant parameters and design options by name (see ``cli.py design --help``), or
+        the :class:`~ofmpc_gen.design.settings.ResolvedOptions` that
+        :func:`~ofmpc_gen.design.settings.resolve` made of them for this plant (then they
+        are not resolved again).
 
     Returns
     -------
@@ -279,12 +283,12 @@ def build_design(plant: "str | PlantSpec", overrides: Optional[Mapping[str, Any]
     delta_u = o.formulation == "delta_u"
     if pm.state_transform is not None:
         model = transform(model, pm.state_transform, pm.transformed_state_names, pm.dist_transform)
-    hsel = selection(pm.output_names, o.controlled, model.nu, pm.controlled)
+    hsel = selection(pm.output_names, o.weights.controlled, model.nu, pm.controlled)
     if delta_u:
         aug, dist_notes = _delta_u_model(model, o), ()
     else:
         aug, dist_notes = _disturbance_model(model, o, pm, hsel)
-    rot = _rotating(pm, lin, o) if o.unbalance else None
+    rot = _rotating(pm, lin, o) if o.estimation.unbalance else None
     if rot is not None:
         aug_c, aug = aug, augment(model, aug.Bd, aug.Cd, rot[1], rot[2])
     y_scale, y_range, notices = _scales(pm, o, model.ny)
@@ -295,10 +299,10 @@ def build_design(plant: "str | PlantSpec", overrides: Optional[Mapping[str, Any]
     Q, R, P = _weights(model, pm, o, y_scale, limits)
     sel = target_selector(model, aug_c if rot else aug, hsel, R)
     y0 = operating_output(pm)
-    qp = condense(model, Q, R, P, o.N, o.M, limits, _minus("y_min", o.y_min, y0),
-                  _minus("y_max", o.y_max, y0), o.du_max, Bd=aug.Bd[:, :aug.nd_const],
-                  Cd=aug.Cd[:, :aug.nd_const], delta_u=delta_u, y_horizon=o.y_horizon,
-                  y_soft=o.y_soft)
+    qp = condense(model, Q, R, P, o.N, o.M, limits, _minus("y_min", o.constraints.y_min, y0),
+                  _minus("y_max", o.constraints.y_max, y0), o.constraints.du_max, Bd=aug.Bd[:, :aug.nd_const],
+                  Cd=aug.Cd[:, :aug.nd_const], delta_u=delta_u, y_horizon=o.constraints.y_horizon,
+                  y_soft=o.constraints.y_soft)
     sync = None
     if rot is not None:
         sync, sel = _synchronous(model, sel, qp, aug, rot, float(pm.w0[pm.spin_input]))
@@ -309,7 +313,7 @@ def build_design(plant: "str | PlantSpec", overrides: Optional[Mapping[str, Any]
     pd, dfilt = _pd_read_off(model, K, o, Ac)
     ref = plant if isinstance(plant, str) else spec.name
     record = DesignRecord(name=o.name, info=PlantInfo.of(pm, ref, y0), options=o,
-                          overrides=dict(overrides or {}), model=model, f0=lin.f0, aug=aug,
+                          overrides=dict(ro.settings), model=model, f0=lin.f0, aug=aug,
                           est=est, targets=sel, Q=Q, R=R, P=P, qp=qp, K=K, pd=pd,
                           dfilter=dfilt, coil=pm.coil, limits=limits, y_scale=y_scale,
                           y_range=y_range, sync=sync, live_plant=pm,
@@ -325,7 +329,7 @@ def _check_late(record: DesignRecord) -> None:
     declared region (region_x / region_d / region_r) and, with target=constrained, the
     target QP (an integrator or missing limits is refused)."""
     default_region(record)
-    if record.options.target == "constrained":
+    if record.options.constraints.target == "constrained":
         record.target_qp
 
 
@@ -336,12 +340,12 @@ def _pd_read_off(model: DiscreteModel, K: np.ndarray, o: DesignOptions, Ac: np.n
     if has_pd_structure(model, Ac):
         # the default bandwidth, at most the sampling rate (a slow loop's filter pole
         # exp(-2500 Ts) would underflow to 0)
-        tau = min(DEFAULT_TAU_INV, 1.0 / model.Ts) if o.pid_tau_inv is None else o.pid_tau_inv
+        tau = min(DEFAULT_TAU_INV, 1.0 / model.Ts) if o.estimation.pid_tau_inv is None else o.estimation.pid_tau_inv
         dfilt = derivative_filter(tau, model.ny, model.Ts)
         if o.formulation == "delta_u":     # its first move also acts on u_prev: no PD
             return None, dfilt
         return pd_gains(K, model, -np.log(dfilt.a) / model.Ts), dfilt
-    if o.observer == "reduced":
+    if o.estimation.observer == "reduced":
         raise DesignError("observer", "the reduced observer needs states [y; dy/dt] with "
                                       "y the measured positions (C = [I 0], dy/dt the second "
                                       "half of the states) and one input per output; use "
@@ -352,8 +356,8 @@ def _pd_read_off(model: DiscreteModel, K: np.ndarray, o: DesignOptions, Ac: np.n
 def _rotating(pm: PlantModel, lin, o: DesignOptions):
     """(pairs, Bs, Rs) of ``unbalance=true`` (:mod:`.synchronous`), or DesignError naming
     the setting that rules it out."""
-    for key, bad in (("y_min", o.y_min is not None), ("y_max", o.y_max is not None),
-                     ("target", o.target != "exact")):
+    for key, bad in (("y_min", o.constraints.y_min is not None), ("y_max", o.constraints.y_max is not None),
+                     ("target", o.constraints.target != "exact")):
         if bad:
             raise DesignError("unbalance", f"unbalance rejection is built for input and rate "
                                            f"limits and exact targets; drop {key}")

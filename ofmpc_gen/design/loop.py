@@ -46,7 +46,7 @@ def controller_ss(d, kind: str = "ofmpc"):
     n = a.Aaug.shape[0]
     if d.qp.Gp is not None:
         return _delta_u_ss(d, K, Gd)
-    if kind == "ofmpc" and d.options.observer == "full":
+    if kind == "ofmpc" and d.options.estimation.observer == "full":
         Gx = np.hstack([-K, Gd])
         if d.est.form == "current":
             Ik = np.eye(n) - d.est.Lc @ a.Caug
@@ -71,7 +71,7 @@ def controller_ss(d, kind: str = "ofmpc"):
 def _delta_u_ss(d, K, Gd):
     """The delta-u form's controller: state [xa; u_prev], u = Gx xa - Kp u_prev with
     Gx = [-K, Gd + Kp Tu] (predictor form, full observer)."""
-    if d.options.observer != "full" or d.est.form != "predictor":
+    if d.options.estimation.observer != "full" or d.est.form != "predictor":
         raise DesignError("formulation", "the sensitivity of the delta-u form is implemented "
                                          "for the full observer in predictor form")
     from .condense import previous_input_gain

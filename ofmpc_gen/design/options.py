@@ -1,17 +1,25 @@
-"""Design options: one frozen :class:`DesignOptions`, the ``--set`` parser and resolution.
+"""Design options: a frozen :class:`DesignOptions` of typed groups, the ``--set`` parser and
+their names (the settings a user writes, :mod:`ofmpc_gen.design.settings`, resolves them
+once).
 
-Every option is a field of :class:`DesignOptions` with its unit and help text in the
-field metadata; the command line's ``--set`` help (:func:`options_help`) and the
-README's option table (:func:`options_table`) are produced from those fields, so the
-three cannot drift apart.  Choices are ``Literal`` types and are checked when the
-options are built.  This module imports no numerical library: the command line can
-parse and check options before it loads CasADi or SciPy.
+:class:`DesignOptions` holds what sets the problem (name, Ts, N, M, the formulation) and
+four groups, each validated where it is built: :class:`WeightOptions` (the cost),
+:class:`EstimationOptions` (the estimator and its disturbance model),
+:class:`ConstraintOptions` (limits, output rows, targets) and
+:class:`CertificationOptions` (the certificate's region and run).  The user writes every
+option by its own name (``--set du_max=0.3``, a config file's key, design.json's
+``options``); :meth:`DesignOptions.of` puts it in its group.  Each option's unit and
+help text are in its field's metadata: the ``--set`` help (:func:`options_help`) and the
+README's option table (:func:`options_table`) are produced from them, so the three
+cannot drift apart.  Choices are ``Literal`` types and are checked when a group is
+built.  This module imports no numerical library: the command line can parse and check
+options before it loads CasADi or SciPy.
 """
 from __future__ import annotations
 
-import json
-from dataclasses import dataclass, field, fields, replace
-from typing import Any, Literal, Mapping, Optional, Tuple, Union, get_args, get_type_hints
+from dataclasses import Field, dataclass, field, fields
+from functools import lru_cache
+from typing import Any, Dict, Literal, Optional, Tuple, Union, get_args, get_type_hints
 
 from ..errors import DesignError
 from ..validate import finite_scalar, int_in
@@ -30,17 +38,190 @@ Formulation = Literal["ofmpc", "delta_u"]
 CertPrecision = Literal["both", "double"]
 
 
-def _opt(default, help_text: str, unit: str = "", group: str = "design"):
-    return field(default=default, metadata={"help": help_text, "unit": unit, "group": group})
+def _opt(default, help_text: str, unit: str = ""):
+    return field(default=default, metadata={"help": help_text, "unit": unit})
+
+
+def _settle(group, names: Optional[Tuple[str, ...]] = None) -> None:
+    """Freeze a group's lists into tuples and check its choices (``Literal`` fields): all
+    its fields, or those in ``names``."""
+    hints = get_type_hints(type(group))
+    for f in fields(group):
+        if names is not None and f.name not in names:
+            continue
+        value = _freeze(getattr(group, f.name))
+        object.__setattr__(group, f.name, value)
+        if getattr(hints[f.name], "__origin__", None) is Literal \
+                and value not in get_args(hints[f.name]):
+            raise DesignError(f.name, f"must be one of {', '.join(get_args(hints[f.name]))}, "
+                                      f"got {value!r}")
+
+
+@dataclass(frozen=True)
+class WeightOptions:
+    """The cost: the alpha rule (eq. 4.22) or Q and R, the terminal weight P, the
+    controlled outputs."""
+
+    alpha: Optional[PerChannel] = _opt(None, "aggressiveness per output in [0, 1], scalar or "
+                                             "list (eq. 4.22); or give Q and R")
+    Q: Optional[Matrix] = _opt(None, "state weight matrix (instead of alpha)")
+    R: Optional[Matrix] = _opt(None, "input weight matrix (instead of alpha)")
+    P: Union[str, Matrix] = _opt("dare", "terminal weight: 'dare' (the Riccati weight), 'Q' "
+                                         "(the seed's) or a matrix")
+    y_frac: float = _opt(0.25, "alpha rule: fraction of the output scale in eq. 4.22a")
+    u_frac: float = _opt(0.5, "alpha rule: fraction of u_max in eq. 4.22b")
+    u_scale: Optional[float] = _opt(None, "alpha rule: the input scale u_max of eq. 4.22b "
+                                          "(default i_max - i0, or half the u_min..u_max "
+                                          "span)", "input units")
+    y_scale: Optional[PerChannel] = _opt(None, "alpha rule: the output scale of eq. 4.22a "
+                                               "(default the plant's output_scale, else 1)",
+                                         "output units")
+    controlled: Optional[Tuple[Union[str, int], ...]] = _opt(
+        None, "the controlled outputs (names or indices; at most as many as inputs; the "
+              "others are measured only); default the plant's, else all")
+
+    def __post_init__(self):
+        _settle(self)
+        _check_alpha(self.alpha)
+        if isinstance(self.controlled, (str, int)):
+            object.__setattr__(self, "controlled", (self.controlled,))
+
+
+@dataclass(frozen=True)
+class EstimationOptions:
+    """The estimator: noise covariances (or variances), Doyle's rho, its form, the observer,
+    the disturbance model (Bd, Cd) and unbalance rejection."""
+
+    W0: Optional[Matrix] = _opt(None, "process noise covariance of [x; d] (instead of var_wx, "
+                                      "var_wd)")
+    V0: Optional[Matrix] = _opt(None, "measurement noise covariance (instead of var_wn)")
+    var_wx: PerChannel = _opt(0.0, "state process-noise variance (scalar or list)")
+    var_wd: Optional[PerChannel] = _opt(None, "disturbance process-noise variance (scalar or "
+                                              "list; default (1 % of the d whose steady-state "
+                                              "effect is y_range)^2: free of d's units)",
+                                        "disturbance units^2")
+    var_wn: Optional[PerChannel] = _opt(None, "measurement noise variance (scalar or list; "
+                                              "default (1 % of y_range, else of y_scale)^2, "
+                                              "the certification run's noise)",
+                                        "output units^2")
+    unbalance: bool = _opt(False, "unbalance rejection: estimate the disturbance that turns "
+                                  "with the rotor (the plant's synchronous pairs, at its "
+                                  "speed omega) and hold the outputs still against it "
+                                  "(docs/scheduling.md)")
+    var_ws: Optional[PerChannel] = _opt(None, "process-noise variance of the rotating "
+                                              "unbalance states (default 100 var_wd of their "
+                                              "channels)")
+    rho: float = _opt(0.0, "Doyle robustification, W = W0 + rho^2 Baug Baug' (rho >= 0)")
+    estimator: EstimatorForm = _opt("predictor", "'predictor' (the seed's form) or 'current' "
+                                                 "(filter form)")
+    observer: ObserverKind = _opt("full", "'full' or 'reduced' (measured positions + filtered "
+                                          "derivatives; only d estimated)")
+    pid_tau_inv: Optional[PerChannel] = _opt(None, "derivative-filter bandwidths 1/tau_f of the "
+                                                   "reduced observer and the PD read-off "
+                                                   "(default 2500, at most 1 / Ts)", "1/s")
+    Bd: Optional[Matrix] = _opt(None, "disturbance input matrix (default: the plant's; where "
+                                      "nd < ny with Cd on the controlled outputs)")
+    Cd: Optional[Matrix] = _opt(None, "disturbance output matrix (default: 0)")
+
+    def __post_init__(self):
+        _settle(self)
+        object.__setattr__(self, "rho", finite_scalar("rho", self.rho, lower=0.0))
+
+
+@dataclass(frozen=True)
+class ConstraintOptions:
+    """What the controller keeps: input limits and rates, the soft output rows, the
+    targets' mode, the measurements' physical range."""
+
+    target: TargetMode = _opt("exact", "'exact' (eq. 2.11) or 'constrained' (small QP keeping "
+                                       "u_t inside the coil limits)")
+    target_share: float = _opt(1.0, "target=constrained: share of every input limit the "
+                                    "steady-state targets may use, in (0, 1]; the rest is "
+                                    "left for regulation (an unstable plant needs some)")
+    y_min: Optional[PerChannel] = _opt(None, "lower output limit (absolute; with y_max) on the "
+                                             "predictions: soft QP rows (y_soft, y_horizon)",
+                                       "output units")
+    y_max: Optional[PerChannel] = _opt(None, "upper output limit (absolute; with y_min)",
+                                       "output units")
+    y_horizon: Optional[int] = _opt(None, "output rows on the predictions k = 1..y_horizon "
+                                          "(default N): fewer rows, a smaller generated "
+                                          "solver")
+    y_soft: float = _opt(0.05, "give of the output rows, relative: on an output's best "
+                               "reached step a lone active row yields y_soft / (1 + y_soft) "
+                               "of the violation the unconstrained move would have (soft "
+                               "rows keep the QP feasible from every state); in (0, 1], "
+                               "smaller is stiffer and harder to certify in float")
+    du_max: Optional[PerChannel] = _opt(None, "input-rate limit |u_k - u_{k-1}| (eq. 2.23), "
+                                              "adds QP rows", "input units")
+    u_min: Optional[PerChannel] = _opt(None, "lower limit of each input (absolute; with u_max; "
+                                             "besides any coil map)", "input units")
+    u_max: Optional[PerChannel] = _opt(None, "upper limit of each input (absolute; with u_min)",
+                                       "input units")
+    y_range: Optional[Union[str, PerChannel]] = _opt(
+        None, "physical range of each measurement: |y - y0| beyond it is a sensor fault (default "
+              "the plant's sensor_range, else output_scale; 'off': no check)", "output units")
+
+    def __post_init__(self):
+        _settle(self)
+        if self.y_horizon is not None:
+            object.__setattr__(self, "y_horizon", int_in("y_horizon", self.y_horizon, 1, 500))
+        object.__setattr__(self, "y_soft", finite_scalar("y_soft", self.y_soft, lower=0.0,
+                                                         lower_open=True, upper=1.0))
+        object.__setattr__(self, "target_share", finite_scalar(
+            "target_share", self.target_share, lower=0.0, lower_open=True, upper=1.0))
+        if isinstance(self.y_range, str) and self.y_range != "off":
+            raise DesignError("y_range", f"must be numbers or 'off', got {self.y_range!r}")
+
+
+@dataclass(frozen=True)
+class CertificationOptions:
+    """What the certificate covers: the declared region and the certification run, and the
+    precisions certified."""
+
+    cert_offset: float = _opt(0.4, "certification run: initial offset of every output, as a "
+                                   "fraction of y_range (or y_scale)")
+    region_x: Optional[PerChannel] = _opt(None, "certified region: half-widths of the state "
+                                                "estimate (design coordinates; default from "
+                                                "the plant)")
+    region_d: Optional[PerChannel] = _opt(None, "certified region: half-widths of the "
+                                                "disturbance estimate (default: the "
+                                                "actuators' reach)")
+    region_r: Optional[PerChannel] = _opt(None, "certified region: half-widths of the "
+                                                "references (default a quarter of the range)")
+    cert_pulse: float = _opt(1.0, "certification run: disturbance pulses, as a fraction of "
+                                  "the actuators' static reach")
+    precision: CertPrecision = _opt("both", "precisions certified: 'both' (double and float) "
+                                            "or 'double' (for a double-precision FPU, when "
+                                            "float cannot be certified; a float build stops "
+                                            "with #error)")
+
+    def __post_init__(self):
+        _settle(self)
+        for key in ("cert_offset", "cert_pulse"):
+            object.__setattr__(self, key, finite_scalar(key, getattr(self, key), lower=0.0,
+                                                        upper=10.0))
+
+
+#: The groups of :class:`DesignOptions`: attribute name -> class.
+GROUPS = {"weights": WeightOptions, "estimation": EstimationOptions,
+          "constraints": ConstraintOptions, "certification": CertificationOptions}
+
+#: Every option in the order of the ``--set`` help, the README table and design.json's
+#: ``options`` (a checked-in design.json is compared byte for byte; tested to hold every
+#: option once).
+OPTION_ORDER = ("name", "Ts", "N", "M", "alpha", "Q", "R", "P", "y_frac", "u_frac", "u_scale", "y_scale", "controlled", "W0", "V0", "var_wx", "var_wd", "var_wn", "unbalance", "var_ws", "rho", "estimator", "observer", "pid_tau_inv", "target", "target_share", "y_min", "y_max", "y_horizon", "y_soft", "du_max", "u_min", "u_max", "y_range", "cert_offset", "region_x", "region_d", "region_r", "cert_pulse", "precision", "Bd", "Cd", "check_stability", "formulation")
 
 
 @dataclass(frozen=True)
 class DesignOptions:
     """Every design option of the offset-free MPC, validated where it can be without the plant.
 
-    Fields hold what the user gave (matrices and lists frozen into tuples); the design
-    stages check shapes against the plant.  ``None`` means "derive it" (see each
-    field's help).  Build one with :func:`resolve`, which applies the plant's defaults.
+    The problem's own settings are fields; the rest are in the groups :attr:`weights`,
+    :attr:`estimation`, :attr:`constraints` and :attr:`certification`.  Build one from
+    options by name with :meth:`of` (or :func:`ofmpc_gen.design.settings.resolve`, which
+    applies the plant's defaults).  Fields hold what the user gave (matrices and lists frozen into tuples);
+    the design stages check shapes against the plant.  ``None`` means "derive it" (see
+    each field's help).
     """
 
     name: Optional[str] = _opt(None, "controller name used as C prefix (default: the plant name)")
@@ -52,108 +233,6 @@ class DesignOptions:
     M: Optional[int] = _opt(None, "control moves, 1 <= M <= N; inputs frozen at u_t after move "
                                   "M-1 (default about 10 decision variables: "
                                   "round(10 / inputs), at most N)")
-    alpha: Optional[PerChannel] = _opt(None, "aggressiveness per output in [0, 1], scalar or "
-                                             "list (eq. 4.22); or give Q and R", group="weights")
-    Q: Optional[Matrix] = _opt(None, "state weight matrix (instead of alpha)", group="weights")
-    R: Optional[Matrix] = _opt(None, "input weight matrix (instead of alpha)", group="weights")
-    P: Union[str, Matrix] = _opt("dare", "terminal weight: 'dare' (the Riccati weight), 'Q' "
-                                         "(the seed's) or a matrix", group="weights")
-    y_frac: float = _opt(0.25, "alpha rule: fraction of the output scale in eq. 4.22a",
-                         group="weights")
-    u_frac: float = _opt(0.5, "alpha rule: fraction of u_max in eq. 4.22b", group="weights")
-    u_scale: Optional[float] = _opt(None, "alpha rule: the input scale u_max of eq. 4.22b "
-                                          "(default i_max - i0, or half the u_min..u_max "
-                                          "span)", "input units", group="weights")
-    y_scale: Optional[PerChannel] = _opt(None, "alpha rule: the output scale of eq. 4.22a "
-                                               "(default the plant's output_scale, else 1)",
-                                         "output units", group="weights")
-    controlled: Optional[Tuple[Union[str, int], ...]] = _opt(
-        None, "the controlled outputs (names or indices; at most as many as inputs; the "
-              "others are measured only); default the plant's, else all", group="weights")
-    W0: Optional[Matrix] = _opt(None, "process noise covariance of [x; d] (instead of var_wx, "
-                                      "var_wd)", group="estimator")
-    V0: Optional[Matrix] = _opt(None, "measurement noise covariance (instead of var_wn)",
-                                group="estimator")
-    var_wx: PerChannel = _opt(0.0, "state process-noise variance (scalar or list)",
-                              group="estimator")
-    var_wd: Optional[PerChannel] = _opt(None, "disturbance process-noise variance (scalar or "
-                                              "list; default (1 % of the d whose steady-state "
-                                              "effect is y_range)^2: free of d's units)",
-                                        "disturbance units^2", group="estimator")
-    var_wn: Optional[PerChannel] = _opt(None, "measurement noise variance (scalar or list; "
-                                              "default (1 % of y_range, else of y_scale)^2, "
-                                              "the certification run's noise)",
-                                        "output units^2", group="estimator")
-    unbalance: bool = _opt(False, "unbalance rejection: estimate the disturbance that turns "
-                                  "with the rotor (the plant's synchronous pairs, at its "
-                                  "speed omega) and hold the outputs still against it "
-                                  "(docs/scheduling.md)", group="estimator")
-    var_ws: Optional[PerChannel] = _opt(None, "process-noise variance of the rotating "
-                                              "unbalance states (default 100 var_wd of their "
-                                              "channels)", group="estimator")
-    rho: float = _opt(0.0, "Doyle robustification, W = W0 + rho^2 Baug Baug' (rho >= 0)",
-                      group="estimator")
-    estimator: EstimatorForm = _opt("predictor", "'predictor' (the seed's form) or 'current' "
-                                                 "(filter form)", group="estimator")
-    observer: ObserverKind = _opt("full", "'full' or 'reduced' (measured positions + filtered "
-                                          "derivatives; only d estimated)", group="estimator")
-    pid_tau_inv: Optional[PerChannel] = _opt(None, "derivative-filter bandwidths 1/tau_f of the "
-                                                   "reduced observer and the PD read-off "
-                                                   "(default 2500, at most 1 / Ts)", "1/s",
-                                             group="estimator")
-    target: TargetMode = _opt("exact", "'exact' (eq. 2.11) or 'constrained' (small QP keeping "
-                                       "u_t inside the coil limits)", group="constraints")
-    target_share: float = _opt(1.0, "target=constrained: share of every input limit the "
-                                    "steady-state targets may use, in (0, 1]; the rest is "
-                                    "left for regulation (an unstable plant needs some)",
-                               group="constraints")
-    y_min: Optional[PerChannel] = _opt(None, "lower output limit (absolute; with y_max) on the "
-                                             "predictions: soft QP rows (y_soft, y_horizon)",
-                                       "output units", group="constraints")
-    y_max: Optional[PerChannel] = _opt(None, "upper output limit (absolute; with y_min)",
-                                       "output units", group="constraints")
-    y_horizon: Optional[int] = _opt(None, "output rows on the predictions k = 1..y_horizon "
-                                          "(default N): fewer rows, a smaller generated "
-                                          "solver", group="constraints")
-    y_soft: float = _opt(0.05, "give of the output rows, relative: on an output's best "
-                               "reached step a lone active row yields y_soft / (1 + y_soft) "
-                               "of the violation the unconstrained move would have (soft "
-                               "rows keep the QP feasible from every state); in (0, 1], "
-                               "smaller is stiffer and harder to certify in float",
-                         group="constraints")
-    du_max: Optional[PerChannel] = _opt(None, "input-rate limit |u_k - u_{k-1}| (eq. 2.23), "
-                                              "adds QP rows", "input units",
-                                        group="constraints")
-    u_min: Optional[PerChannel] = _opt(None, "lower limit of each input (absolute; with u_max; "
-                                             "besides any coil map)", "input units",
-                                       group="constraints")
-    u_max: Optional[PerChannel] = _opt(None, "upper limit of each input (absolute; with u_min)",
-                                       "input units", group="constraints")
-    y_range: Optional[Union[str, PerChannel]] = _opt(
-        None, "physical range of each measurement: |y - y0| beyond it is a sensor fault (default "
-              "the plant's sensor_range, else output_scale; 'off': no check)", "output units",
-        group="constraints")
-    cert_offset: float = _opt(0.4, "certification run: initial offset of every output, as a "
-                                   "fraction of y_range (or y_scale)", group="certification")
-    region_x: Optional[PerChannel] = _opt(None, "certified region: half-widths of the state "
-                                                "estimate (design coordinates; default from "
-                                                "the plant)", group="certification")
-    region_d: Optional[PerChannel] = _opt(None, "certified region: half-widths of the "
-                                                "disturbance estimate (default: the "
-                                                "actuators' reach)", group="certification")
-    region_r: Optional[PerChannel] = _opt(None, "certified region: half-widths of the "
-                                                "references (default a quarter of the range)",
-                                          group="certification")
-    cert_pulse: float = _opt(1.0, "certification run: disturbance pulses, as a fraction of "
-                                  "the actuators' static reach", group="certification")
-    precision: CertPrecision = _opt("both", "precisions certified: 'both' (double and float) "
-                                            "or 'double' (for a double-precision FPU, when "
-                                            "float cannot be certified; a float build stops "
-                                            "with #error)", group="certification")
-    Bd: Optional[Matrix] = _opt(None, "disturbance input matrix (default: the plant's; where "
-                                      "nd < ny with Cd on the controlled outputs)",
-                                group="estimator")
-    Cd: Optional[Matrix] = _opt(None, "disturbance output matrix (default: 0)", group="estimator")
     check_stability: bool = _opt(True, "refuse a design whose unconstrained loop A - B K is "
                                        "not stable (false: for analysis only; such a design "
                                        "cannot be generated)")
@@ -161,14 +240,13 @@ class DesignOptions:
                                              "'delta_u' (section 2.6: R weighs the moves "
                                              "u_k - u_(k-1), Bd = B, Cd = 0; P=dare is the "
                                              "delta-u model's Riccati weight)")
+    weights: WeightOptions = field(default_factory=WeightOptions)
+    estimation: EstimationOptions = field(default_factory=EstimationOptions)
+    constraints: ConstraintOptions = field(default_factory=ConstraintOptions)
+    certification: CertificationOptions = field(default_factory=CertificationOptions)
 
     def __post_init__(self):
-        for f in fields(self):
-            object.__setattr__(self, f.name, _freeze(getattr(self, f.name)))
-        for key, allowed in choices().items():
-            if getattr(self, key) not in allowed:
-                raise DesignError(key, f"must be one of {', '.join(allowed)}, "
-                                       f"got {getattr(self, key)!r}")
+        _settle(self, tuple(f.name for f in _own_fields()))
         if self.Ts is None:
             raise DesignError("Ts", "no sampling time: give --set Ts=<seconds>")
         object.__setattr__(self, "Ts", finite_scalar("Ts", self.Ts, lower=0.0, lower_open=True))
@@ -179,26 +257,38 @@ class DesignOptions:
             if self.N is not None and M > self.N:
                 raise DesignError("M", f"must satisfy 1 <= M <= N = {self.N}, got {M}")
             object.__setattr__(self, "M", M)
-        object.__setattr__(self, "rho", finite_scalar("rho", self.rho, lower=0.0))
-        if self.y_horizon is not None:
-            object.__setattr__(self, "y_horizon", int_in("y_horizon", self.y_horizon, 1,
-                                                         self.N or 500))
-        object.__setattr__(self, "y_soft", finite_scalar("y_soft", self.y_soft, lower=0.0,
-                                                         lower_open=True, upper=1.0))
-        _check_alpha(self.alpha)
-        object.__setattr__(self, "target_share", finite_scalar(
-            "target_share", self.target_share, lower=0.0, lower_open=True, upper=1.0))
-        for key in ("cert_offset", "cert_pulse"):
-            object.__setattr__(self, key, finite_scalar(key, getattr(self, key), lower=0.0,
-                                                        upper=10.0))
-        if isinstance(self.controlled, (str, int)):
-            object.__setattr__(self, "controlled", (self.controlled,))
-        if isinstance(self.y_range, str) and self.y_range != "off":
-            raise DesignError("y_range", f"must be numbers or 'off', got {self.y_range!r}")
+        if self.constraints.y_horizon is not None and self.N is not None:
+            int_in("y_horizon", self.constraints.y_horizon, 1, self.N)
         name = self.name
         if not isinstance(name, str) or not name.isidentifier() or not name.isascii() \
                 or name.startswith("_"):
             raise DesignError("name", f"must be a C identifier (letters, digits, _), got {name!r}")
+
+    @classmethod
+    def of(cls, **values) -> "DesignOptions":
+        """The options from values by option name (``--set`` keys), each put in its group.
+
+        Raises
+        ------
+        DesignError
+            Naming an unknown option, or a value that is not allowed.
+        """
+        where = _group_of()
+        parts: Dict[str, dict] = {g: {} for g in GROUPS}
+        top = {}
+        for key, value in values.items():
+            if key not in where:
+                raise DesignError(key, f"unknown option; design options: "
+                                       f"{', '.join(sorted(where))}")
+            (top if where[key] is None else parts[where[key]])[key] = value
+        return cls(**top, **{g: GROUPS[g](**parts[g]) for g in GROUPS})
+
+    def value(self, name: str) -> Any:
+        """The option called ``name`` (in its group or of the problem)."""
+        group = _group_of().get(name, "")
+        if group == "":
+            raise DesignError(name, "unknown option")
+        return getattr(self if group is None else getattr(self, group), name)
 
     def with_plant(self, nu: int, radius: float) -> "DesignOptions":
         """These options with the horizon and the moves set: as given, else from the plant
@@ -208,15 +298,38 @@ class DesignOptions:
             return self
         M = self.M if self.M is not None else default_moves(self.N or 500, nu)
         N = self.N if self.N is not None else default_horizon(radius, M)
-        return replace(self, N=N, M=min(M, N))
+        return self.replace(N=N, M=min(M, N))
 
     def to_json_dict(self) -> dict:
-        """The options as JSON values (tuples as lists)."""
-        return {f.name: _thaw(getattr(self, f.name)) for f in fields(self)}
+        """The options by name as JSON values (tuples as lists), in :data:`OPTION_ORDER`."""
+        return {name: _thaw(self.value(name)) for name in OPTION_ORDER}
 
     def replace(self, **changes) -> "DesignOptions":
-        """A copy with some fields changed (validated again)."""
-        return replace(self, **changes)
+        """A copy with some options (by name) changed, validated again."""
+        return DesignOptions.of(**{**{n: self.value(n) for n in OPTION_ORDER}, **changes})
+
+
+def _own_fields() -> Tuple[Field, ...]:
+    """The problem's own fields of :class:`DesignOptions` (not the groups)."""
+    return tuple(f for f in fields(DesignOptions) if f.name not in GROUPS)
+
+
+@lru_cache(maxsize=None)
+def _group_of() -> Dict[str, Optional[str]]:
+    """Option name -> its group's attribute (None: a field of DesignOptions itself)."""
+    out: Dict[str, Optional[str]] = {f.name: None for f in _own_fields()}
+    for g, cls in GROUPS.items():
+        out.update({f.name: g for f in fields(cls)})
+    return out
+
+
+def option_fields() -> Tuple[Field, ...]:
+    """Every option's field (name, default, help and unit in its metadata), in
+    :data:`OPTION_ORDER`."""
+    by_name = {f.name: f for f in _own_fields()}
+    for cls in GROUPS.values():
+        by_name.update({f.name: f for f in fields(cls)})
+    return tuple(by_name[n] for n in OPTION_ORDER)
 
 
 def _freeze(v):
@@ -246,155 +359,19 @@ def _check_alpha(alpha) -> None:
 
 def choices() -> dict:
     """Option name -> allowed words, from the ``Literal`` field types."""
-    hints = get_type_hints(DesignOptions)
-    return {f.name: get_args(hints[f.name]) for f in fields(DesignOptions)
+    hints: Dict[str, Any] = {}
+    for cls in (DesignOptions, *GROUPS.values()):
+        hints.update(get_type_hints(cls))
+    return {f.name: get_args(hints[f.name]) for f in option_fields()
             if getattr(hints[f.name], "__origin__", None) is Literal}
 
 
 def option_names() -> Tuple[str, ...]:
     """Names of every design option."""
-    return tuple(f.name for f in fields(DesignOptions))
+    return OPTION_ORDER
 
 
-def _describe(f) -> str:
-    unit = f.metadata.get("unit", "")
-    return f.metadata["help"] + (f" [{unit}]" if unit else "")
-
-
-def options_help() -> str:
-    """One line per option for ``--set`` help: name, default, unit and meaning."""
-    return "\n".join(f"  {f.name:<12} {_describe(f)} (default {f.default!r})"
-                     for f in fields(DesignOptions))
-
-
-def options_table() -> str:
-    """The README's Markdown table of the design options (tested to match the README)."""
-    rows = ["| option | default | meaning |", "|---|---|---|"]
-    for f in fields(DesignOptions):
-        default = "-" if f.default is None else f"`{f.default!r}`"
-        rows.append(f"| `{f.name}` | {default} | {_describe(f).replace('|', '/')} |")
-    return "\n".join(rows)
-
-
-def parse_value(text: str) -> Any:
-    """A --set value: JSON (numbers, lists, true/false) or a bare word."""
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError:
-        pass
-    try:
-        return float(text)  # accepts 'nan', 'inf' so that validation can name them
-    except ValueError:
-        return text
-
-
-def load_config(path: Optional[str]) -> dict:
-    """A JSON object of KEY: VALUE design settings (the same keys as --set)."""
-    if path is None:
-        return {}
-    try:
-        with open(path, encoding="utf-8") as fh:
-            text = fh.read()
-    except OSError as exc:
-        raise DesignError("--config", f"cannot read {path!r}: {exc.strerror}") from None
-    except UnicodeDecodeError:
-        raise DesignError("--config", f"{path!r} is not UTF-8 text") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise DesignError("--config", f"{path!r} is not valid JSON (line {exc.lineno}, column "
-                                      f"{exc.colno}: {exc.msg})") from None
-    if not isinstance(data, dict):
-        raise DesignError("--config", f"{path!r} must hold a JSON object of KEY: VALUE settings")
-    return data
-
-
-def parse_sets(items) -> dict:
-    """['Ts=1e-3', 'alpha=[0.2,0.2,0.2,0.2,0.2]'] -> {'Ts': 0.001, 'alpha': [...]}"""
-    out = {}
-    for item in items or []:
-        if "=" not in item:
-            raise DesignError("--set", f"expected KEY=VALUE, got {item!r}")
-        key, _, val = item.partition("=")
-        key = key.strip()
-        if not key:
-            raise DesignError("--set", f"empty key in {item!r}")
-        out[key] = parse_value(val.strip())
-    return out
-
-
-@dataclass(frozen=True)
-class ResolvedOptions:
-    """Overrides split into plant parameters and validated design options."""
-
-    plant_overrides: Mapping[str, Any]
-    options: DesignOptions
-    explicit: frozenset
-
-
-#: The prefix that names a plant parameter in ``--set`` (``plant.M=1.5``: the cart mass,
-#: not the design option M); a bare name that is no design option also names one.
-PLANT_PREFIX = "plant."
-
-#: A user value of one of these replaces plant defaults of the keys listed.
-_REPLACES = {"alpha": ("Q", "R"), "Q": ("alpha",), "R": ("alpha",),
-             "var_wx": ("W0",), "var_wd": ("W0",), "var_wn": ("V0",)}
-
-
-def resolve(spec, overrides: Optional[Mapping[str, Any]]) -> ResolvedOptions:
-    """Split ``overrides`` into plant parameters and design options; apply defaults.
-
-    Parameters
-    ----------
-    spec : PlantSpec
-        The plant (its parameter names and ``design_defaults``).
-    overrides : mapping
-        ``--set``-style values: plant parameters and design options by name.
-
-    Raises
-    ------
-    DesignError
-        Naming an unknown key (with the known ones) or an invalid option.
-    """
-    overrides = dict(overrides or {})
-    pnames = {p.name for p in spec.params}
-    known = option_names()
-    plant_ov, design_ov = {}, {}
-    for k, v in overrides.items():
-        if k.startswith(PLANT_PREFIX):
-            name = k[len(PLANT_PREFIX):]
-            if name not in pnames:
-                raise DesignError(k, f"is not a parameter of plant {spec.name}; its "
-                                     f"parameters: {', '.join(sorted(pnames)) or 'none'}")
-            if name in plant_ov:
-                raise DesignError(k, f"given twice (as {name} and {k})")
-            plant_ov[name] = v
-        elif k in pnames and k not in known:     # a bare name that is no option
-            if k in plant_ov:
-                raise DesignError(k, f"given twice (as {k} and {PLANT_PREFIX}{k})")
-            plant_ov[k] = v
-        else:
-            design_ov[k] = v
-    unknown = sorted(k for k in design_ov if k not in known)
-    if unknown:
-        raise DesignError(unknown[0], f"unknown option; design options: "
-                                      f"{', '.join(sorted(known))}; plant parameters "
-                                      f"of {spec.name}: {', '.join(sorted(pnames))}")
-    defaults = dict(spec.design_defaults)
-    for key in design_ov:
-        for dropped in _REPLACES.get(key, ()):
-            defaults.pop(dropped, None)
-    values = {**defaults, **design_ov}
-    values.setdefault("name", None)
-    if values["name"] is None:
-        values["name"] = spec.name
-    try:
-        opts = DesignOptions(**values)
-    except TypeError as exc:  # a plant default naming no option: a bug in the plant
-        raise DesignError("plant", f"{spec.name}: bad design default ({exc})") from None
-    return ResolvedOptions(plant_overrides=plant_ov, options=opts,
-                           explicit=frozenset(overrides))
-
-
-__all__ = ["DEFAULT_HORIZON", "PLANT_PREFIX", "DEFAULT_VARIABLES", "TAIL_GROWTH", "default_horizon", "DesignOptions", "ResolvedOptions", "choices", "default_moves", "load_config", "option_names",
-           "options_help", "options_table", "parse_sets", "parse_value", "resolve"]
+__all__ = ["CertificationOptions", "ConstraintOptions", "DEFAULT_HORIZON", "DEFAULT_VARIABLES",
+           "DesignOptions", "EstimationOptions", "GROUPS", "OPTION_ORDER", "TAIL_GROWTH",
+           "WeightOptions", "choices", "default_horizon", "default_moves", "option_fields",
+           "option_names"]

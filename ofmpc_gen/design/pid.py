@@ -34,10 +34,10 @@ def require_pd(design: DesignRecord) -> None:
         raise DesignError("controller", "the PID read-off needs states [y; dy/dt] with y the "
                                         "measured positions (C = [I 0]) and one input per "
                                         "output; use --controller mpc")
-    if design.options.target != "exact":
+    if design.options.constraints.target != "exact":
         raise DesignError("target", "the PID read-off is generated with exact targets (no "
                                     "target QP); use target=exact, or --controller mpc")
-    if design.options.du_max is not None:
+    if design.options.constraints.du_max is not None:
         raise DesignError("du_max", "the PID read-off has no rate limit (its command is "
                                     "only shrunk into the input limits); drop du_max, or "
                                     "--controller mpc")

@@ -92,7 +92,7 @@ class DesignRecord:
         elif len(names) != self.aug.nd_const:          # a Bd of the user's, or added ones
             names = tuple(self._added_name(j) if j >= len(names) else names[j]
                           for j in range(self.aug.nd_const)) \
-                if self.options.Bd is None and self.options.Cd is None \
+                if self.options.estimation.Bd is None and self.options.estimation.Cd is None \
                 else tuple(f"d{i + 1}" for i in range(self.aug.nd_const))
         if self.sync is None:
             return names
@@ -124,7 +124,7 @@ class DesignRecord:
         """The constrained target selector's QP (``target=constrained``, :class:`TargetQp`);
         DesignError when the plant has an integrator or no input limits."""
         return target_qp(self.model, self.targets, self.limits, self.R, self.y_scale,
-                         self.options.target_share)
+                         self.options.constraints.target_share)
 
     def gradient(self, dx: np.ndarray, ut: np.ndarray, dhat: np.ndarray,
                  u_prev: Optional[np.ndarray] = None) -> np.ndarray:
@@ -167,7 +167,7 @@ class DesignRecord:
     def uses_u_prev(self) -> bool:
         """Whether the QP depends on the last command (rate rows, or the delta-u form's
         gradient): then theta and the certificate's region hold u_prev."""
-        return self.options.du_max is not None or self.qp.Gp is not None
+        return self.options.constraints.du_max is not None or self.qp.Gp is not None
 
     def controller(self, kind: str = "ofmpc") -> "control.StateSpace":
         """The unconstrained controller as a python-control ``StateSpace`` from the
@@ -356,10 +356,10 @@ def record_from_dict(data: dict) -> DesignRecord:
                                          "regenerate the folder with this version")
     model, aug, sync = _model_from(data)
     nx, nu = model.nx, model.nu
-    options = DesignOptions(**data["options"], **{k: data[k] for k in TOP_LEVEL_OPTIONS})
+    options = DesignOptions.of(**data["options"], **{k: data[k] for k in TOP_LEVEL_OPTIONS})
     est = Estimator(L=_arr(data, "L"), Lc=_arr(data, "Lc"), Pcov=_arr(data, "Pcov"),
-                    W=_arr(data, "W"), V=_arr(data, "V"), rho=float(options.rho),
-                    form=options.estimator,
+                    W=_arr(data, "W"), V=_arr(data, "V"), rho=float(options.estimation.rho),
+                    form=options.estimation.estimator,
                     spectral_radius=float(data["estimator_spectral_radius"]))
     targets = TargetSelector(T=_arr(data, "target"), Hsel=_arr(data, "Hsel"), nx=nx, nu=nu)
     coil, limits, pd, dfilter = _limits_from(data, nu)

@@ -159,7 +159,7 @@ class ReferenceController:
         xhat, dhat = xa_now[:nx], xa_now[nx:]
         if not self.offset_free:
             xt, ut = np.zeros(nx), np.zeros(d.model.nu)
-        elif d.options.target == "constrained" and d.limits is not None:
+        elif d.options.constraints.target == "constrained" and d.limits is not None:
             xt, ut = constrained_target(d.target_qp, d.targets, dhat, r)
         else:
             xt, ut = d.targets(dhat, r)
@@ -176,7 +176,7 @@ class ReferenceController:
     @property
     def uses_filtered_state(self) -> bool:
         """Whether the command starts from [y; filtered dy/dt] (the reduced observer)."""
-        return self.d.options.observer == "reduced"
+        return self.d.options.estimation.observer == "reduced"
 
     def _command(self, xq, dhat, xt, ut):
         """(du, status, z) of one period: the QP from state ``xq`` and the targets."""
@@ -201,7 +201,7 @@ class ReferenceController:
         limits (:func:`~.limits.shrink_plan`): a defined, feasible command when the exact
         QP fails, as the C's fallback plan."""
         d, lim = self.d, self.d.limits
-        du = d.options.du_max
+        du = d.options.constraints.du_max
         return shrink_plan(lim.A, lim.up, lim.lo, -np.linalg.solve(d.qp.H, g),
                            float(np.finfo(float).eps),
                            None if du is None else np.broadcast_to(

@@ -183,12 +183,12 @@ def default_region(d: DesignRecord) -> Region:
     o, scale = d.options, run_scale(d)
     Hsel = d.targets.Hsel
     src = {}
-    if o.region_x is not None:
-        x, src["xhat"] = per_channel("region_x", o.region_x, d.model.nx, lower=0.0), "given"
+    if o.certification.region_x is not None:
+        x, src["xhat"] = per_channel("region_x", o.certification.region_x, d.model.nx, lower=0.0), "given"
     else:
         x, src["xhat"] = _state_box(d, scale)
-    if o.region_d is not None:
-        dd, src["dhat"] = per_channel("region_d", o.region_d, d.aug.nd_const,
+    if o.certification.region_d is not None:
+        dd, src["dhat"] = per_channel("region_d", o.certification.region_d, d.aug.nd_const,
                                       lower=0.0), "given"
     else:
         dd, src["dhat"] = disturbance_reach(d, estimated=True), \
@@ -196,8 +196,8 @@ def default_region(d: DesignRecord) -> Region:
     if d.sync is not None:   # the rotating states: up to their channels' box
         dd = np.concatenate([dd, [dd[c] for p in d.sync.pairs for c in p]])
         src["dhat"] += "; the rotating unbalance states as their channels"
-    if o.region_r is not None:
-        r, src["r"] = per_channel("region_r", o.region_r, Hsel.shape[0], lower=0.0), "given"
+    if o.certification.region_r is not None:
+        r, src["r"] = per_channel("region_r", o.certification.region_r, Hsel.shape[0], lower=0.0), "given"
     else:
         r, src["r"] = 0.25 * (Hsel @ scale), "derived: a quarter of the controlled outputs' range"
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(dd))):
@@ -249,7 +249,7 @@ def parameter_map(d: DesignRecord) -> np.ndarray:
     Gt, Ut = gradient_map(d)
     rows = [Gt]
     nu = d.model.nu
-    if d.options.du_max is not None:     # u_prev in the QP's units
+    if d.options.constraints.du_max is not None:     # u_prev in the QP's units
         rows.append(np.hstack([np.zeros((nu, Gt.shape[1] - nu)),
                                np.diag(1.0 / qp_input_scale(d))]))
     if d.qp.y_rows != (0, 0):

@@ -124,8 +124,8 @@ def check_cells(designs: Sequence[DesignRecord]) -> None:
     for d in designs[1:]:
         same = (d.model.nx == first.model.nx and d.model.nu == first.model.nu
                 and d.aug.Aaug.shape == first.aug.Aaug.shape and d.M == first.M
-                and d.options.observer == first.options.observer
-                and d.options.estimator == first.options.estimator)
+                and d.options.estimation.observer == first.options.estimation.observer
+                and d.options.estimation.estimator == first.options.estimation.estimator)
         if not same:
             raise DesignError("--schedule", "the cells' designs differ in size or options; a "
                                             "scheduled controller needs one structure")

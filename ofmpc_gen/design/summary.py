@@ -51,9 +51,9 @@ def design_summary(d: DesignRecord) -> str:
         f"  open-loop spectral radius {max(abs(np.linalg.eigvals(m.A))):.6f}, "
         f"closed loop ({'on [x; u_prev]' if du else 'A - BK'}) {d.closed_loop_radius:.6f}",
         f"  estimator: {d.est.form} form, rho = {d.est.rho:g}, spectral radius "
-        f"{d.est.spectral_radius:.6f}, observer = {d.options.observer}",
+        f"{d.est.spectral_radius:.6f}, observer = {d.options.estimation.observer}",
         f"  QP: {qp.nv} variables, {qp.nc} constraints, cond(H) = {cond_h:.4g}, "
-        f"terminal weight P = {d.options.P if isinstance(d.options.P, str) else 'given'}",
+        f"terminal weight P = {d.options.weights.P if isinstance(d.options.weights.P, str) else 'given'}",
     ]
     if du:
         lines.append("  formulation delta_u (seed 2.6): R weighs the moves u_k - u_(k-1), "

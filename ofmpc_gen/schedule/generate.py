@@ -93,7 +93,7 @@ def scheduler_files(settings: ScheduleSettings, grid: ScheduleGrid,
     for rec, meth in zip(records, cell_methods):
         entries = manifest(rec.name, qp_files(rec, meth))
         lib_sources += [f"{rec.name}/{f}" for f in files_of(entries, "library", compiled=True)]
-    reduced = first.options.observer == "reduced"
+    reduced = first.options.estimation.observer == "reduced"
     info = first.info
     cells = [{"name": r.name, "NAME": r.name.upper(), "lo": f"{c.lo:.6g}", "hi": f"{c.hi:.6g}",
               "at": f"{c.at:.6g}", "rpm": _rpm(grid.unit, c.at)}

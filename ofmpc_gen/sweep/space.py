@@ -90,7 +90,7 @@ def _range(key: str, text: str) -> Optional[Axis]:
 
 def parse_axis(text: str) -> Axis:
     """One ``--grid KEY=V1,V2,...`` (or ``KEY=LO:HI[:log]``) argument."""
-    from ..design.options import parse_value
+    from ..design.settings import parse_value
     key, eq, rest = text.partition("=")
     key = key.strip()
     if not eq or not key or not rest.strip():

@@ -59,9 +59,9 @@ def fuzz_context(design) -> dict:
             "Ku": [[c_literal(float(v)) for v in row] for row in A],
             "i0": [c_literal(v) for v in i0], "i_max": [c_literal(v) for v in hi],
             "i_min": [c_literal(v) for v in (np.zeros_like(hi) if lo is None else lo)],
-            "has_rate": 0 if design.options.du_max is None else 1,
+            "has_rate": 0 if design.options.constraints.du_max is None else 1,
             "du_max": [c_literal(float(v)) for v in np.broadcast_to(
-                np.asarray(design.options.du_max if design.options.du_max is not None
+                np.asarray(design.options.constraints.du_max if design.options.constraints.du_max is not None
                            else 0.0, float), (A.shape[1],))]}
 
 

@@ -19,8 +19,7 @@ from dataclasses import dataclass
 from typing import Dict, Mapping, Optional, Tuple
 
 from ...errors import DesignError
-from .from_record import spec_from_record
-from .spec import QpSolverSpec
+from .spec import QpSolverSpec, spec_from_record
 
 #: Precisions every generated controller is built and certified in.
 PRECISIONS = ("double", "float")

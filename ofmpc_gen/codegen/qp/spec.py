@@ -8,35 +8,32 @@ h = [b_up; b_lo] per move.  The rows are the design's input limits: coil current
 (Ku, b_up = i_max - i0, b_lo = i0 - i_min) and/or per-input limits (rows I).
 
 An input far from size 1 (a heater in W, a force in kN) is measured in a power-of-two unit
-near its size (``u_scale``, :func:`ofmpc_gen.design.region.qp_input_scale`): the QP's
-z_i = du_i / s_i, its data are H = S H_u S, Ku S (each row and its bounds divided by a
-power of two), du_max / s, Gy S (S = diag(s) over the moves), and an instance is
-[S g_u; u_prev / s; f] (:meth:`QpSolverSpec.to_qp`).  The generated ``<name>_qp_solve``
-scales on the way in and out, so its callers see the design's units; the certificate's
-figures are in the QP's.
+near its size (``u_scale``, :func:`ofmpc_gen.design.region.qp_input_scale`; the data below
+in that unit, :func:`spec_from_record`); ``<name>_qp_solve`` scales on the way in and out.
 
 With a rate limit ``du_max`` (eq. 2.23) the rows |u_k - u_{k-1}| <= du_max follow, move by
 move (``+D_k`` then ``-D_k``), with u_{-1} = u_prev, the previous period's input: their
-right-hand side moves with it, h(s) = h + E_s s with s = u_prev.  An *instance* of the QP is
-then p = [g; u_prev] (:attr:`QpSolverSpec.n_param` entries; g alone without rate rows), and
-holding u_prev, z = [u_prev; ...; u_prev], is always feasible.
+right-hand side moves with it, h(s) = h + E_s s with s = u_prev; holding u_prev is always
+feasible.
 
 With output limits (``y_min`` / ``y_max``) the input rows are followed by the output rows,
 per constrained prediction step k the rows ``+Gy_k`` (y_max) then ``-Gy_k`` (y_min), whose
 right-hand side is the band less the prediction's free response f (the part of y_k that z
 does not move: it depends on the state estimate, the disturbance and the targets):
-``Gy z <= y_up - f``, ``-Gy z <= f - y_lo``.  They are *soft*: a violation s costs
-|s|^2 / (2 delta) (:func:`ofmpc_gen.design.exact_qp.soften`), so the QP stays feasible
-from every state.  The instance is then p = [g; u_prev; f] (u_prev with rate rows only).
-:class:`QpSolverSpec` validates this data once; every QP method reads it.
+``Gy z <= y_up - f``, ``-Gy z <= f - y_lo``, *soft* (a violation s costs |s|^2 / (2 delta),
+:func:`ofmpc_gen.design.exact_qp.soften`).  An instance of the QP is p = [g; u_prev; f]
+(:attr:`QpSolverSpec.n_param`; each part where it exists).  :class:`QpSolverSpec`
+validates this data once; every QP method reads it.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+import weakref
+from dataclasses import dataclass, replace
 from typing import Optional
 
 import numpy as np
 
+from ...design.region import qp_input_scale
 from ...errors import DesignError
 from ...validate import int_in, matrix, psd
 
@@ -229,16 +226,12 @@ class QpSolverSpec:
         """(nv,) the unit of every entry of z (s over the moves; ones without scaling)."""
         return np.tile(np.ones(self.nu) if self.u_scale is None else self.u_scale, self.M)
 
-    def instance_scale(self) -> np.ndarray:
-        """(n_param,) v with the QP's instance p = v * [g; u_prev; f] of the design's
-        (:attr:`z_scale` on g, 1 / s on u_prev, 1 on the free responses)."""
-        s = np.ones(self.nu) if self.u_scale is None else self.u_scale
-        return np.concatenate([self.z_scale, 1.0 / s if self.has_rate else np.zeros(0),
-                               np.ones(self.n_out)])
-
     def to_qp(self, p) -> np.ndarray:
-        """Instances (rows) in the design's units -> the QP's (exact: powers of two)."""
-        return np.asarray(p, float) * self.instance_scale()
+        """Instances (rows) in the design's units -> the QP's, exactly: g times
+        :attr:`z_scale`, u_prev / s, the free responses as they are."""
+        s = np.ones(self.nu) if self.u_scale is None else self.u_scale
+        return np.asarray(p, float) * np.concatenate(
+            [self.z_scale, 1.0 / s if self.has_rate else np.zeros(0), np.ones(self.n_out)])
 
     def soft(self) -> np.ndarray:
         """(nc,) softness of every row: y_soft on both rows of an output pair, 0 (hard)
@@ -319,9 +312,86 @@ class QpSolverSpec:
         """h of instance ``p`` = [g; u_prev; f]."""
         return self.h(self.split(p)[1])
 
-    def hold(self, u_prev) -> np.ndarray:
-        """z holding u_prev over every move (feasible when u_prev meets the input rows)."""
-        return np.tile(np.asarray(u_prev, float).reshape(-1), self.M)
+
+#: The specs built, per record (frozen) and name: one generate asks for them a dozen times.
+_SPECS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 
-__all__ = ["QpSolverSpec"]
+def spec_from_record(record, *, name: Optional[str] = None) -> QpSolverSpec:
+    """The solver data of a :class:`~ofmpc_gen.design.DesignRecord`, in the QP's input
+    units (built once per record and name; the record and the spec are frozen).  A
+    DesignError when the design's QP is not the per-move input rows (with rate and output
+    rows) the solvers implement, or has no input limits at all."""
+    known = _SPECS.setdefault(record, {})
+    key = name or record.name
+    if key not in known:
+        known[key] = _build_spec(record, key)
+    return known[key]
+
+
+def _build_spec(record, name: str) -> QpSolverSpec:
+    """:func:`spec_from_record`'s work."""
+    lim = record.limits
+    if lim is None:
+        raise DesignError("u_max", "the generated QP solver needs input limits: a coil map, "
+                                   "or u_min and u_max")
+    du = record.options.constraints.du_max
+    qp = record.qp
+    G, h = np.asarray(qp.G, float), np.asarray(qp.h, float).reshape(-1)
+    du = None if du is None else np.broadcast_to(np.asarray(du, float), (lim.A.shape[1],))
+    spec = QpSolverSpec(name=name, H=np.asarray(qp.H, float), Ku=np.asarray(lim.A, float),
+                        b_up=lim.up, b_lo=lim.lo, M=int(record.M), du_max=du,
+                        **_output_part(record, G, h))
+    E = np.asarray(qp.E)
+    if E.size and np.any(E != 0.0):
+        # theta = [xhat; dhat; u_t; u_prev]: only u_prev moves bounds outside the output rows
+        a, b = qp.y_rows
+        rest = np.delete(E, np.arange(a, b), axis=0)
+        Es = np.delete(spec.E_shift()[:, :spec.n_uprev], np.arange(a, b), axis=0)
+        nth = E.shape[1]
+        if np.any(rest[:, :nth - spec.n_uprev]) \
+                or not np.array_equal(rest[:, nth - spec.n_uprev:], Es):
+            raise DesignError("qp", "the generated solver's bounds may move with the last "
+                                    "input (du_max) and the free response (y_min / y_max) "
+                                    "only")
+    if G.shape != (spec.nc, spec.nv) or not np.array_equal(G, spec.G()) \
+            or not np.array_equal(h, spec.h()):
+        raise DesignError("qp", "the design's G, h are not the per-move input rows "
+                                "kron(I_M, [Ku; -Ku]), [b_up; b_lo] (and output and rate "
+                                "rows) the generated solver implements")
+    return _scaled(spec, qp_input_scale(record))
+
+
+def _scaled(spec: QpSolverSpec, s: np.ndarray) -> QpSolverSpec:
+    """``spec`` with input i in units of s_i (z = S z~): S H S, du_max / s, Gy S, and the
+    rows Ku S, each with its bounds divided by the power of two nearest its largest entry."""
+    if np.all(s == 1.0):
+        return spec
+    z = np.tile(s, spec.M)
+    Ku = spec.Ku * s[None, :]
+    r = 2.0 ** np.round(np.log2(np.abs(Ku).max(axis=1)))
+    out = {"H": z[:, None] * spec.H * z[None, :], "Ku": Ku / r[:, None],
+           "b_up": spec.b_up / r, "b_lo": None if spec.b_lo is None else spec.b_lo / r,
+           "du_max": None if spec.du_max is None else spec.du_max / s,
+           "Gy": None if spec.Gy is None else spec.Gy * z[None, :]}
+    return replace(spec, u_scale=s, **out)
+
+
+def _output_part(record, G: np.ndarray, h: np.ndarray) -> dict:
+    """The spec's output fields (Gy, y_up, y_lo, y_soft, y_step) of the record's output
+    rows; DesignError when only one side of the band is given."""
+    if record.qp.y_rows == (0, 0):
+        return {}
+    o = record.options
+    if o.constraints.y_min is None or o.constraints.y_max is None:
+        raise DesignError("y_min" if o.constraints.y_min is None else "y_max",
+                          "the generated controller's output rows are two-sided: give both "
+                          "y_min and y_max (a far bound for the side that does not matter)")
+    q = record.model.ny
+    plus = record.qp.plus_rows(q)
+    soft = np.asarray(record.qp.soft_rows, float)
+    return {"Gy": G[plus], "y_up": h[plus], "y_lo": -h[plus + q], "y_soft": soft[plus],
+            "y_step": q}
+
+
+__all__ = ["QpSolverSpec", "spec_from_record"]

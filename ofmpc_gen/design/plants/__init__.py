@@ -66,13 +66,9 @@ def get_plant(ref: str) -> PlantSpec:
     plant file (``.npz``, ``.json``, ``.mat``: :mod:`.linear_file`)."""
     if ref in _REGISTRY:
         return _REGISTRY[ref]
-    if ref.lower().endswith(SUFFIXES):
-        return load_linear_plant(ref)
-    if ref.endswith(".py"):
-        if not os.path.isfile(ref):
-            raise DesignError("plant", f"no such file {ref!r}")
-        obj = getattr(_load_module_file(ref), "SPEC", None)
-    elif ":" in ref:
+    if ref.lower().endswith(SUFFIXES) or ref.endswith(".py"):
+        return _file_plant(ref)
+    if ":" in ref:
         mod_name, attr = ref.split(":", 1)
         try:
             obj = getattr(importlib.import_module(mod_name), attr, None)
@@ -85,6 +81,29 @@ def get_plant(ref: str) -> PlantSpec:
     if not isinstance(obj, PlantSpec):
         raise DesignError("plant", f"{ref!r} does not define a PlantSpec named SPEC")
     return obj
+
+
+#: Plants loaded from files, by (absolute path, modification time, size): one load per
+#: version of the file, so that one run's stages share one PlantSpec.
+_FILE_PLANTS: dict = {}
+
+
+def _file_plant(ref: str) -> PlantSpec:
+    """The plant of a ``.py`` file defining ``SPEC`` or of a linear plant file."""
+    try:
+        st = os.stat(ref)
+    except OSError:
+        raise DesignError("plant", f"no such file {ref!r}") from None
+    key = (os.path.abspath(ref), st.st_mtime_ns, st.st_size)
+    if key not in _FILE_PLANTS:
+        if ref.lower().endswith(SUFFIXES):
+            obj = load_linear_plant(ref)
+        else:
+            obj = getattr(_load_module_file(ref), "SPEC", None)
+            if not isinstance(obj, PlantSpec):
+                raise DesignError("plant", f"{ref!r} does not define a PlantSpec named SPEC")
+        _FILE_PLANTS[key] = obj
+    return _FILE_PLANTS[key]
 
 
 register(amb_1dof.SPEC)

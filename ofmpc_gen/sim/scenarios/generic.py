@@ -130,9 +130,9 @@ def _metrics(d, res, times, r_step, scale, noise_scale: float = 1.0) -> dict:
             "peak_dev_rel": (np.max(np.abs(res.y_true - y0), axis=0) / scale).tolist(),
             "u_min": res.u.min(axis=0).tolist(), "u_max": res.u.max(axis=0).tolist(),
             "limit_margin": margin, "statuses_seen": sorted({int(s) for s in res.status})}
-    if d.options.du_max is not None:   # the first move from u0: the controller starts there
+    if d.options.constraints.du_max is not None:   # the first move from u0: the controller starts there
         du = np.abs(np.diff(np.vstack([d.info.u0, res.u]), axis=0))
-        out["rate_margin"] = float(np.max(du - np.broadcast_to(d.options.du_max, du.shape[1:])))
+        out["rate_margin"] = float(np.max(du - np.broadcast_to(d.options.constraints.du_max, du.shape[1:])))
     return out
 
 
