@@ -24,6 +24,7 @@ from ..codegen.abi import precision_macro
 from ..codegen.manifest import folder_kind
 from ..codegen.qp import PRECISIONS, get_method
 from ..design.record import DesignRecord, load_record
+from ..design.region import qp_input_scale
 from ..design.reference import HARD_ROW_TOL, ReferenceController
 from ..errors import DesignError
 from ..toolchain.binding import CController, CompiledQp
@@ -43,7 +44,9 @@ def closed_loop_agreement(design, out_dir: str, steps: int = 1200, seed: int = 4
     """Compiled vs Python reference (``reference()`` makes one; default
     :class:`ReferenceController`) on the nonlinear certification run (same noise, same
     impacts): two independent closed loops (``max_du``, ``max_dx``), and the measurements
-    of the compiled loop replayed into the reference (``replay_max_du``).  The replay
+    of the compiled loop replayed into the reference (``replay_max_du``); input
+    differences in the QP's units (:func:`~ofmpc_gen.design.region.qp_input_scale`: the
+    design's own for inputs of size 1/4 to 4), as the certificate's tolerances.  The replay
     compares the two controllers alone; the independent runs also let the plant amplify
     any difference, which a loop held at a limit in most periods does without bound
     (amb_cone with a reduced observer and du_max = 0.6 A: the rate limit active in 1,167
@@ -52,11 +55,13 @@ def closed_loop_agreement(design, out_dir: str, steps: int = 1200, seed: int = 4
     rc = envelope_run(design, CController(out_dir), steps, seed, strict=False)
     rp = envelope_run(design, make(), steps, seed, strict=False)
     replay = make()
-    du_replay = max(float(np.max(np.abs(replay.step(y)[0] - u))) for y, u in zip(rc.y, rc.u))
+    unit = qp_input_scale(design)       # differences in the QP's units, as its tolerances
+    du_replay = max(float(np.max(np.abs(replay.step(y)[0] - u) / unit))
+                    for y, u in zip(rc.y, rc.u))
     Gu, hu = design.limits.rows
     margin = float(np.max((rc.u - design.info.u0) @ Gu.T - hu))
     n = min(len(rc.u), len(rp.u))
-    out = {"steps": steps, "max_du": float(np.max(np.abs(rc.u[:n] - rp.u[:n]))),
+    out = {"steps": steps, "max_du": float(np.max(np.abs(rc.u[:n] - rp.u[:n]) / unit)),
            "max_dx": float(np.max(np.abs(rc.x[:n] - rp.x[:n]))), "replay_max_du": du_replay,
            "max_abs_y": float(np.max(np.abs(rc.y))), "limit_margin": margin,
            "held_c": bool(np.isnan(rc.stopped_at)),
