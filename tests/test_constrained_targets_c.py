@@ -42,6 +42,9 @@ def test_target_qp_is_certified_and_listed_in_the_folder(thermal):
               "thermal2_tq_config.h"):
         assert os.path.isfile(os.path.join(out, f)), f
     assert targets_current(record, cert.data)
+    # its heaters (8 W from u0) in the QP's units of 8: the target QP's answer scaled back
+    c = open(os.path.join(out, "thermal2.c")).read()
+    assert "uc[0] *= LIT(8.0);" in c and "uc[1] *= LIT(8.0);" in c
     stale = json.loads(json.dumps(cert.data))
     stale["targets"]["solver_digest"] = "0" * 64
     assert not targets_current(record, stale)

@@ -117,25 +117,25 @@ def envelope_run(design: DesignRecord, controller, steps: int = RUN_STEPS, seed:
 def _lost_after(design: DesignRecord, t_lost: float, pulse_times) -> Tuple[str, str]:
     """(setting, what the loop was lost after) for a run lost at ``t_lost``: the last event
     before it, the initial offset or a disturbance pulse (its channel)."""
-    o = design.options
+    o, c = design.options, design.options.certification
     before = [(t, j) for j, t in enumerate(pulse_times) if t <= t_lost]
     if not before:
-        return "cert_offset", (f"from the initial offset ({o.certification.cert_offset:g} of the range), "
+        return "cert_offset", (f"from the initial offset ({c.cert_offset:g} of the range), "
                                "before the first pulse")
     t, j = max(before)
     names = design.info.dist_names
     name = names[j] if j < len(names) else f"d[{j}]"
     rate = (" with the input rates limited to du_max" if o.constraints.du_max is not None else "")
     return "cert_pulse", (f"{t_lost - t:.4g} s after the pulse on disturbance {name} at "
-                          f"t = {t:.4g} s ({o.certification.cert_pulse:g} of its static reach){rate}")
+                          f"t = {t:.4g} s ({c.cert_pulse:g} of its static reach){rate}")
 
 
 def _check_run(design: DesignRecord, res, pulse_times, steps: int) -> None:
     """Refuse a certification run that was lost, naming the event it was lost after and the
     setting that lowers it; or one of full length that has not settled at its end."""
-    o = design.options
-    what = (f"the certification run (every output {o.certification.cert_offset:g} of its range off the "
-            f"operating point, pulses at {o.certification.cert_pulse:g} of the actuators' reach)")
+    c = design.options.certification
+    what = (f"the certification run (every output {c.cert_offset:g} of its range off the "
+            f"operating point, pulses at {c.cert_pulse:g} of the actuators' reach)")
     if not np.isnan(res.stopped_at):
         where = "twice the range" if design.y_range is not None else \
             f"{DIVERGED_SCALES:g} times y_scale (the plant declares no range)"

@@ -37,15 +37,15 @@ def target_problem(record: DesignRecord) -> QpProblem:
     spec = target_spec(record)
     from ..design.region import input_box
     return QpProblem(spec=spec, F=np.zeros((0, spec.nv)), x_box=np.zeros(0),
-                     scale=float(np.max(input_box(record))) if record.limits is not None
-                     else 1.0)
+                     scale=float(np.max(input_box(record) / spec.z_scale))
+                     if record.limits is not None else 1.0)
 
 
 def target_region(record: DesignRecord) -> tuple:
     """(Region of theta = [dhat; r], Gt): the MPC's region without the state part."""
     reg = default_region(record)
     nx = record.model.nx
-    Gt = -record.target_qp.Hg @ record.targets.T[nx:, :]
+    Gt = -(record.target_qp.Hg * target_spec(record).z_scale[:, None]) @ record.targets.T[nx:, :]
     return Region(x=np.zeros(0), d=reg.d, r=reg.r, source=dict(reg.source)), Gt
 
 

@@ -18,7 +18,9 @@ from ..design.record import DesignRecord
 from ..design.targets import INSIDE_TOL
 from .env import render
 from .literals import c_literal, product_body
+from ..design.region import qp_input_scale
 from .qp import QpSolverSpec, Schedule, get_method
+from .qp.spec import in_qp_units
 
 #: The target solver's prefix after the controller's name.
 SUFFIX = "tq"
@@ -36,11 +38,13 @@ def has_target_qp(record: DesignRecord) -> bool:
 
 def target_spec(record: DesignRecord) -> QpSolverSpec:
     """The target QP as solver data: H of :class:`TargetQp`, its input rows (the design's,
-    bounds scaled by ``target_share``), one move."""
+    bounds scaled by ``target_share``), one move; in the QP's input units, as the
+    controller's QP (:func:`~ofmpc_gen.design.region.qp_input_scale`)."""
     tq = record.target_qp
     lim = tq.limits
-    return QpSolverSpec(name=target_prefix(record.name), H=tq.H, Ku=np.asarray(lim.A, float),
-                        b_up=lim.up, b_lo=lim.lo, M=1)
+    return in_qp_units(QpSolverSpec(name=target_prefix(record.name), H=tq.H,
+                                    Ku=np.asarray(lim.A, float), b_up=lim.up, b_lo=lim.lo,
+                                    M=1), qp_input_scale(record))
 
 
 def target_schedule(certificate: dict) -> Optional[Schedule]:
@@ -80,8 +84,10 @@ def target_kernels(record: DesignRecord) -> str:
     Gu, hu = tq.limits.rows
     tests = [{"terms": [{"lit": c_literal(a), "k": k} for k, a in enumerate(row) if a != 0.0],
               "bound": c_literal(bound + INSIDE_TOL)} for row, bound in zip(Gu, hu)]
+    unit = qp_input_scale(record)            # gt in the QP's units: rows times s (exact)
     return render("target_kernels.c.j2", {
-        "gradient": product_body("gt", [(-tq.Hg, "ut")]),
+        "gradient": product_body("gt", [(-tq.Hg * unit[:, None], "ut")]),
+        "unit": [(i, c_literal(v)) for i, v in enumerate(unit) if v != 1.0],
         "shift": product_body("xt", [(tq.Xu, "du")], accumulate=True),
         "tol": f"{INSIDE_TOL:g}", "tests": tests, "name": record.name,
         "pre": target_prefix(record.name), "PRE": target_prefix(record.name).upper(),

@@ -140,14 +140,14 @@ def _disturbance_variances(aug: AugmentedModel, o: DesignOptions, scale: np.ndar
     channels or for every state), else 1 % of each one's size in the outputs' terms
     (:func:`~.estimator.disturbance_scale`) squared; output disturbances the design added
     (:func:`~.augment.output_disturbances`) take that default unless the list covers them."""
-    nd = aug.nd_const
+    nd, e = aug.nd_const, o.estimation
     default = (NOISE_SHARE * disturbance_scale(aug, scale)) ** 2
-    if o.estimation.var_wd is None:
+    if e.var_wd is None:
         return default
-    if np.ndim(o.estimation.var_wd) and len(o.estimation.var_wd) == nd:
-        return per_channel("var_wd", o.estimation.var_wd, nd, lower=0.0)
-    given = per_channel("var_wd", o.estimation.var_wd, plant_nd if nd > plant_nd and o.estimation.Bd is None
-                        and o.estimation.Cd is None else nd, lower=0.0)
+    if np.ndim(e.var_wd) and len(e.var_wd) == nd:
+        return per_channel("var_wd", e.var_wd, nd, lower=0.0)
+    given = per_channel("var_wd", e.var_wd, plant_nd if nd > plant_nd and e.Bd is None
+                        and e.Cd is None else nd, lower=0.0)
     return np.concatenate([given, default[len(given):]])
 
 
@@ -168,20 +168,21 @@ def _estimator(aug: AugmentedModel, o: DesignOptions, scale: np.ndarray, pairs=(
     nx, nd, ny = aug.nx, aug.nd_const, aug.Caug.shape[0]
     plant_nd = nd if plant_nd is None else plant_nd
     var_wd = _disturbance_variances(aug, o, scale, plant_nd)
-    W0 = o.estimation.W0 if o.estimation.W0 is not None else block_covariance(nx, nd, o.estimation.var_wx, var_wd)
-    if aug.ns and o.estimation.W0 is None:
-        if o.estimation.var_ws is not None:
-            ws = per_channel("var_ws", o.estimation.var_ws, aug.ns, lower=0.0)
+    e = o.estimation
+    W0 = e.W0 if e.W0 is not None else block_covariance(nx, nd, e.var_wx, var_wd)
+    if aug.ns and e.W0 is None:
+        if e.var_ws is not None:
+            ws = per_channel("var_ws", e.var_ws, aug.ns, lower=0.0)
         else:
             wd = per_channel("var_wd", var_wd, nd, lower=0.0)
             ws = 100.0 * np.array([wd[c] for p in pairs for c in p])
         W0 = np.diag(np.concatenate([np.diag(W0), ws]))
-    if o.estimation.V0 is not None:
-        V0 = o.estimation.V0
+    if e.V0 is not None:
+        V0 = e.V0
     else:
-        wn = (NOISE_SHARE * np.asarray(scale, float)) ** 2 if o.estimation.var_wn is None else o.estimation.var_wn
+        wn = (NOISE_SHARE * np.asarray(scale, float)) ** 2 if e.var_wn is None else e.var_wn
         V0 = np.diag(per_channel("var_wn", wn, ny, lower=0.0))
-    return kalman(aug, W0, V0, o.estimation.rho, o.estimation.estimator)
+    return kalman(aug, W0, V0, e.rho, e.estimator)
 
 
 #: The nominal unconstrained loop must contract at least this much per period.
@@ -299,10 +300,11 @@ def build_design(plant: "str | PlantSpec", overrides: Optional[Mapping[str, Any]
     Q, R, P = _weights(model, pm, o, y_scale, limits)
     sel = target_selector(model, aug_c if rot else aug, hsel, R)
     y0 = operating_output(pm)
-    qp = condense(model, Q, R, P, o.N, o.M, limits, _minus("y_min", o.constraints.y_min, y0),
-                  _minus("y_max", o.constraints.y_max, y0), o.constraints.du_max, Bd=aug.Bd[:, :aug.nd_const],
-                  Cd=aug.Cd[:, :aug.nd_const], delta_u=delta_u, y_horizon=o.constraints.y_horizon,
-                  y_soft=o.constraints.y_soft)
+    c = o.constraints
+    qp = condense(model, Q, R, P, o.N, o.M, limits, _minus("y_min", c.y_min, y0),
+                  _minus("y_max", c.y_max, y0), c.du_max, Bd=aug.Bd[:, :aug.nd_const],
+                  Cd=aug.Cd[:, :aug.nd_const], delta_u=delta_u, y_horizon=c.y_horizon,
+                  y_soft=c.y_soft)
     sync = None
     if rot is not None:
         sync, sel = _synchronous(model, sel, qp, aug, rot, float(pm.w0[pm.spin_input]))
@@ -340,7 +342,8 @@ def _pd_read_off(model: DiscreteModel, K: np.ndarray, o: DesignOptions, Ac: np.n
     if has_pd_structure(model, Ac):
         # the default bandwidth, at most the sampling rate (a slow loop's filter pole
         # exp(-2500 Ts) would underflow to 0)
-        tau = min(DEFAULT_TAU_INV, 1.0 / model.Ts) if o.estimation.pid_tau_inv is None else o.estimation.pid_tau_inv
+        tau = o.estimation.pid_tau_inv
+        tau = min(DEFAULT_TAU_INV, 1.0 / model.Ts) if tau is None else tau
         dfilt = derivative_filter(tau, model.ny, model.Ts)
         if o.formulation == "delta_u":     # its first move also acts on u_prev: no PD
             return None, dfilt
@@ -356,8 +359,9 @@ def _pd_read_off(model: DiscreteModel, K: np.ndarray, o: DesignOptions, Ac: np.n
 def _rotating(pm: PlantModel, lin, o: DesignOptions):
     """(pairs, Bs, Rs) of ``unbalance=true`` (:mod:`.synchronous`), or DesignError naming
     the setting that rules it out."""
-    for key, bad in (("y_min", o.constraints.y_min is not None), ("y_max", o.constraints.y_max is not None),
-                     ("target", o.constraints.target != "exact")):
+    c = o.constraints
+    for key, bad in (("y_min", c.y_min is not None), ("y_max", c.y_max is not None),
+                     ("target", c.target != "exact")):
         if bad:
             raise DesignError("unbalance", f"unbalance rejection is built for input and rate "
                                            f"limits and exact targets; drop {key}")

@@ -209,7 +209,13 @@ GROUPS = {"weights": WeightOptions, "estimation": EstimationOptions,
 #: Every option in the order of the ``--set`` help, the README table and design.json's
 #: ``options`` (a checked-in design.json is compared byte for byte; tested to hold every
 #: option once).
-OPTION_ORDER = ("name", "Ts", "N", "M", "alpha", "Q", "R", "P", "y_frac", "u_frac", "u_scale", "y_scale", "controlled", "W0", "V0", "var_wx", "var_wd", "var_wn", "unbalance", "var_ws", "rho", "estimator", "observer", "pid_tau_inv", "target", "target_share", "y_min", "y_max", "y_horizon", "y_soft", "du_max", "u_min", "u_max", "y_range", "cert_offset", "region_x", "region_d", "region_r", "cert_pulse", "precision", "Bd", "Cd", "check_stability", "formulation")
+OPTION_ORDER = ("name", "Ts", "N", "M", "alpha", "Q", "R", "P", "y_frac", "u_frac", "u_scale",
+                "y_scale", "controlled", "W0", "V0", "var_wx", "var_wd", "var_wn",
+                "unbalance", "var_ws", "rho", "estimator", "observer", "pid_tau_inv",
+                "target", "target_share", "y_min", "y_max", "y_horizon", "y_soft", "du_max",
+                "u_min", "u_max", "y_range", "cert_offset", "region_x", "region_d",
+                "region_r", "cert_pulse", "precision", "Bd", "Cd", "check_stability",
+                "formulation")
 
 
 @dataclass(frozen=True)
@@ -219,7 +225,8 @@ class DesignOptions:
     The problem's own settings are fields; the rest are in the groups :attr:`weights`,
     :attr:`estimation`, :attr:`constraints` and :attr:`certification`.  Build one from
     options by name with :meth:`of` (or :func:`ofmpc_gen.design.settings.resolve`, which
-    applies the plant's defaults).  Fields hold what the user gave (matrices and lists frozen into tuples);
+    applies the plant's defaults).  Fields hold what the user gave (matrices and lists
+    frozen into tuples);
     the design stages check shapes against the plant.  ``None`` means "derive it" (see
     each field's help).
     """
@@ -351,7 +358,8 @@ def _check_alpha(alpha) -> None:
     values = alpha if isinstance(alpha, tuple) else (alpha,)
     for a in values:
         if isinstance(a, tuple):
-            raise DesignError("alpha", f"must be a number or a list of numbers, got {_thaw(alpha)!r}")
+            raise DesignError("alpha", f"must be a number or a list of numbers, got "
+                                       f"{_thaw(alpha)!r}")
         v = finite_scalar("alpha", a)
         if not 0.0 <= v <= 1.0:
             raise DesignError("alpha", f"every value must be in [0, 1], got {_thaw(alpha)!r}")

@@ -184,7 +184,8 @@ def default_region(d: DesignRecord) -> Region:
     Hsel = d.targets.Hsel
     src = {}
     if o.certification.region_x is not None:
-        x, src["xhat"] = per_channel("region_x", o.certification.region_x, d.model.nx, lower=0.0), "given"
+        x = per_channel("region_x", o.certification.region_x, d.model.nx, lower=0.0)
+        src["xhat"] = "given"
     else:
         x, src["xhat"] = _state_box(d, scale)
     if o.certification.region_d is not None:
@@ -197,7 +198,8 @@ def default_region(d: DesignRecord) -> Region:
         dd = np.concatenate([dd, [dd[c] for p in d.sync.pairs for c in p]])
         src["dhat"] += "; the rotating unbalance states as their channels"
     if o.certification.region_r is not None:
-        r, src["r"] = per_channel("region_r", o.certification.region_r, Hsel.shape[0], lower=0.0), "given"
+        r = per_channel("region_r", o.certification.region_r, Hsel.shape[0], lower=0.0)
+        src["r"] = "given"
     else:
         r, src["r"] = 0.25 * (Hsel @ scale), "derived: a quarter of the controlled outputs' range"
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(dd))):

@@ -359,10 +359,10 @@ def _build_spec(record, name: str) -> QpSolverSpec:
         raise DesignError("qp", "the design's G, h are not the per-move input rows "
                                 "kron(I_M, [Ku; -Ku]), [b_up; b_lo] (and output and rate "
                                 "rows) the generated solver implements")
-    return _scaled(spec, qp_input_scale(record))
+    return in_qp_units(spec, qp_input_scale(record))
 
 
-def _scaled(spec: QpSolverSpec, s: np.ndarray) -> QpSolverSpec:
+def in_qp_units(spec: QpSolverSpec, s: np.ndarray) -> QpSolverSpec:
     """``spec`` with input i in units of s_i (z = S z~): S H S, du_max / s, Gy S, and the
     rows Ku S, each with its bounds divided by the power of two nearest its largest entry."""
     if np.all(s == 1.0):
@@ -394,4 +394,4 @@ def _output_part(record, G: np.ndarray, h: np.ndarray) -> dict:
             "y_step": q}
 
 
-__all__ = ["QpSolverSpec", "spec_from_record"]
+__all__ = ["QpSolverSpec", "in_qp_units", "spec_from_record"]
