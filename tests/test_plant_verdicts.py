@@ -339,3 +339,29 @@ def test_rate_limited_inputs_of_different_units_compile_strictly_and_match_the_r
         build_controller(out, prec, example=False)
     cl = closed_loop_agreement(d, out, steps=400)
     assert cl["replay_max_du"] <= 1e-9 * 1.4e5 and cl["limit_margin"] <= 1e-9, cl
+
+
+def test_forces_in_n_or_kn_give_the_same_qp_and_name_its_unit(tmp_path):
+    """The flexible rotor with force inputs (ki = 50 N/A folded into Bf) in N (limits
+    150 N) and in kN (0.15 kN): the QP measures both in units near their size (128 N,
+    0.125 kN), so its data agree to the power-of-two rounding (1000 / 1024) and the
+    certificate's figures are labelled in that unit."""
+    from ofmpc_gen.certify.instances import problem_from_design
+    from ofmpc_gen.design.region import qp_unit_text
+    data = json.load(open(ROTOR))
+    specs, units = [], []
+    for unit, per_newton in (("N", 1.0), ("kN", 1e-3)):
+        rotor = dict(data, input_units=unit, input_names=["F_A", "F_B"],
+                     Bf=(np.asarray(data["Bf"]) / 50.0 / per_newton).tolist(),
+                     u_min=[-150.0 * per_newton] * 2, u_max=[150.0 * per_newton] * 2)
+        path = str(tmp_path / f"rotor_{unit}.json")
+        json.dump(rotor, open(path, "w"))
+        d = build_design(path)
+        specs.append(problem_from_design(d).spec)
+        units.append(qp_unit_text(d))
+    assert units == ["x128 N", "x0.125 kN"]
+    n, k = specs
+    ratio = (1000.0 / 1024.0)          # 128 N against 0.125 kN = 125 N
+    assert np.allclose(k.H, n.H * ratio ** 2, rtol=1e-9, atol=0.0)
+    assert np.allclose(k.b_up, n.b_up / ratio, rtol=1e-12)
+    assert np.isclose(np.linalg.cond(k.H), np.linalg.cond(n.H), rtol=1e-9)

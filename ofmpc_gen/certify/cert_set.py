@@ -24,7 +24,7 @@ import numpy as np
 
 from ..design.exact_qp import ExactSolution
 from ..design.record import DesignRecord
-from ..design.region import Region, default_region, parameter_map
+from ..design.region import Region, default_region, parameter_map, qp_unit_text
 from .closed_loop import certification_run, run_reach
 from .instances import QpProblem, exact_solutions, sample_instances
 from .region import region_instances
@@ -73,7 +73,7 @@ def certification_set(record: DesignRecord, problem: QpProblem, n: int, seed: in
     return CertSet(gs=gs, refs=refs[:len(gs)], n_closed_loop=len(g_cl), n_region=n_region,
                    n_stress=n_stress, region=region, Gt=parameter_map(record),
                    region_theta=draws.theta, validation_g=val.g,
-                   validation_refs=refs[len(gs):], seed=seed, unit=record.info.input_unit(),
+                   validation_refs=refs[len(gs):], seed=seed, unit=qp_unit_text(record),
                    run_reach=run_reach(estimates, region, blind))
 
 

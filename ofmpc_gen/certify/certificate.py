@@ -32,6 +32,7 @@ from ..codegen.qp import (PRECISIONS, QpMethod, QpSolverSpec, Schedule, get_meth
                           spec_from_record)
 from ..codegen.qp.ipm.context import DEFAULT_POLISH_STEPS
 from ..design.record import DesignRecord
+from ..design.region import qp_unit_text
 from ..codegen.qp.das.model import NV_MAX
 from ..errors import DesignError
 from .cert_set import certification_set
@@ -293,7 +294,7 @@ def _float_cause(record: DesignRecord, spec, only_float: bool) -> str:
     est, tol = FLOAT_EPS * cond * reach, _tolerance("float", None, reach)
     if est <= tol:
         return ""
-    unit = record.info.input_unit()
+    unit = qp_unit_text(record)
     return (f"float is ruled out by the QP's conditioning: cond(H) = {cond:.3g} (equilibrated), "
             f"so float's rounding alone moves the first move by about {est:.3g} {unit} "
             f"(2^-24 x cond x the inputs' reach {reach:.3g}) against float's tolerance "
@@ -361,7 +362,7 @@ def run_certification(record: DesignRecord, design_json: Optional[str] = None,
            "instance_kinds": cs.counts(), "region": cs.region.to_dict(),
            "region_run_reach": cs.run_reach,
            "active_fraction": active, "seed": seed, "reference": REFERENCE,
-           "input_unit": record.info.input_unit(),
+           "input_unit": qp_unit_text(record),
            "cost": best["cost"], "cost_unit": COST_UNIT,
            **{p: best[p] for p in precisions}, "alternatives": entries}
     if precisions != PRECISIONS:

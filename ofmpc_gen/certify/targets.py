@@ -19,7 +19,7 @@ import numpy as np
 from ..codegen.qp import PRECISIONS, get_method
 from ..codegen.targets import has_target_qp, target_spec
 from ..design.record import DesignRecord
-from ..design.region import Region, default_region
+from ..design.region import Region, default_region, qp_unit_text
 from ..errors import DesignError
 from .cert_set import CertSet
 from .instances import QpProblem, active_fraction, exact_solutions
@@ -60,7 +60,7 @@ def target_set(record: DesignRecord, seed: int, n: int = N_TARGET,
     refs = exact_solutions(problem, np.vstack([draws.g, val.g]))
     return CertSet(gs=draws.g, refs=refs[:n], n_closed_loop=0, n_region=n, n_stress=0,
                    region=region, Gt=Gt, region_theta=draws.theta, validation_g=val.g,
-                   validation_refs=refs[n:], seed=seed, unit=record.info.input_unit())
+                   validation_refs=refs[n:], seed=seed, unit=qp_unit_text(record))
 
 
 def certify_targets(record: DesignRecord, seed: int,

@@ -24,7 +24,7 @@ from ..codegen.abi import precision_macro
 from ..codegen.manifest import folder_kind
 from ..codegen.qp import PRECISIONS, get_method
 from ..design.record import DesignRecord, load_record
-from ..design.region import qp_input_scale
+from ..design.region import qp_input_scale, qp_unit_text
 from ..design.reference import HARD_ROW_TOL, ReferenceController
 from ..errors import DesignError
 from ..toolchain.binding import CController, CompiledQp
@@ -199,7 +199,7 @@ def verify(out_dir: str, *, n: Optional[int] = None) -> dict:
     cert = read_certificate(out_dir)
     precs = cert.precisions
     report = {"controller": design.name, "method": cert.method.name, "builds": {},
-              "unit": design.info.input_unit(), "precisions": list(precs)}
+              "unit": qp_unit_text(design), "precisions": list(precs)}
     for prec in precs:
         b = build_controller(out_dir, prec)
         report["builds"][prec] = {"imports": b.imports, "library": b.library.static_lib}

@@ -15,6 +15,7 @@ import numpy as np
 
 from .. import fixedla
 from ..design.record import DesignRecord
+from ..design.region import qp_unit_text
 from ..errors import DesignError
 from .abi import STEP_FLAGS
 from .env import render
@@ -223,7 +224,7 @@ def controller_context(design: DesignRecord, design_json: str, pid: bool = False
         "tg": "targets_and_pd" if pid else "targets_and_gradient",
         **kernels(design, pid), **speed_context(design),
         "fallback": fallback_code(spec, design.name.upper(),
-                                  design.info.input_unit(), plan=not pid),
+                                  qp_unit_text(design), plan=not pid),
         "y_limit_doc": "design.json y_range" if design.y_range is not None
         else "none given: only non-finite values are rejected",
         "rate_hz": f"{1.0 / design.Ts:g}", "limit_macros": limit_macros(design),

@@ -243,6 +243,19 @@ def qp_input_scale(d: DesignRecord) -> np.ndarray:
     return s
 
 
+def qp_unit_text(d: DesignRecord) -> str:
+    """The unit of the QP's figures (the certificate's errors and tolerances): the inputs'
+    own where they keep it, ``x128 N`` where every input is measured in one scaled unit,
+    else "QP units" (each input in units of its :func:`qp_input_scale`)."""
+    s = qp_input_scale(d)
+    unit = d.info.input_unit()
+    if np.all(s == 1.0):
+        return unit
+    if np.all(s == s[0]) and unit != "input units":
+        return f"x{s[0]:g} {unit}"
+    return "QP units"
+
+
 def parameter_map(d: DesignRecord) -> np.ndarray:
     """P with instance p = P theta = [g; u_prev; f] over theta = [xhat; dhat; r (; u_prev)]
     (p in the QP's units, theta in the design's):
@@ -296,4 +309,4 @@ def gradient_map(d: DesignRecord) -> Tuple[np.ndarray, np.ndarray]:
 
 
 __all__ = ["Region", "default_region", "disturbance_reach", "gradient_map", "input_box",
-           "free_response_rows", "parameter_map", "qp_input_scale", "run_scale", "QP_UNIT_BAND"]
+           "free_response_rows", "parameter_map", "qp_input_scale", "qp_unit_text", "run_scale", "QP_UNIT_BAND"]
