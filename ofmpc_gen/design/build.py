@@ -20,10 +20,10 @@ from .region import default_region
 from .estimator import Estimator, block_covariance, derivative_filter, disturbance_scale, kalman
 from .linear import DiscreteModel, discretise, linearise, transform
 from .options import DesignOptions
-from .settings import resolve
 from .plants import get_plant
 from .plants.base import PlantModel, PlantSpec
 from .record import DesignRecord, PlantInfo
+from .settings import resolve
 from .limits import input_limits
 from .synchronous import (SynchronousModel, regulator, rotating_input, rotation_gradient,
                           synchronous_pairs)
@@ -261,10 +261,8 @@ def build_design(plant: "str | PlantSpec", overrides: Optional[Mapping[str, Any]
         A registered name (``amb_cone``), a path to a ``.py`` file defining ``SPEC``,
         ``module:ATTR``, or a :class:`PlantSpec`.
     overrides : mapping, optional
-        Plant parameters and design options by name (see ``cli.py design --help``), or
-        the :class:`~ofmpc_gen.design.settings.ResolvedOptions` that
-        :func:`~ofmpc_gen.design.settings.resolve` made of them for this plant (then they
-        are not resolved again).
+        Plant parameters and design options by name (``cli.py design --help``), or their
+        :class:`~ofmpc_gen.design.settings.ResolvedOptions` (not resolved again).
 
     Returns
     -------
@@ -337,8 +335,7 @@ def _check_late(record: DesignRecord) -> None:
 
 def _pd_read_off(model: DiscreteModel, K: np.ndarray, o: DesignOptions, Ac: np.ndarray):
     """(PD gains, derivative filter) where the states are [y; dy/dt] (no gains in the
-    delta-u form), else (None, None);
-    DesignError for the reduced observer without that structure."""
+    delta-u form), else (None, None); DesignError for the reduced observer without them."""
     if has_pd_structure(model, Ac):
         # the default bandwidth, at most the sampling rate (a slow loop's filter pole
         # exp(-2500 Ts) would underflow to 0)
