@@ -298,6 +298,8 @@ def test_a_heater_in_watts_generates_certifies_and_its_c_scales_exactly(tmp_path
     c = (out / "mixer.c").read_text()
     assert "static const real_t qp_unit[NU] = { LIT(1.0), LIT(131072.0) };" in c
     assert "to_qp_units(ws->g, ws->g);" in c and "from_qp_units(ws->z);" in c
+    # the header states the accuracy in the design's units, input by input
+    assert "valve 1.05e-06 / 0.00105 -, heater 0.137 / 137 W" in (out / "mixer.h").read_text()
     ver = subprocess.run([sys.executable, cli, "verify", str(out)], capture_output=True,
                          text=True)
     assert ver.returncode == 0, ver.stdout[-2000:] + ver.stderr[-2000:]

@@ -6,6 +6,7 @@ from typing import List
 
 import numpy as np
 
+from ..design.region import qp_input_scale
 from .qp import PRECISIONS
 
 
@@ -40,14 +41,13 @@ def region_doc(record, certificate: dict) -> List[str]:
         lines.append(line.rstrip())
     precs = [p for p in PRECISIONS if p in certificate]
     v = {p: certificate[p].get("validation") for p in precs}
-    tols = {p: format(float(certificate[p].get("tol_du0", 1e-6 if p == "double" else 1e-3)),
-                      ".3g") for p in precs}
     if precs and all(v.values()):
         lines.append(f"Validation: {' / '.join(str(v[p]['failures']) for p in precs)} "
                      f"({' / '.join(precs)}) of {v[precs[0]]['draws']} fresh region draws "
                      "beyond tolerance")
-        lines.append(f"({' / '.join(tols[p] for p in precs)} {unit}); outside the region u is "
-                     "still inside the limits but its accuracy is not")
+        tol = f"({_tolerance_text(record, certificate, precs, unit)});"
+        rest = "outside the region u is still inside the limits but its accuracy is not"
+        lines += [f"{tol} {rest}"] if len(tol) + len(rest) < 100 else [tol, rest]
         lines.append("certified: the status NOT_CONVERGED says when the solver cannot vouch "
                      "for it.")
     if precs == ["double"]:
@@ -63,6 +63,22 @@ def region_doc(record, certificate: dict) -> List[str]:
                      f"({' / '.join(precs)}); {' / '.join(str(tv[p]['failures']) for p in precs)} "
                      f"of {tv[precs[0]]['draws']} fresh draws beyond tolerance.")
     return lines
+
+
+def _tolerance_text(record, certificate: dict, precs, unit: str) -> str:
+    """The first move's tolerance per precision in the design's units: as certified where
+    the inputs keep their units, else times the QP's unit of the inputs
+    (:func:`~ofmpc_gen.design.region.qp_input_scale`)."""
+    tol = [float(certificate[p].get("tol_du0", 1e-6 if p == "double" else 1e-3))
+           for p in precs]
+    s = qp_input_scale(record)
+    if np.all(s == s[0]):
+        return f"{' / '.join(format(t * s[0], '.3g') for t in tol)} {unit}"
+    units = record.info.input_units or ("",) * s.size
+    each = ", ".join(f"{n} {' / '.join(format(t * si, '.3g') for t in tol)}"
+                     f"{' ' + u if u else ''}"
+                     for n, si, u in zip(record.info.input_names, s, units))
+    return f"each input's own: {each}"
 
 
 def _count_lines(certificate: dict, precs) -> List[str]:
