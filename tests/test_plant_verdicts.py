@@ -367,3 +367,21 @@ def test_forces_in_n_or_kn_give_the_same_qp_and_name_its_unit(tmp_path):
     assert np.allclose(k.H, n.H * ratio ** 2, rtol=1e-9, atol=0.0)
     assert np.allclose(k.b_up, n.b_up / ratio, rtol=1e-12)
     assert np.isclose(np.linalg.cond(k.H), np.linalg.cond(n.H), rtol=1e-9)
+
+
+def test_the_hessian_verdict_is_taken_in_the_qps_units():
+    """The delta-u form of the tank with its heater in W: H is 1e12-fold ill-conditioned in
+    watts (refused as not positive definite before), of cond < 1e3 in the QP's units; the
+    design and the generator take it, as in MW."""
+    from ofmpc_gen.codegen.controller import check_generatable
+    from ofmpc_gen.codegen.qp import spec_from_record
+    conds = []
+    for unit in (1.0, 1e6):
+        d = build_design(os.path.join(HERE, "mixer.py"),
+                         {"plant.P_unit": unit, "formulation": "delta_u"})
+        check_generatable(d)
+        conds.append(np.linalg.cond(spec_from_record(d).H))
+    ev = np.linalg.eigvalsh(build_design(os.path.join(HERE, "mixer.py"),
+                                         {"plant.P_unit": 1.0, "formulation": "delta_u"}).qp.H)
+    assert ev[0] <= 1e-12 * ev[-1]                 # the design's own H: refused by scale
+    assert max(conds) < 1e3 and max(conds) < 2.0 * min(conds)

@@ -42,9 +42,9 @@ def target_spec(record: DesignRecord) -> QpSolverSpec:
     controller's QP (:func:`~ofmpc_gen.design.region.qp_input_scale`)."""
     tq = record.target_qp
     lim = tq.limits
-    return in_qp_units(QpSolverSpec(name=target_prefix(record.name), H=tq.H,
+    return in_qp_units(QpSolverSpec(name=target_prefix(record.name), H=np.eye(tq.H.shape[0]),
                                     Ku=np.asarray(lim.A, float), b_up=lim.up, b_lo=lim.lo,
-                                    M=1), qp_input_scale(record))
+                                    M=1), qp_input_scale(record), tq.H)
 
 
 def target_schedule(certificate: dict) -> Optional[Schedule]:

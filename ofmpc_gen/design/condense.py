@@ -36,7 +36,7 @@ import numpy as np
 
 from ..errors import DesignError
 from .linear import DiscreteModel
-from .limits import InputLimits
+from .limits import InputLimits, input_reach, qp_units
 from ..validate import per_channel
 
 
@@ -214,10 +214,13 @@ def condense(model: DiscreteModel, Q, R, P, N: int, M: int,
         Qbar[-nx:, -nx:] = P
         H, F, Gp = Su.T @ Qbar @ Su + np.kron(np.eye(M), R), Sx.T @ Qbar @ Su, None
     H = 0.5 * (H + H.T)
-    ev = np.linalg.eigvalsh(H)
+    # decided in the QP's units (every input of size 1/4 to 4), not the plant's
+    z = np.tile(qp_units(input_reach(*limits.rows)) if limits else np.ones(nu), M)
+    ev = np.linalg.eigvalsh(z[:, None] * H * z[None, :])
     if ev[0] <= 1e-12 * max(1.0, ev[-1]):
         raise DesignError("R", f"QP Hessian is not positive definite (smallest eigenvalue "
-                               f"{ev[0]:.3g}); make R positive definite (alpha < 1)")
+                               f"{ev[0]:.3g} in the QP's units); make R positive definite "
+                               "(alpha < 1)")
     ntheta = nx + nd + 2 * nu
     G_rows, h_rows, E_rows = _input_rows(limits, nu, M, ntheta) if limits else ([], [], [])
     y0 = sum(r.shape[0] for r in G_rows)

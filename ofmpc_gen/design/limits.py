@@ -155,6 +155,23 @@ def input_reach(A: np.ndarray, up: np.ndarray) -> np.ndarray:
     return out
 
 
+#: An input whose size is within this factor of 1 keeps its own unit in the QP; another is
+#: measured there in a power-of-two unit near its size (:func:`qp_units`).
+QP_UNIT_BAND = 4.0
+
+
+def qp_units(size: np.ndarray) -> np.ndarray:
+    """Per input of ``size`` (the largest |u_i| its limits allow), the power of two s_i in
+    which the QP measures it: 1 within :data:`QP_UNIT_BAND` of 1 (or unbounded), else the
+    size rounded to a power of two, so that every input is of size 1/4 to 4 there."""
+    size = np.asarray(size, float)
+    s = np.ones(size.size)
+    out = np.isfinite(size) & (size > 0) & (
+        (size > QP_UNIT_BAND) | (size * QP_UNIT_BAND < 1.0))
+    s[out] = 2.0 ** np.round(np.log2(size[out]))
+    return s
+
+
 def shrink_plan(A: np.ndarray, up: np.ndarray, lo: Optional[np.ndarray], z: np.ndarray,
                 eps: float, du_max: Optional[np.ndarray] = None,
                 u_prev: Optional[np.ndarray] = None) -> np.ndarray:

@@ -24,7 +24,7 @@ import numpy as np
 
 from ..errors import DesignError
 from ..validate import per_channel
-from .limits import input_reach
+from .limits import input_reach, qp_units
 from .record import DesignRecord
 
 
@@ -216,31 +216,20 @@ def input_box(d: DesignRecord) -> np.ndarray:
     return input_reach(*d.limits.rows)
 
 
-#: An input whose size (:func:`input_box`) is within this factor of 1 keeps its own unit in
-#: the QP; another is measured there in a power-of-two unit near its size
-#: (:func:`qp_input_scale`).
-QP_UNIT_BAND = 4.0
-
-
 def qp_input_scale(d: DesignRecord) -> np.ndarray:
     """Per input, the power of two s_i in which the generated QP measures it (the QP's
-    z_i = u_i / s_i, u_i the input as a deviation, :class:`~ofmpc_gen.codegen.qp.QpSolverSpec`).
+    z_i = u_i / s_i, u_i the input as a deviation, :class:`~ofmpc_gen.codegen.qp.QpSolverSpec`):
+    :func:`~.limits.qp_units` of its size (:func:`input_box`).
 
-    s_i is 1 for an input whose size (the largest |u_i| its limits allow) is within
-    :data:`QP_UNIT_BAND` of 1 (every built-in plant: amperes), else that size rounded to a
-    power of two: in the QP every input is then of size 1/4 to 4, whatever its unit (a
-    heater in W, kW or MW beside a valve opening, a force in N or kN), which the QP's
-    conditioning, the float solver and its tolerances (in the QP's units) need.  Powers of
-    two make the scaling exact in both precisions."""
-    nu = d.model.nu
+    s_i is 1 for an input whose size is within :data:`~.limits.QP_UNIT_BAND` of 1 (every
+    built-in plant: amperes), else that size rounded to a power of two: in the QP every
+    input is then of size 1/4 to 4, whatever its unit (a heater in W, kW or MW beside a
+    valve opening, a force in N or kN), which the QP's conditioning, the float solver and
+    its tolerances (in the QP's units) need.  Powers of two make the scaling exact in
+    both precisions."""
     if d.limits is None:
-        return np.ones(nu)
-    size = input_box(d)
-    s = np.ones(nu)
-    out = np.isfinite(size) & (size > 0) & (
-        (size > QP_UNIT_BAND) | (size * QP_UNIT_BAND < 1.0))
-    s[out] = 2.0 ** np.round(np.log2(size[out]))
-    return s
+        return np.ones(d.model.nu)
+    return qp_units(input_box(d))
 
 
 def qp_unit_text(d: DesignRecord) -> str:
@@ -309,4 +298,4 @@ def gradient_map(d: DesignRecord) -> Tuple[np.ndarray, np.ndarray]:
 
 
 __all__ = ["Region", "default_region", "disturbance_reach", "gradient_map", "input_box",
-           "free_response_rows", "parameter_map", "qp_input_scale", "qp_unit_text", "run_scale", "QP_UNIT_BAND"]
+           "free_response_rows", "parameter_map", "qp_input_scale", "qp_unit_text", "run_scale"]

@@ -339,7 +339,8 @@ def _build_spec(record, name: str) -> QpSolverSpec:
     qp = record.qp
     G, h = np.asarray(qp.G, float), np.asarray(qp.h, float).reshape(-1)
     du = None if du is None else np.broadcast_to(np.asarray(du, float), (lim.A.shape[1],))
-    spec = QpSolverSpec(name=name, H=np.asarray(qp.H, float), Ku=np.asarray(lim.A, float),
+    # the rows checked in the design's units; H (placeholder here) in the QP's
+    spec = QpSolverSpec(name=name, H=np.eye(qp.nv), Ku=np.asarray(lim.A, float),
                         b_up=lim.up, b_lo=lim.lo, M=int(record.M), du_max=du,
                         **_output_part(record, G, h))
     E = np.asarray(qp.E)
@@ -359,18 +360,20 @@ def _build_spec(record, name: str) -> QpSolverSpec:
         raise DesignError("qp", "the design's G, h are not the per-move input rows "
                                 "kron(I_M, [Ku; -Ku]), [b_up; b_lo] (and output and rate "
                                 "rows) the generated solver implements")
-    return in_qp_units(spec, qp_input_scale(record))
+    return in_qp_units(spec, qp_input_scale(record), np.asarray(qp.H, float))
 
 
-def in_qp_units(spec: QpSolverSpec, s: np.ndarray) -> QpSolverSpec:
-    """``spec`` with input i in units of s_i (z = S z~): S H S, du_max / s, Gy S, and the
-    rows Ku S, each with its bounds divided by the power of two nearest its largest entry."""
+def in_qp_units(spec: QpSolverSpec, s: np.ndarray, H: np.ndarray) -> QpSolverSpec:
+    """``spec`` (its rows in the design's units) with Hessian ``H`` of the design's and
+    input i in units of s_i (z = S z~): S H S (checked there: a conditioning verdict in
+    the QP's units), du_max / s, Gy S, and the rows Ku S, each with its bounds divided by
+    the power of two nearest its largest entry."""
     if np.all(s == 1.0):
-        return spec
+        return replace(spec, H=H)
     z = np.tile(s, spec.M)
     Ku = spec.Ku * s[None, :]
     r = 2.0 ** np.round(np.log2(np.abs(Ku).max(axis=1)))
-    out = {"H": z[:, None] * spec.H * z[None, :], "Ku": Ku / r[:, None],
+    out = {"H": z[:, None] * H * z[None, :], "Ku": Ku / r[:, None],
            "b_up": spec.b_up / r, "b_lo": None if spec.b_lo is None else spec.b_lo / r,
            "du_max": None if spec.du_max is None else spec.du_max / s,
            "Gy": None if spec.Gy is None else spec.Gy * z[None, :]}
