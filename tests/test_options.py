@@ -56,3 +56,18 @@ def test_settings_are_resolved_once_and_read_as_what_was_given(monkeypatch):
         raise AssertionError("resolved a second time")
     monkeypatch.setattr(DesignOptions, "of", again)
     assert resolve(spec, ro) is ro
+
+
+def test_a_plant_file_is_loaded_once_per_version(tmp_path):
+    """One run's stages share one PlantSpec of a plant file; an edited file is read again."""
+    import os
+    import shutil
+    path = str(tmp_path / "mixer_copy.py")
+    shutil.copy(os.path.join(os.path.dirname(__file__), "plants", "mixer.py"), path)
+    first = get_plant(path)
+    assert get_plant(path) is first
+    with open(path, "a", encoding="utf-8") as fh:
+        fh.write("\n# edited\n")
+    again = get_plant(path)
+    assert again is not first and again.name == first.name
+    assert get_plant(path) is again
