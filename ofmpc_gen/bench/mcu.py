@@ -3,7 +3,7 @@
 For one generated folder: the measurements y of the certificate's closed-loop run
 (:func:`ofmpc_gen.certify.closed_loop.envelope_run` with the reference controller:
 lift-up from 40 % of the clearance, noise, one impact per disturbance channel) and
-the QP linear terms g met in it (:func:`~ofmpc_gen.certify.closed_loop.scenario_gradients`)
+the QP linear terms g met in it (:func:`~ofmpc_gen.certify.closed_loop.run_gradients`)
 are replayed into ``<name>_step`` and ``<name>_qp_solve`` on the Cortex-M4F (float) and
 the Cortex-M7 (float and double) with :mod:`ofmpc_gen.toolchain.qemu`.  Per build and
 function: min / median / max / spread of the exact counts, the output bits against the
@@ -24,9 +24,8 @@ import os
 import subprocess
 from typing import Dict, List, Optional, Sequence, Tuple
 
-from ..certify.closed_loop import envelope_run, scenario_gradients
+from ..certify.closed_loop import envelope_run, run_gradients
 from ..codegen.manifest import folder_kind
-from ..codegen.qp import spec_from_record
 from ..design.record import load_record
 from ..design.reference import ReferenceController
 from ..toolchain.calibrate import calibrate
@@ -61,12 +60,10 @@ def mcu_inputs(ctrl_dir: str, steps: int, seed: int = 1):
     gs : ndarray, shape (steps, NV)
     """
     record = load_record(ctrl_dir)
-    ys = envelope_run(record, ReferenceController(record), steps, seed).y
-    # with a rate limit the instances are [g; u_prev]: qp_solve takes g (in the design's
-    # units) and centres the rate rows on the workspace's own last command (the work is the
-    # same for any u_prev)
-    spec = spec_from_record(record)
-    return ys, scenario_gradients(record, steps, seed)[:, :spec.nv] / spec.z_scale
+    res = envelope_run(record, ReferenceController(record), steps, seed)
+    # qp_solve takes g in the design's units; with a rate limit it centres the rate rows on
+    # the workspace's own last command (the work is the same for any u_prev)
+    return res.y, run_gradients(record, res)[0]
 
 
 def calibrations(targets: Sequence[str], work: Optional[str] = None) -> Dict[str, dict]:
@@ -129,7 +126,7 @@ def _folder_inputs(ctrl_dir: str, steps: int, functions: Sequence[str]):
                 None)
     return (record.name, record.Ts, functions, dict(zip(FUNCTIONS, mcu_inputs(ctrl_dir, steps))),
             f"envelope_run(record, ReferenceController(record), {steps}, seed=1): "
-            "y into step, scenario_gradients g into qp_solve", None)
+            "y into step, its run_gradients g into qp_solve", None)
 
 
 def _measure_rows(ctrl_dir, name, Ts, inputs, functions, builds, wd, cc, log, compact=False):

@@ -17,6 +17,7 @@ options override each part.
 """
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, field
 from typing import Tuple
 
@@ -227,9 +228,13 @@ def qp_input_scale(d: DesignRecord) -> np.ndarray:
     valve opening, a force in N or kN), which the QP's conditioning, the float solver and
     its tolerances (in the QP's units) need.  Powers of two make the scaling exact in
     both precisions."""
-    if d.limits is None:
-        return np.ones(d.model.nu)
-    return qp_units(input_box(d))
+    if d not in _QP_SCALES:      # the record is frozen: its LPs once
+        _QP_SCALES[d] = np.ones(d.model.nu) if d.limits is None else qp_units(input_box(d))
+    return _QP_SCALES[d].copy()
+
+
+#: qp_input_scale of every record asked for (its input_box runs 2 LPs per input).
+_QP_SCALES: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 
 def qp_unit_text(d: DesignRecord) -> str:
