@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from conftest import ROOT
-from ofmpc_gen.certify.das_reference import DasReference
+from ofmpc_gen.certify.das_run import DasRun
 from ofmpc_gen.certify.exact_cert import (_job, applies, apply_exact, check_samples,
                                           exact_text)
 from ofmpc_gen.codegen.qp import spec_from_record
@@ -36,13 +36,13 @@ def test_the_proven_count_bounds_every_parameter_of_the_region(small, precision)
     rng = np.random.default_rng(11)
     theta = rng.uniform(-1.0, 1.0, (6000, half.size)) * half
     theta[:64] = np.sign(rng.standard_normal((64, half.size))) * half       # vertices
-    work = DasReference(spec, precision, 3 * k).solve(theta @ Gt.T).work
+    work = DasRun(spec, precision, 3 * k).solve(theta @ Gt.T).work
     assert work.max() <= k
     assert work.max() == k          # and it is reached: the bound is tight here
-    # the pieces' sample points: the mirror of the C changes its working set as they say
+    # the pieces' sample points: the C changes its working set as they say
     pts = np.array([s["theta"] for s in res["samples"]])
     claim = np.array([s["work"] for s in res["samples"]])
-    got = DasReference(spec, precision, k).solve(pts @ Gt.T).work
+    got = DasRun(spec, precision, k).solve(pts @ Gt.T).work
     assert np.array_equal(got, claim) if precision == "double" else np.all(got <= k)
 
 

@@ -3,7 +3,7 @@ never costlier than the solver's last iterate, and the C does what the Python st
 
 The checked-in amb_cone controller is rebuilt with its das solver cut to one iteration
 (-DAMB_CONE_QP_ITERATIONS=1), so that periods with constraint-active QPs end NOT_CONVERGED;
-the Python side runs the bit-exact das reference at the same count and applies
+the Python side runs the same das C at the same count (certify.das_run) and applies
 :func:`fallback_plan`.
 """
 import os
@@ -12,7 +12,7 @@ import shutil
 import numpy as np
 import pytest
 
-from ofmpc_gen.certify.das_reference import DasReference
+from ofmpc_gen.certify.das_run import DasRun
 from ofmpc_gen.codegen.fallback import fallback_plan
 from ofmpc_gen.codegen.qp import spec_from_record
 from ofmpc_gen.design.record import load_record
@@ -29,10 +29,10 @@ def _feasible(spec, z, tol=1e-12):
 
 
 class _CutDas:
-    """The das reference at K iterations with the step's fallback: what the C step does."""
+    """The das solver at K iterations with the step's fallback: what the C step does."""
 
     def __init__(self, spec, k):
-        self.spec, self.das = spec, DasReference(spec, "double", k)
+        self.spec, self.das = spec, DasRun(spec, "double", k)
         self.flagged = self.replaced = 0
 
     def solve(self, g, h):
@@ -50,7 +50,7 @@ def test_fallback_is_feasible_and_no_costlier():
     rec = load_record(os.path.join(checked_in_root(), "amb_cone"))
     spec = spec_from_record(rec)
     rng = np.random.default_rng(3)
-    das = DasReference(spec, "double", 1)
+    das = DasRun(spec, "double", 1)
     picked = 0
     for _ in range(200):
         g = rng.normal(size=spec.nv) * 30.0

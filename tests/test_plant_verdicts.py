@@ -253,9 +253,9 @@ def test_a_heater_in_w_kw_or_mw_beside_a_valve_gets_the_same_qp_in_its_units():
     """The QP measures each input in a power-of-two unit near its size
     (design.region.qp_input_scale): the tank's heater in W, kW or MW beside a valve opening
     gives the same QP up to that rounding (cond(H) 7.6e10 in W without it, refused), the
-    scaled QP's exact answers are the design's QP's, and the mirror of the das C on it
+    scaled QP's exact answers are the design's QP's, and the das C on it
     flags no correct answer (the row scaling keeps its tolerances in the QP's units)."""
-    from ofmpc_gen.certify.das_reference import DasReference
+    from ofmpc_gen.certify.das_run import DasRun
     from ofmpc_gen.certify.instances import exact_solutions, problem_from_design, \
         sample_instances
     from ofmpc_gen.codegen.controller import check_generatable
@@ -277,7 +277,7 @@ def test_a_heater_in_w_kw_or_mw_beside_a_valve_gets_the_same_qp_in_its_units():
             sol = solve_soft(d.qp.H, p[:spec.nv] / spec.z_scale, d.qp.G,
                              np.asarray(d.qp.h, float).reshape(-1), np.zeros(d.qp.nc))
             assert np.allclose(sol.z / spec.z_scale, r.z, rtol=0, atol=1e-9)
-        res = DasReference(spec, "float", 10).solve(gs)
+        res = DasRun(spec, "float", 10).solve(gs)
         assert np.all(res.status == 0)
     assert np.linalg.cond(build_design(mixer, {"plant.P_unit": 1.0}).qp.H) > 1e10
     assert max(conds.values()) < 2.0 * min(conds.values()) < 20.0

@@ -1,8 +1,10 @@
-"""The dual active-set QP method (das): render, strict compile at every size, bit for bit its
-Python reference, exact against the reference QP solution, bad input, fixed cost, and the
+"""The dual active-set QP method (das): render, strict compile at every size (gcc and clang
+bit for bit alike), the histories certification reads off the C, exact against the
+reference QP solution, bad input, fixed cost, and the
 certification of its iteration count."""
 from __future__ import annotations
 
+import dataclasses
 import os
 import shutil
 
@@ -10,7 +12,7 @@ import numpy as np
 import pytest
 
 from ofmpc_gen.certify.compare import compare, run_instances
-from ofmpc_gen.certify.das_reference import DasReference
+from ofmpc_gen.certify.das_run import ADD, EXCHANGE, NOTHING, REMOVE, DasResult, DasRun
 from ofmpc_gen.certify.das_schedule import certify_das
 from ofmpc_gen.certify.instances import (QpProblem, exact_solutions, reference_problem,
                                          sample_instances)
@@ -95,7 +97,8 @@ def test_too_large_a_qp_is_refused():
 @pytest.mark.parametrize("M", list(range(1, 13)))
 def test_strict_compile_every_size_of_the_single_axis(M, workdir):
     """gcc and clang, both precisions, -Werror with the strict set, M = 1..N (nu = 1); the
-    C equals its reference at every size."""
+    fixed-count builds of both compilers equal the tunable host build certification runs
+    (certify.das_run), bit for bit at every size."""
     p = reference_problem("amb_1dof", M=M)
     gs = np.vstack([np.zeros(p.spec.nv), sample_instances(p, 20, seed=M)])
     for cc in ("gcc", "clang"):
@@ -106,19 +109,32 @@ def test_strict_compile_every_size_of_the_single_axis(M, workdir):
                              cc=cc, counts={"iterations": M + 2})
             z, st, w = _run(s, gs)
             assert st[0] == OK and np.all(z[0] == 0.0)
-            ref = DasReference(p.spec, prec, M + 2).solve(gs)
+            ref = DasRun(p.spec, prec, M + 2).solve(gs)
             assert np.array_equal(z, ref.z) and np.array_equal(st, ref.status), (cc, prec)
 
 
-# ----------------------------------------------------------------------------- reference
+# ----------------------------------------------------------------------------- histories
 @pytest.mark.parametrize("precision", ["double", "float"])
-def test_c_equals_its_python_reference_bit_for_bit(cone, cone_solvers, cone_instances, precision):
+def test_the_histories_read_off_the_c(cone, cone_solvers, cone_instances, precision):
+    """DasRun (the tunable build with the working-set harness) answers as the fixed build
+    does, and the history it reads step by step is one change per counted iteration: the
+    changes first, then nothing; adds into free slots, removals of taken ones."""
     gs = np.vstack([cone_instances[0], np.full(cone.spec.nv, np.nan), np.full(cone.spec.nv, 1e30)])
     z, st, work = _run(cone_solvers[precision], gs)
-    ref = DasReference(cone.spec, precision, K_CONE).solve(gs)
-    assert np.array_equal(z, ref.z)
-    assert np.array_equal(st, ref.status) and np.array_equal(work, ref.work)
-    assert np.array_equal(work, (ref.modes != 3).sum(axis=1))
+    res = DasRun(cone.spec, precision, K_CONE).solve(gs, histories=True)
+    assert np.array_equal(z, res.z)
+    assert np.array_equal(st, res.status) and np.array_equal(work, res.work)
+    changed = res.modes != NOTHING
+    assert np.array_equal(work, changed.sum(axis=1))
+    assert np.all(changed == (np.arange(K_CONE)[None, :] < work[:, None]))
+    assert {ADD, REMOVE} <= set(np.unique(res.modes[changed]))
+    # the working set's size after each iteration from the history: never above the slots
+    model = build_model(cone.spec)
+    size = np.cumsum(np.where(res.modes == ADD, 1, np.where(res.modes == REMOVE, -1, 0)), 1)
+    assert size.min() >= 0 and size.max() <= model.nsl
+    added, slot = res.rows[res.modes == ADD], res.rows[np.isin(res.modes, (REMOVE, EXCHANGE))]
+    assert added.min() >= 0 and added.max() < model.m
+    assert slot.min() >= 0 and slot.max() < model.nsl
 
 
 def test_one_sided_and_scaled_rows(workdir):
@@ -132,14 +148,14 @@ def test_one_sided_and_scaled_rows(workdir):
         c = compare(s, prob, gs, refs)
         assert c.max_dz <= tol and c.max_violation <= 1e-9 and c.n_not_ok == 0, c
         z, st, _ = _run(s, gs)
-        ref = DasReference(spec, prec, 20).solve(gs)
+        ref = DasRun(spec, prec, 20).solve(gs)       # the tunable build: the same answers
         assert np.array_equal(z, ref.z) and np.array_equal(st, ref.status)
 
 
-def test_wide_refinement_of_an_ill_conditioned_float_build(workdir):
+def test_wide_refinement_of_an_ill_conditioned_float_build(workdir, monkeypatch):
     """dc_motor at M = 4 (cond(H) 1.2e3, limits 24 V): the float build refines in double-float.
-    The C equals its reference bit for bit (gcc and clang, strict flags), and the
-    refinement cuts the first-move error against the exact solution."""
+    gcc and clang agree bit for bit (strict flags), and the refinement cuts the first-move
+    error against the exact solution (against the same solver rendered without it)."""
     p = reference_problem(os.path.join(os.path.dirname(__file__), "plants", "dc_motor.py"),
                           M=4)
     model = build_model(p.spec)
@@ -152,12 +168,17 @@ def test_wide_refinement_of_an_ill_conditioned_float_build(workdir):
         s = build_solver(p.spec, os.path.join(workdir, f"wide_{cc}"), "float", method=DAS,
                          cc=cc, counts={"iterations": 12})
         z, st, _ = _run(s, gs)
-        ref = DasReference(p.spec, "float", 12).solve(gs)
+        ref = DasRun(p.spec, "float", 12).solve(gs)
         assert np.array_equal(z, ref.z) and np.array_equal(st, ref.status), cc
     exact = np.array([r.z for r in exact_solutions(p, gs[1:-1])])
-    narrow = DasReference(p.spec, "float", 12)
-    narrow.wide = False
-    rn = narrow.solve(gs[1:-1])
+    import ofmpc_gen.codegen.qp.das as das_package
+    monkeypatch.setattr(das_package, "build_model",
+                        lambda spec: dataclasses.replace(build_model(spec), wide_refine=False))
+    narrow = build_solver(p.spec, os.path.join(workdir, "narrow"), "float", method=DAS,
+                          counts={"iterations": 12})
+    zn, stn, _ = _run(narrow, gs[1:-1])
+    assert not np.array_equal(zn, ref.z[1:-1])            # it is another build
+    rn = DasResult(z=zn, status=stn, work=stn)
     s = p.spec.z_scale[0]                     # the QP measures volts in units of 32
     e_wide = np.abs(ref.z[1:-1, 0] - exact[:, 0]) * s
     e_narrow = np.abs(rn.z[:, 0] - exact[:, 0]) * s

@@ -123,12 +123,12 @@ def test_checked_in_certificates_state_their_region_and_statement():
 
 
 def _check_worst_at_count(record, prec, entry):
-    from ofmpc_gen.certify.das_reference import DasReference
+    from ofmpc_gen.certify.das_run import DasRun
     from ofmpc_gen.codegen.qp import spec_from_record
     from ofmpc_gen.design.exact_qp import solve_exact
     spec = spec_from_record(record)
     g = np.asarray(entry["search"]["worst_g"], float)
-    res = DasReference(spec, prec, entry["iterations"]).solve(g[None, :])
+    res = DasRun(spec, prec, entry["iterations"]).solve(g[None, :])
     ref = solve_exact(spec.H, g, spec.G(), spec.h())
     nu = spec.nu
     assert np.max(np.abs(res.z[0, :nu] - ref.z[:nu])) <= entry["tol_du0"]

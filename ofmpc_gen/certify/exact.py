@@ -2,7 +2,7 @@
 
 The framework is Cimini and Bemporad's (IEEE TAC 2017) and Arnstrom and Axehill's (IEEE
 TAC 2022, the one behind ASCertain.jl for DAQP), written for this project's method in its
-own decision rules (``templates/qp_das.c``; :mod:`.das_iteration` is its Python mirror).
+own decision rules (``templates/qp_das.c``; :mod:`.das_run` runs that C itself).
 Over the declared region the QP's linear term is g = Gt theta with theta in a box
 (normalised here: theta = D t, |t| <= 1).  On a set of parameters that took the same
 working-set changes so far (a *piece*), every quantity of the method is affine in t:

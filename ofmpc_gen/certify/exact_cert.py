@@ -8,8 +8,8 @@ centres, with the count each stops at).  Where it does not finish, it says so an
 (pieces reached, time spent), and the sampled certificate stands alone.  A proven count
 above the sampled one raises the shipped count (:func:`apply_exact`).
 
-:func:`check_samples` is ``verify``'s re-check: the solver's bit-exact Python mirror
-(:class:`~.das_reference.DasReference`) run at the sample points must change its working
+:func:`check_samples` is ``verify``'s re-check: the solver itself (the generated C built for
+this host, :class:`~.das_run.DasRun`) run at the sample points must change its working
 set exactly as many times as the piece says (double) and at most the proven count (float).
 """
 from __future__ import annotations
@@ -167,16 +167,16 @@ def sampled_histories(record: DesignRecord, precision: str, iterations: int,
     pieces (each history is one piece or more), for an unfinished certificate's ``why``.
     Only a lower bound: most pieces are thin (amb_1dof's proven partition has about 4,000
     pieces, of which 20,000 uniform draws meet 35)."""
-    from .das_reference import DasReference
+    from .das_run import DasRun
     spec = spec_from_record(record)
     Gt, _ = gradient_map(record)
     half = default_region(record).half_widths
     rng = np.random.default_rng(0)
-    ref = DasReference(spec, precision, iterations)
+    run = DasRun(spec, precision, iterations)
     counts: Dict[tuple, int] = {}
     for start in range(0, samples, 5000):
         t = rng.uniform(-1.0, 1.0, (min(5000, samples - start), half.size)) * half
-        res = ref.solve(t @ Gt.T)
+        res = run.solve(t @ Gt.T, histories=True)
         for m, r, w in zip(res.modes, res.rows, res.work):
             key = (tuple(m[:w]), tuple(r[:w]))
             counts[key] = counts.get(key, 0) + 1
@@ -302,10 +302,10 @@ def exact_text(data: dict) -> list:
 
 def check_samples(record: DesignRecord, data: dict) -> Dict[str, dict]:
     """verify's re-check of the exact entry: per precision, the sample points run through
-    the bit-exact mirror of the C with the shipped count; ``ok`` when every point's
+    the solver's C (built for this host) with the shipped count; ``ok`` when every point's
     working-set changes equal the piece's (double) or stay within the proven count (float)
     and every status is OK."""
-    from .das_reference import DasReference
+    from .das_run import DasRun
     exact = data.get("exact") or {}
     if not exact.get("applies"):
         return {}
@@ -318,7 +318,7 @@ def check_samples(record: DesignRecord, data: dict) -> Dict[str, dict]:
             continue
         theta = np.array([s["theta"] for s in e["samples"]], float)
         claim = np.array([s["work"] for s in e["samples"]], int)
-        res = DasReference(spec, p, int(data[p]["iterations"])).solve(theta @ Gt.T)
+        res = DasRun(spec, p, int(data[p]["iterations"])).solve(theta @ Gt.T)
         if p == "double":
             ok = res.work == claim
         else:

@@ -177,6 +177,10 @@ class CompiledQp:
             iptr = np.ctypeslib.ndpointer(dtype=np.intc, flags="C_CONTIGUOUS")
             self._batch.argtypes = [ctypes.c_int, ptr, ptr, iptr, iptr]
             self._batch.restype = ctypes.c_int
+        self._slots = getattr(self.lib, f"{spec.name}_qp_batch_slots", None)
+        if self._slots is not None:
+            self._slots.argtypes = [ctypes.c_int, ptr, ptr, iptr, iptr, iptr, iptr]
+            self._slots.restype = ctypes.c_int
 
     def set_counts(self, counts: Mapping[str, int]) -> None:
         """Set the schedule's counts of a tunable build (e.g. iterations, polish_steps)."""
@@ -224,24 +228,42 @@ class CompiledQp:
         self._batch(n, G, Z, st, pol)
         return Z.astype(float), st.astype(int), pol.astype(int)
 
+    def solve_slots(self, gs, nsl: int) -> Tuple[np.ndarray, ...]:
+        """:meth:`solve_many` and the working set every solve ends with (dual active set
+        builds: :func:`build_solver` with ``slots``): (z, status, polished, row, side), row
+        and side (n, ``nsl``) int arrays, per slot its row (the row count if free) and side
+        (1 upper, -1 lower, 0 free)."""
+        if self._slots is None:
+            raise DesignError("solver", "not a build with the working-set harness "
+                                        "(build_solver(slots=True), dual active set)")
+        G = np.ascontiguousarray(np.atleast_2d(np.asarray(gs, dtype=float)), dtype=self.dtype)
+        n = G.shape[0]
+        Z = np.zeros((n, self.spec.nv), dtype=self.dtype)
+        st, pol = np.zeros(n, np.intc), np.zeros(n, np.intc)
+        row, side = np.zeros((n, nsl), np.intc), np.zeros((n, nsl), np.intc)
+        self._slots(n, G, Z, st, pol, row, side)
+        return Z.astype(float), st.astype(int), pol.astype(int), row.astype(int), \
+            side.astype(int)
+
 
 def build_solver(spec: QpSolverSpec, out_dir: str, precision: str = "double", *,
                  method: QpMethod, schedule: Optional[Schedule] = None,
                  counts: Optional[Mapping[str, int]] = None, polish: Optional[bool] = None,
                  cc: Optional[str] = None, defines: Sequence[str] = (),
-                 tunable: bool = False) -> CompiledQp:
+                 tunable: bool = False, slots: bool = False) -> CompiledQp:
     """Render, compile (strict flags) and load the QP solver alone.
 
     ``counts`` override the rendered schedule with ``-D<NAME>_QP_<COUNT>`` macros,
     ``polish`` switches the interior point's polish, ``tunable`` builds with the
-    method's tunable macro (counts then set at run time: :meth:`CompiledQp.set_counts`).
+    method's tunable macro (counts then set at run time: :meth:`CompiledQp.set_counts`),
+    ``slots`` adds the dual active set's working-set harness (:meth:`CompiledQp.solve_slots`).
     """
     _real(precision)
     src_dir = os.path.join(out_dir, "src")
     files = render_solver(spec, method, schedule)
     files[f"{spec.name}_qp_batch.c"] = render("harness/qp_batch.c.j2", {
         "name": spec.name, "NAME": spec.name.upper(), "entry": method.entry(spec.name),
-        "NSHIFT": str(spec.n_shift), "uprev": _batch_shift_args(spec)})
+        "NSHIFT": str(spec.n_shift), "uprev": _batch_shift_args(spec), "slots": slots})
     paths = write_tree(src_dir, files)
     up = spec.name.upper()
     defs = [precision_macro(up, precision)]
@@ -252,6 +274,7 @@ def build_solver(spec: QpSolverSpec, out_dir: str, precision: str = "double", *,
         defs.append(method.tunable_macro(spec.name))
     defs += list(defines)
     tag = "_".join("".join(ch if ch.isalnum() else "-" for ch in d) for d in defs)
+    tag += "_slots" if slots else ""
     res = compile_library([p for p in paths if p.endswith(".c")], os.path.join(out_dir, tag),
                           f"{spec.name}_qp_" + hashlib.sha1(tag.encode()).hexdigest()[:10], cc=cc, defines=defs)
     return CompiledQp(res.shared_lib, spec, precision, method)

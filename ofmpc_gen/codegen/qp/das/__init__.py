@@ -3,8 +3,8 @@
 Files: ``<name>_qp.h`` (qp_das.h.j2), ``<name>_qp.c`` (qp_das.c.j2: the tables of
 :mod:`.model` and the straight-line kernels of :mod:`.kernels`) and ``<name>_qp_das.inc``
 (the static algorithm ``templates/qp_das.c``, copied verbatim).  Schedule: ``iterations``,
-the fixed count K, per precision.  Its Python reference, bit for bit the C, is
-:mod:`ofmpc_gen.certify.das_reference`.
+the fixed count K, per precision.  Certification runs this C itself, built for the host
+(:mod:`ofmpc_gen.certify.das_run`: answers, and the working set of every iteration).
 """
 from __future__ import annotations
 

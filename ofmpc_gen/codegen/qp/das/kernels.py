@@ -1,9 +1,8 @@
 """The straight-line kernels of the dual active-set method as template data.
 
 Every product with a constant matrix (H^-1, A, A', |A|, H) is one statement per output
-entry over the nonzeros, in the order of :class:`~.model.DasModel`'s term lists, which
-the Python reference (:mod:`ofmpc_gen.certify.das_reference`) evaluates in the same
-order: each sum runs left to right, a coefficient +-1 is an addition or subtraction, any
+entry over the nonzeros, in the order of :class:`~.model.DasModel`'s term lists: each sum
+runs left to right, a coefficient +-1 is an addition or subtraction, any
 other a product (a negative one printed as the subtraction of its absolute value, which
 IEEE 754 rounds identically).  :func:`kernel_context` prints those sums (the one literal
 emitter, :func:`ofmpc_gen.codegen.literals.signed_sum`); the C around them is

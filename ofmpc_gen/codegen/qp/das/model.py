@@ -13,8 +13,8 @@ response f (bounds up_r - scale_r f_r), and soft: their softness delta, scaled w
 row, is added to S's diagonal (the dual of the soft QP; no other change to the
 iterations).  Two-sided rows come first (input rows move by move, then the rate rows,
 then the output rows), then the one-sided ones.  Rows of unequal
-norm are scaled to unit norm.  Everything the C and the Python reference (:mod:`ofmpc_gen.certify.das_reference`)
-use is here, in double precision, with the float build's values rounded to float32 here
+norm are scaled to unit norm.  Everything the C and the exact certifier
+(:mod:`ofmpc_gen.certify.exact`) use is here, in double precision, with the float build's values rounded to float32 here
 too, so that both read the same numbers.
 """
 from __future__ import annotations
