@@ -1,6 +1,6 @@
 """The fixed-iteration interior-point method (Mehrotra predictor-corrector + active-set polish).
 
-Files: ``<name>_qp.h`` (qp_solver.h.j2), ``<name>_qp.c`` (qp_solver.c.j2: data and the
+Files: ``<name>_qp.h`` (qp_ipm.h.j2), ``<name>_qp.c`` (qp_ipm.c.j2: data and the
 straight-line kernels of :mod:`.kernels`) and ``<name>_qp_ipm.inc`` (the static
 algorithm ``templates/qp_ipm.c``, copied verbatim).  Schedule: ``iterations`` interior-point
 iterations and ``polish_steps`` equality-QP solves of the polish, per precision.
@@ -70,7 +70,7 @@ class IpmMethod(QpMethod):
             counts = {"double": dict(schedule.double), "float": dict(schedule.float)}
         ctx = solver_context(spec, counts, digest)
         c, h, inc = self.files(spec.name)
-        return {h: render("qp_solver.h.j2", ctx), c: render("qp_solver.c.j2", ctx),
+        return {h: render("qp_ipm.h.j2", ctx), c: render("qp_ipm.c.j2", ctx),
                 inc: static_source("qp_ipm.c")}
 
 

@@ -1,7 +1,7 @@
 """Render context of the interior-point method: its sizes, tolerances and printed constants.
 
 All arithmetic on the constants happens here (in double precision, printed round-trip
-exact); the templates ``qp_solver.h.j2`` / ``qp_solver.c.j2`` only substitute, and the
+exact); the templates ``qp_ipm.h.j2`` / ``qp_ipm.c.j2`` only substitute, and the
 algorithm itself is the static ``templates/qp_ipm.c``.
 """
 from __future__ import annotations

@@ -150,7 +150,7 @@ def gtmul_kernel(Ku: np.ndarray, has_lower: bool) -> Dict[str, object]:
 
 
 def kernel_context(H: np.ndarray, Ku: np.ndarray, M: int, has_lower: bool) -> Dict[str, object]:
-    """Render-context entries of the kernels (``templates/qp_solver.c.j2`` writes them
+    """Render-context entries of the kernels (``templates/qp_ipm.c.j2`` writes them
     with the macros of ``templates/qp_ipm_kernels.c.j2``)."""
     return {"factor": factor_kernel(H, Ku, M), "solve": solve_kernel(H.shape[0]),
             "gmul": gmul_kernel(Ku, has_lower), "gtmul": gtmul_kernel(Ku, has_lower),
