@@ -180,7 +180,6 @@ static const real_t FB_UP[2] = {
 #else
 #define FB_EPS LIT(2.220446049250313e-16)    /* DBL_EPSILON */
 #endif
-#define FB_LOWER 0   /* 1: the rows have lower bounds */
 
 /* each move t u with the largest t in (0, 1] inside its rows (u = 0 is inside) */
 static void fb_shrink(real_t *z, int moves)
@@ -191,20 +190,14 @@ static void fb_shrink(real_t *z, int moves)
         real_t *u = z + k * NU;
         real_t t = LIT(1);
         for (j = 0; j < FB_NCOIL; ++j) {
-            real_t a = LIT(0), aa = LIT(0), hi, lo;
+            real_t a = LIT(0), aa = LIT(0), hi;
             for (i = 0; i < NU; ++i) {
                 real_t kv = FB_KU[j * NU + i];
                 a += kv * u[i];
                 aa += ((kv < LIT(0)) ? -kv : kv) * ((u[i] < LIT(0)) ? -u[i] : u[i]);
             }
             hi = a + gam * aa;
-            lo = -a + gam * aa;
             t = (hi * t > FB_UP[j]) ? FB_UP[j] / hi : t;
-#if FB_LOWER
-            t = (lo * t > FB_LO[j]) ? FB_LO[j] / lo : t;
-#else
-            (void)lo;
-#endif
         }
         for (i = 0; i < NU; ++i) {
             u[i] = t * u[i];

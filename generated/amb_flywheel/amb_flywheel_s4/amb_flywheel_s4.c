@@ -224,7 +224,6 @@ static const real_t FB_LO[8] = {
 #else
 #define FB_EPS LIT(2.220446049250313e-16)    /* DBL_EPSILON */
 #endif
-#define FB_LOWER 1   /* 1: the rows have lower bounds */
 
 /* each move t u with the largest t in (0, 1] inside its rows (u = 0 is inside) */
 static void fb_shrink(real_t *z, int moves)
@@ -242,13 +241,9 @@ static void fb_shrink(real_t *z, int moves)
                 aa += ((kv < LIT(0)) ? -kv : kv) * ((u[i] < LIT(0)) ? -u[i] : u[i]);
             }
             hi = a + gam * aa;
-            lo = -a + gam * aa;
             t = (hi * t > FB_UP[j]) ? FB_UP[j] / hi : t;
-#if FB_LOWER
+            lo = -a + gam * aa;
             t = (lo * t > FB_LO[j]) ? FB_LO[j] / lo : t;
-#else
-            (void)lo;
-#endif
         }
         for (i = 0; i < NU; ++i) {
             u[i] = t * u[i];
