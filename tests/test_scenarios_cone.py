@@ -12,7 +12,8 @@ import pytest
 
 from ofmpc_gen.sim.scenarios import run
 from ofmpc_gen.sim.scenarios.cone import FullStateMPC, full_state_plant, _speed_profile
-from ofmpc_gen.sim.scenarios.common import FastExactQP, design, reference
+from ofmpc_gen.design.reference import ExactQP
+from ofmpc_gen.sim.scenarios.common import design, reference
 from ofmpc_gen.design.reference import ReferenceController
 from ofmpc_gen.sim.simulate import simulate
 
@@ -80,7 +81,7 @@ def test_full_state_mpc_sees_the_state_in_sensor_coordinates():
     assert p.ny == 10
     u, info = FullStateMPC(d).step(np.zeros(10))
     np.testing.assert_allclose(u, 0.0, atol=1e-12)
-    assert isinstance(FastExactQP(d.qp.H, d.qp.G).solve(np.zeros(10), d.qp.h).z, np.ndarray)
+    assert isinstance(ExactQP(d.qp.H, d.qp.G, fast=True).solve(np.zeros(10), d.qp.h).z, np.ndarray)
 
 
 def test_runup_with_a_coil_current_loop_the_design_ignores():

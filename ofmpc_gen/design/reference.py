@@ -45,17 +45,31 @@ class ExactQP:
     """min 1/2 z'Hz + g'z s.t. G z <= h: Clarabel followed by the active-set polish of
     :func:`ofmpc_gen.design.exact_qp.solve_exact` (exact to rounding when the polish is accepted);
     rows with ``soft[r]`` > 0 soft (:func:`ofmpc_gen.design.exact_qp.soften`: the output
-    rows)."""
+    rows).
 
-    def __init__(self, H: np.ndarray, G: np.ndarray, soft: Optional[np.ndarray] = None):
+    With ``fast`` the unconstrained minimiser -H^-1 g is tried first: H is positive
+    definite, so where it satisfies G z <= h it is the unique optimum (the same answer,
+    much faster near the centre; the scenarios' long runs).  ``n_fast`` / ``n_exact``
+    count the solves each way."""
+
+    def __init__(self, H: np.ndarray, G: np.ndarray, soft: Optional[np.ndarray] = None, *,
+                 fast: bool = False):
         self.H = np.asarray(H, float)
         self.G = np.asarray(G, float)
         self.soft = None if soft is None else np.asarray(soft, float)
+        self._Hinv = np.linalg.inv(self.H) if fast else None
+        self.n_fast = self.n_exact = 0
 
     def solve(self, g: np.ndarray, h: np.ndarray) -> QPSolution:
         """Solve for the linear term g and right-hand side h; returns a :class:`QPSolution`."""
         if self.G.shape[0] == 0:
             return QPSolution(z=-np.linalg.solve(self.H, g), status="Solved", polished=True)
+        if self._Hinv is not None:
+            z = -self._Hinv @ g
+            if np.all(self.G @ z <= h + 1e-12):
+                self.n_fast += 1
+                return QPSolution(z=z, status="Solved", polished=True)
+        self.n_exact += 1
         sol = solve_soft(self.H, g, self.G, h, self.soft)
         return QPSolution(z=sol.z, status=sol.clarabel_status, polished=sol.polished)
 

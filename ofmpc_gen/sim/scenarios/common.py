@@ -1,4 +1,5 @@
-"""Helpers shared by the scenarios: fast exact QP, loop wrappers, metrics, plotting."""
+"""Helpers shared by the scenarios: the reference with the fast exact QP, loop wrappers,
+metrics, plotting."""
 from __future__ import annotations
 
 import math
@@ -12,34 +13,10 @@ from ...design.build import build_design
 from ...errors import DesignError
 
 
-class FastExactQP(ExactQP):
-    """Exact QP with an unconstrained fast path.
-
-    H is positive definite, so when the unconstrained minimiser -H^-1 g satisfies
-    G z <= h it *is* the unique optimum; otherwise Clarabel + polish
-    (:class:`ofmpc_gen.design.reference.ExactQP`).  Same answers, much faster near the centre.
-    """
-
-    def __init__(self, H, G, soft=None):
-        super().__init__(H, G, soft)
-        self._Hinv = np.linalg.inv(self.H)
-        self.fast = 0
-        self.slow = 0
-
-    def solve(self, g, h) -> QPSolution:
-        """The unconstrained minimiser when it is feasible (then it is the optimum), else the
-        exact QP."""
-        z = -self._Hinv @ g
-        if self.G.shape[0] == 0 or np.all(self.G @ z <= h + 1e-12):
-            self.fast += 1
-            return QPSolution(z=z, status="Solved", polished=True)
-        self.slow += 1
-        return super().solve(g, h)
-
-
 def reference(design, offset_free: bool = True) -> ReferenceController:
     """The Python reference controller with the fast exact QP."""
-    return ReferenceController(design, qp_solver=FastExactQP(design.qp.H, design.qp.G, design.qp.soft),
+    return ReferenceController(design, qp_solver=ExactQP(design.qp.H, design.qp.G, design.qp.soft,
+                                                         fast=True),
                                offset_free=offset_free)
 
 

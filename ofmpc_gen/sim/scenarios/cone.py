@@ -12,11 +12,11 @@ import math
 import casadi as ca
 import numpy as np
 
-from ...design.reference import StepInfo
+from ...design.reference import ExactQP, StepInfo
 from ...errors import DesignError
 from ..simulate import simulate
 from .result import Claim, ScenarioResult
-from .common import FastExactQP, Picker, design, figure, positive, progress, sensor_positions, weight, \
+from .common import Picker, design, figure, positive, progress, sensor_positions, weight, \
     rms, savefig, settle_time, sim_plant
 
 UM = 1e6
@@ -28,7 +28,7 @@ class FullStateMPC:
     """Seed 4.6.1: the QP fed with the true state, targets at zero (no estimator)."""
 
     def __init__(self, d):
-        self.d, self.qp = d, FastExactQP(d.qp.H, d.qp.G, d.qp.soft)
+        self.d, self.qp = d, ExactQP(d.qp.H, d.qp.G, d.qp.soft, fast=True)
 
     def step(self, y, r=None):
         """One period with the measured full state (no estimator, targets at zero)."""
