@@ -12,7 +12,7 @@
  *                     PDAS_TIE, M_H, REAL_MAX, QP_SQRT)
  *   kernels           g_mul, gt_mul (products with G, G'), and with UNROLL the unrolled
  *                     newton_factor / newton_solve, without it the blk_* block kernels
- * (see ofmpc_gen/codegen/qp/ipm/). Everything here is static: the only exported symbols
+ * (all written per design into that file). Everything here is static: the only exported symbols
  * are QP_SOLVE and QP_WORK_SIZE, which the generated file names with its prefix.
  *
  * QP: minimise 1/2 z'Hz + g'z s.t. G z + s = h, s >= 0, multipliers lam >= 0.

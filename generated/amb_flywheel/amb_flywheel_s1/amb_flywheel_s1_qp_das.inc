@@ -30,13 +30,13 @@
  *                     LO (NROW+1: row NROW is the dummy row of free slots, bounds 0), THR,
  *                     UNSCALE (1 / row scaling), IDX (packed index of slot pairs) and the
  *                     scalars TOLP0, TOLP1, TOLD0, TOLD1, TOLS, TOLV, EPSR, HUGEV (a row in
- *                     the working set; no ratio), M_H, QP_SQRT
+ *                     the working set; no ratio), M_H, QP_SQRT, QP_FABS
  *   kernels           k_hiw (z = zu - H^-1 w), k_atl (w = A'l), k_az (y = A z), k_az_abs
  *                     (and |A||z|), k_hz (H z), k_primal (z(l) and the most violated row);
  *                     with rate or output rows also MID, SHIFTED (rows whose bounds
  *                     move) and k_bounds (this call's bounds from [u_prev; yfree]);
  *                     with rate rows DU_MAX; with soft rows SOFT
- * (see ofmpc_gen/codegen/qp/das/). Only QP_SOLVE and QP_WORK_SIZE are exported.
+ * all written per design into that file.  Only QP_SOLVE and QP_WORK_SIZE are exported.
  *
  * Dual active set in the spirit of DAQP, cold-started at the unconstrained minimiser
  * zu = -H^-1 g. The working set W (row, side) lives in NSL slots (NV, and with soft rows
@@ -75,7 +75,7 @@
 #else
 #define DAS_NOINLINE
 #endif
-#define DAS_ABS(x) (((x) < LIT(0)) ? -(x) : (x))
+#define DAS_ABS(x) QP_FABS(x) /* vabs / andps: one instruction, and +NaN on every target */
 
 /* the bounds of row c in this call: the constants, or (rate rows) the call's own */
 #if NSHIFT > 0

@@ -29,9 +29,12 @@ IPM_POLISH_STEP = (0.0, 2.184, 45.816, 170.049, 174.351)
 
 #: Dual active set: setup + final = S . (1, 2 nnz(A) + nnz(H^-1) + nnz(H), NROW, NV^2); one
 #: iteration on ns slots = I . (1, 2 nnz(A) + nnz(H^-1), NROW, ns, ns^2) (the primal check
-#: over the sparse products, the packed B x and rank-2 update, the vector updates).
+#: over the sparse products, the packed B x and rank-2 update, the vector updates).  The
+#: row term of an iteration is the fit's 7.874 less 3.7: a row's |y - mid| became one vabs
+#: (fabs) instead of a compare, a status move and a conditional negation (measured on
+#: the M4F: amb_cone K = 20 and amb_1dof K = 12 took 1,362 and 749 instructions fewer).
 DAS_SETUP = (367.941, 7.585, 106.576, 7.762)
-DAS_ITERATION = (394.258, 3.375, 7.874, 18.215, 9.957)
+DAS_ITERATION = (394.258, 3.375, 4.174, 18.215, 9.957)
 
 
 def _dot(c: Sequence[float], f: Sequence[float]) -> float:
