@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from ofmpc_gen.certify.compare import compare, run_instances
-from ofmpc_gen.certify.das_run import ADD, EXCHANGE, NOTHING, REMOVE, DasResult, DasRun
+from ofmpc_gen.certify.das_run import (ADD, EXCHANGE, NOTHING, REMOVE, DasResult, DasRun,
+                                       step_of)
 from ofmpc_gen.certify.das_schedule import certify_das
 from ofmpc_gen.certify.instances import (QpProblem, exact_solutions, reference_problem,
                                          sample_instances)
@@ -126,6 +127,16 @@ def test_the_histories_read_off_the_c(cone, cone_solvers, cone_instances, precis
     assert np.array_equal(st, res.status) and np.array_equal(work, res.work)
     changed = res.modes != NOTHING
     assert np.array_equal(work, changed.sum(axis=1))
+    # the shortcut (instances re-run only while they still change) against the plain
+    # reading: every instance solved with k = 1..K iterations
+    run, free = DasRun(cone.spec, precision, K_CONE), build_model(cone.spec).m
+    before = (np.full((len(gs), run.nsl), free), np.zeros((len(gs), run.nsl), int))
+    for k in range(1, K_CONE + 1):
+        after = run._run(np.asarray(gs, float), k)[3:]
+        mode, row = step_of(before, after, free)
+        assert np.array_equal(mode, res.modes[:, k - 1]), k
+        assert np.array_equal(row, res.rows[:, k - 1]), k
+        before = after
     assert np.all(changed == (np.arange(K_CONE)[None, :] < work[:, None]))
     assert {ADD, REMOVE} <= set(np.unique(res.modes[changed]))
     # the working set's size after each iteration from the history: never above the slots
