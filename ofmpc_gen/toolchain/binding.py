@@ -217,16 +217,21 @@ class CompiledQp:
         """Run the solver on every instance row of ``gs`` (n_param entries each): (z rows as
         float64, status, info.polished);
         one C call where the build has the batch loop (:func:`build_solver`), else one per row."""
-        G = np.ascontiguousarray(np.atleast_2d(np.asarray(gs, dtype=float)), dtype=self.dtype)
+        G, Z, st, pol = self._batch_arrays(gs)
         n = G.shape[0]
         if self._batch is None:
             res = [self.solve(g) for g in G]
             return (np.array([r[0] for r in res]).reshape(n, self.spec.nv),
                     np.array([r[1] for r in res], int), np.array([r[2]["polished"] for r in res], int))
-        Z = np.zeros((n, self.spec.nv), dtype=self.dtype)
-        st, pol = np.zeros(n, np.intc), np.zeros(n, np.intc)
         self._batch(n, G, Z, st, pol)
         return Z.astype(float), st.astype(int), pol.astype(int)
+
+    def _batch_arrays(self, gs):
+        """The instance rows in the build's precision and the batch loop's outputs."""
+        G = np.ascontiguousarray(np.atleast_2d(np.asarray(gs, dtype=float)), dtype=self.dtype)
+        n = G.shape[0]
+        return G, np.zeros((n, self.spec.nv), dtype=self.dtype), np.zeros(n, np.intc), \
+            np.zeros(n, np.intc)
 
     def solve_slots(self, gs, nsl: int) -> Tuple[np.ndarray, ...]:
         """:meth:`solve_many` and the working set every solve ends with (dual active set
@@ -236,10 +241,8 @@ class CompiledQp:
         if self._slots is None:
             raise DesignError("solver", "not a build with the working-set harness "
                                         "(build_solver(slots=True), dual active set)")
-        G = np.ascontiguousarray(np.atleast_2d(np.asarray(gs, dtype=float)), dtype=self.dtype)
+        G, Z, st, pol = self._batch_arrays(gs)
         n = G.shape[0]
-        Z = np.zeros((n, self.spec.nv), dtype=self.dtype)
-        st, pol = np.zeros(n, np.intc), np.zeros(n, np.intc)
         row, side = np.zeros((n, nsl), np.intc), np.zeros((n, nsl), np.intc)
         self._slots(n, G, Z, st, pol, row, side)
         return Z.astype(float), st.astype(int), pol.astype(int), row.astype(int), \
